@@ -1,0 +1,250 @@
+"""Emit radial functions for shape trees, and the parameter-slot layout that feeds them values.
+
+Each IR node becomes one static C function ``clbox_s<N>(vec_t q, P)`` preceded by a ``#line``
+directive naming the DSL text it came from, so a build error points at the user's line. Numbers and
+$params never appear in the source: each node reads its packed arguments from ``P[offset + i]``,
+filled per frame by ``SlotLayout.fill``. No user text reaches the source: identifiers are generated,
+file names are sanitised.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from .. import ir
+from ..dsl import CheckedShape
+from ..dsl.evaluate import evaluate
+from ..dsl.mathfuncs import COORDS, FUNCS
+from ..errors import DslError
+from ..shapes import registry
+from ..span import Source
+
+_SAFE_NAME = re.compile(r"[^A-Za-z0-9_./-]")
+
+
+@dataclass
+class _SlotEntry:
+    offset: int
+    node: ir.Shape
+    prim: registry.Primitive
+    source: Source
+    leaves: list  # gauge: the Const/Param leaves of the formula, one slot each
+
+
+@dataclass
+class SlotLayout:
+    """Where every value lives in the real parameter buffer P. Engines reserve their own fixed
+    slots first (``reserve``); shape nodes are appended by ``emit_shapes``."""
+
+    size: int = 0
+    reserved: dict[str, tuple[int, int]] = field(default_factory=dict)
+    entries: list[_SlotEntry] = field(default_factory=list)
+    dim: int = 3
+
+    def reserve(self, name: str, count: int = 1) -> int:
+        off = self.size
+        self.reserved[name] = (off, count)
+        self.size += count
+        return off
+
+    def offset(self, name: str) -> int:
+        return self.reserved[name][0]
+
+    @property
+    def params(self) -> set[str]:
+        names: set[str] = set()
+        for e in self.entries:
+            names |= ir.shape_params(e.node)
+        return names
+
+    def fill(self, buffer: np.ndarray, params: Mapping[str, float]) -> None:
+        """Write every shape slot for these $param values, checking each value against its range."""
+        for e in self.entries:
+            for name in sorted(ir.shape_params(e.node)):
+                if name not in params:
+                    span = _find_param_span(e.node, name)
+                    raise DslError(f"${name} has no value: set it in the scene's [params] or with --set {name}=...",
+                                   e.source, span)
+            if e.prim.name == "gauge":
+                _check_gauge(e, params, self.dim)
+                for i, leaf in enumerate(e.leaves):
+                    buffer[e.offset + i] = evaluate(leaf, params)
+                continue
+            specs = e.prim.scalar_params(self.dim)
+            values = []
+            for spec, arg in zip(specs, e.node.args):
+                v = float(evaluate(arg, params))
+                problem = spec.problem(v)
+                if problem:
+                    shown = "" if isinstance(arg, ir.Const) else f" (from {_describe(arg, params)})"
+                    raise DslError(f"{e.prim.name}: {problem}{shown}", e.source, arg.span or e.node.span)
+                values.append(v)
+            packed = e.prim.packed(self.dim, tuple(values))
+            buffer[e.offset:e.offset + len(packed)] = packed
+
+    def values(self, params: Mapping[str, float], dtype=np.float64) -> np.ndarray:
+        buf = np.zeros(max(self.size, 1), dtype=np.float64)
+        self.fill(buf, params)
+        return buf.astype(dtype)
+
+
+def _describe(arg: ir.Scalar, params) -> str:
+    names = sorted(ir.scalar_params(arg))
+    return ", ".join(f"${n} = {params[n]:g}" for n in names) or "an expression"
+
+
+def _find_param_span(node: ir.Shape, name: str):
+    def walk(e):
+        if isinstance(e, ir.Param) and e.name == name:
+            return e.span
+        for sub in getattr(e, "args", ()) + ((e.arg,) if isinstance(e, ir.Unary) else ()) + (
+                (e.left, e.right) if isinstance(e, ir.Binary) else ()):
+            s = walk(sub)
+            if s is not None:
+                return s
+        return None
+    for a in node.args:
+        s = walk(a)
+        if s is not None:
+            return s
+    return node.span
+
+
+def _check_gauge(e: _SlotEntry, params, dim: int) -> None:
+    """A gauge must be positive and homogeneous of degree 1 in the direction; check on samples."""
+    rng = np.random.default_rng(12345)
+    u = rng.normal(size=(512, dim))
+    u = np.concatenate([np.eye(dim), -np.eye(dim), u])
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    formula = e.node.args[0]
+    with np.errstate(all="ignore"):
+        g1 = np.broadcast_to(np.asarray(evaluate(formula, params, u), dtype=np.float64), (len(u),))
+        g2 = np.broadcast_to(np.asarray(evaluate(formula, params, 2.5 * u), dtype=np.float64), (len(u),))
+    bad = ~(np.isfinite(g1) & (g1 > 0))
+    if bad.any():
+        d = u[np.argmax(bad)]
+        raise DslError(f"gauge formula must be positive in every direction, but it is {g1[np.argmax(bad)]:.4g} "
+                       f"at direction ({', '.join(f'{c:.3f}' for c in d)})", e.source, formula.span or e.node.span)
+    rel = np.abs(g2 - 2.5 * g1) / np.maximum(2.5 * np.abs(g1), 1e-300)
+    if np.nanmax(rel) > 1e-6:
+        raise DslError("gauge formula must be homogeneous of degree 1 (g(k*u) = k*g(u)), e.g. "
+                       "sqrt(x^2 + y^2) or max(abs(x), abs(y)); boundary is where g = 1",
+                       e.source, formula.span or e.node.span)
+
+
+@dataclass
+class ShapeProgram:
+    """Generated C for a set of named shapes, and the layout of their parameter slots."""
+
+    source: str
+    layout: SlotLayout
+    entries: dict[str, str]
+
+    @property
+    def params(self) -> set[str]:
+        return self.layout.params
+
+
+class _Emitter:
+    def __init__(self, dim: int, layout: SlotLayout):
+        self.dim = dim
+        self.vec = f"real{dim}"
+        self.layout = layout
+        self.out: list[str] = []
+        self.count = 0
+
+    def node(self, node: ir.Shape, source: Source) -> str:
+        kids = [self.node(c, source) for c in node.children]
+        prim = registry.REGISTRY[node.kind]
+        fname = f"clbox_s{self.count}"
+        self.count += 1
+        leaves: list[ir.Scalar] = []
+        offset = self.layout.size
+        if prim.name == "gauge":
+            leaves = _leaves(node.args[0])
+            self.layout.size += len(leaves)
+        else:
+            self.layout.size += prim.slot_count(self.dim)
+        self.layout.entries.append(_SlotEntry(offset, node, prim, source, leaves))
+        ctx = _Ctx(self.dim, self.vec, offset, kids, node, leaves)
+        body = prim.emit(ctx)
+        line = node.span.line + source.line_offset if node.span else 1
+        fname_file = _SAFE_NAME.sub("_", source.name) or "expr"
+        self.out.append(f"#line {line} \"{fname_file}\"\n"
+                        f"static real {fname}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
+        return fname
+
+
+def _leaves(expr: ir.Scalar) -> list[ir.Scalar]:
+    if isinstance(expr, (ir.Const, ir.Param)):
+        return [expr]
+    if isinstance(expr, ir.Coord):
+        return []
+    if isinstance(expr, ir.Unary):
+        return _leaves(expr.arg)
+    if isinstance(expr, ir.Binary):
+        return _leaves(expr.left) + _leaves(expr.right)
+    return [leaf for a in expr.args for leaf in _leaves(a)]
+
+
+@dataclass
+class _Ctx:
+    dim: int
+    vec: str
+    base: int
+    kids: list[str]
+    node: ir.Shape
+    leaves: list
+
+    def slot(self, i: int) -> str:
+        return f"P[{self.base + int(i)}]"
+
+    def child(self, j: int, q: str = "q") -> str:
+        return f"{self.kids[j]}({q}, P)"
+
+    def children(self) -> int:
+        return len(self.kids)
+
+    def formula(self, q: str = "q") -> str:
+        counter = iter(range(len(self.leaves)))
+        comps = "xyzw"
+
+        def c(e: ir.Scalar) -> str:
+            if isinstance(e, (ir.Const, ir.Param)):
+                return self.slot(next(counter))
+            if isinstance(e, ir.Coord):
+                return f"({q}).{comps[e.index]}"
+            if isinstance(e, ir.Unary):
+                return f"(-{c(e.arg)})"
+            if isinstance(e, ir.Binary):
+                if e.op == "^":
+                    return f"pow({c(e.left)}, {c(e.right)})"
+                return f"({c(e.left)} {e.op} {c(e.right)})"
+            return "(" + FUNCS[e.name].c(*[c(a) for a in e.args]) + ")"
+
+        return c(self.node.args[0])
+
+
+def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout | None = None) -> ShapeProgram:
+    """C functions ``clbox_rho_<name>(vec_t q, P)`` for each named shape, guarded against q = 0
+    and non-finite results, plus the slot layout (appended to the engine's reserved one)."""
+    layout = layout or SlotLayout()
+    layout.dim = dim
+    em = _Emitter(dim, layout)
+    entries: dict[str, str] = {}
+    for name, checked in shapes.items():
+        if not name.isidentifier():
+            raise ValueError(f"bad entry name {name!r}")
+        if checked.dim != dim:
+            raise ValueError(f"shape {name} was checked for {checked.dim}D, not {dim}D")
+        root = em.node(checked.shape, checked.source)
+        entry = f"clbox_rho_{name}"
+        em.out.append(f"static real {entry}(vec_t q, __global const real *restrict P) "
+                      f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
+        entries[name] = entry
+    code = "".join(em.out)
+    code += f"#line 1 \"clbox-kernel\"\n"
+    return ShapeProgram(code, layout, entries)

@@ -1,0 +1,79 @@
+"""The shape-expression language: parse -> resolve -> IR (then clbox.codegen emits OpenCL C)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import ir
+from ..errors import DslError
+from ..span import Source
+from .parser import parse
+from .resolve import Resolver
+
+
+@dataclass(frozen=True)
+class CheckedShape:
+    """A resolved shape with the text it came from (for located errors when a frame binds values)."""
+
+    shape: ir.Shape
+    source: Source
+    dim: int
+
+    @property
+    def params(self) -> set[str]:
+        return ir.shape_params(self.shape)
+
+
+def compile_shape(text, dim: int) -> CheckedShape:
+    """Check a shape expression for a dimension: DSL text, a Source, or a clbox.shapes expression."""
+    if dim not in (2, 3, 4):
+        raise DslError(f"dimension must be 2, 3 or 4, got {dim}")
+    if hasattr(text, "dsl"):  # built with the Python API (clbox.shapes): it renders canonical DSL text
+        text = Source(text.dsl, "<python>")
+    source = text if isinstance(text, Source) else Source(text)
+    prog = parse(source)
+    return CheckedShape(Resolver(source, dim).program(prog), source, dim)
+
+
+def load_shape_file(path: str | Path, dim: int) -> CheckedShape:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise DslError(f"cannot read shape file {path}: {err.strerror}") from None
+    return compile_shape(Source(text, str(path)), dim)
+
+
+def shape_to_text(shape: ir.Shape, dim: int) -> str:
+    """Canonical DSL text of an IR shape (the parsed form `clbox shape check` prints)."""
+    from ..shapes import registry
+
+    prim = registry.REGISTRY[shape.kind]
+    if shape.kind in ("union", "intersect") and not shape.args:
+        op = " | " if shape.kind == "union" else " & "
+        return "(" + op.join(shape_to_text(c, dim) for c in shape.children) + ")"
+    parts = [shape_to_text(c, dim) for c in shape.children]
+    scalars = [p for p in prim.params_for(dim) if p.kind in ("scalar", "formula")]
+    for spec, arg in zip(scalars, shape.args):
+        parts.append(f"{spec.name}={scalar_to_text(arg)}")
+    return f"{shape.kind}({', '.join(parts)})"
+
+
+
+def scalar_to_text(e: ir.Scalar) -> str:
+    from .mathfuncs import COORDS
+
+    if isinstance(e, ir.Const):
+        return f"{e.value:.17g}" if e.value != int(e.value) or abs(e.value) > 1e15 else f"{int(e.value)}"
+    if isinstance(e, ir.Param):
+        return f"${e.name}"
+    if isinstance(e, ir.Coord):
+        return COORDS[e.index]
+    if isinstance(e, ir.Unary):
+        return f"(-{scalar_to_text(e.arg)})"
+    if isinstance(e, ir.Binary):
+        return f"({scalar_to_text(e.left)} {e.op} {scalar_to_text(e.right)})"
+    return f"{e.name}({', '.join(scalar_to_text(a) for a in e.args)})"
+
+
+__all__ = ["CheckedShape", "compile_shape", "load_shape_file", "parse", "shape_to_text"]

@@ -1,0 +1,506 @@
+"""Writing render passes to image files (and reading them back) through OpenImageIO.
+
+Why this layer exists: OIIO is easy to misuse in ways that silently corrupt output (it writes float
+data to PNG without a transfer function, premultiplies PNG alpha unless told otherwise, segfaults on
+2-D arrays, and reports failures through boolean returns). Everything that touches image files goes
+through here so those rules live in one place, every file carries the parameters that made it, and a
+crash never leaves a half-written file under the final name.
+
+Formats: ``.exr`` holds the beauty (half RGBA) plus every data pass as float channels; ``.png``,
+``.tif``/``.tiff`` and ``.jpg``/``.jpeg`` hold the sRGB-encoded beauty only.
+"""
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..errors import RenderError
+from .colour import dequantise, quantise, srgb_decode, srgb_encode, to_display
+
+try:  # tolerate a missing OIIO at import time so the CLI can report it as a RenderError
+    import OpenImageIO as oiio
+except ImportError:  # pragma: no cover - exercised only on broken installs
+    oiio = None
+
+__all__ = [
+    "SUPPORTED_EXTENSIONS",
+    "write_image",
+    "read_image",
+    "read_metadata",
+    "file_checksum",
+    "image_info",
+    "read_display",
+]
+
+# extension -> format family
+_FORMATS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".jpg": "jpeg", ".jpeg": "jpeg"}
+SUPPORTED_EXTENSIONS = tuple(_FORMATS)
+
+# allowed bit depths per family, default first
+_BITS = {"exr": (16, 32), "png": (8, 16), "tiff": (16, 8), "jpeg": (8,)}
+
+_COMPONENTS = ("X", "Y", "Z", "W")
+_BEAUTY = ("R", "G", "B", "A")
+_LINEAR_CS = "lin_rec709_scene"
+_SRGB_CS = "srgb_rec709_scene"
+_PARAMS_ATTR = "clbox:params"
+
+
+# --------------------------------------------------------------------------------------------- utils
+
+def _require_oiio():
+    if oiio is None:  # pragma: no cover
+        raise RenderError("OpenImageIO is not installed; cannot read or write images (pip install OpenImageIO)")
+    return oiio
+
+
+def _format_of(path: Path) -> str:
+    fmt = _FORMATS.get(path.suffix.lower())
+    if fmt is None:
+        shown = path.suffix or "(none)"
+        raise RenderError(
+            f"{path}: unsupported image extension {shown}; supported: {', '.join(SUPPORTED_EXTENSIONS)}"
+        )
+    return fmt
+
+
+def _oiio_error(obj=None) -> str:
+    """The pending OIIO error text (object first, then global), or a placeholder."""
+    text = ""
+    if obj is not None:
+        try:
+            text = obj.geterror()
+        except Exception:  # pragma: no cover
+            text = ""
+    if not text and oiio is not None:
+        text = oiio.geterror()
+    return text.strip() or "no error text from OpenImageIO"
+
+
+def _fsync_file(path: Path) -> None:
+    """Flush a closed file to disk so the rename below publishes complete bytes even after a crash."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Best-effort: persist the rename itself (not supported on every platform/filesystem)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _check_folder(path: Path) -> None:
+    """Fail before creating anything when the destination folder cannot take the file."""
+    folder = path.parent
+    if not folder.exists():
+        raise RenderError(f"{path}: folder {folder} does not exist")
+    if not folder.is_dir():
+        raise RenderError(f"{path}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise RenderError(f"{path}: folder {folder} is not writable")
+    if path.is_dir():
+        raise RenderError(f"{path}: is a folder, not an image file")
+
+
+def _describe_oserror(exc: OSError) -> str:
+    if exc.errno == errno.ENOSPC:
+        return "disk full (no space left on device)"
+    if exc.errno == errno.EDQUOT:
+        return "disk quota exceeded"
+    return exc.strerror or str(exc)
+
+
+# ------------------------------------------------------------------------------------------ passes
+
+def _as_beauty(passes: Mapping[str, np.ndarray], path: Path) -> np.ndarray:
+    if "RGBA" not in passes:
+        raise RenderError(f"{path}: passes must include 'RGBA' (got {', '.join(passes) or 'none'})")
+    rgba = np.asarray(passes["RGBA"])
+    if rgba.ndim != 3 or rgba.shape[2] != 4:
+        raise RenderError(f"{path}: pass 'RGBA' must have shape (H, W, 4), got {rgba.shape}")
+    if rgba.shape[0] == 0 or rgba.shape[1] == 0:
+        raise RenderError(f"{path}: image is empty ({rgba.shape[1]}x{rgba.shape[0]})")
+    return np.ascontiguousarray(rgba, dtype=np.float32)
+
+
+def _data_passes(passes: Mapping[str, np.ndarray], height: int, width: int, path: Path):
+    """[(name, channel names, (H, W, k) float32)] for every non-beauty pass, in caller order."""
+    result = []
+    for name, value in passes.items():
+        if name == "RGBA":
+            continue
+        if not isinstance(name, str) or not name or "." in name or name in _BEAUTY:
+            raise RenderError(
+                f"{path}: invalid pass name {name!r} (non-empty, no '.', not one of R, G, B, A)"
+            )
+        arr = np.asarray(value)
+        if arr.ndim == 2:
+            arr = arr[:, :, None]
+        if arr.ndim != 3 or arr.shape[:2] != (height, width) or not 1 <= arr.shape[2] <= len(_COMPONENTS):
+            raise RenderError(
+                f"{path}: pass {name!r} must have shape ({height}, {width}) or ({height}, {width}, 1..4), "
+                f"got {np.shape(value)}"
+            )
+        k = arr.shape[2]
+        names = (name,) if k == 1 else tuple(f"{name}.{c}" for c in _COMPONENTS[:k])
+        result.append((name, names, arr.astype(np.float32, copy=False)))
+    return result
+
+
+def _metadata_json(metadata: Mapping | None, path: Path) -> tuple[str, str]:
+    metadata = dict(metadata or {})
+    try:
+        text = json.dumps(metadata, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise RenderError(f"{path}: metadata is not JSON-serialisable: {exc}") from exc
+    version = metadata.get("clbox_version", "unknown")
+    return text, f"clbox {version}"
+
+
+def _build(path: Path, fmt: str, passes, metadata, bits, compression):
+    """(ImageSpec, C-contiguous (H, W, C) pixels) for one file; all validation happens here."""
+    io = _require_oiio()
+    rgba = _as_beauty(passes, path)
+    height, width = rgba.shape[:2]
+    allowed = _BITS[fmt]
+    if bits is None:
+        bits = allowed[0]
+    if bits not in allowed:
+        raise RenderError(
+            f"{path}: {fmt.upper()} supports {' or '.join(str(b) for b in sorted(allowed))}-bit output, not {bits}"
+        )
+    params, software = _metadata_json(metadata, path)
+
+    if fmt == "exr":
+        data = _data_passes(passes, height, width, path)
+        names = list(_BEAUTY)
+        beauty_type = "half" if bits == 16 else "float"
+        formats = [beauty_type] * 4
+        arrays = [rgba]
+        for _, chans, arr in data:
+            names.extend(chans)
+            formats.extend(["float"] * len(chans))
+            arrays.append(arr)
+        pixels = np.ascontiguousarray(np.concatenate(arrays, axis=2), dtype=np.float32)
+        spec = io.ImageSpec(width, height, len(names), "float")
+        spec.channelnames = tuple(names)
+        spec.channelformats = tuple(io.TypeDesc(t) for t in formats)
+        spec.alpha_channel = 3
+        spec.attribute("compression", compression or "zip")
+        spec.attribute("oiio:ColorSpace", _LINEAR_CS)
+    else:
+        dtype = np.uint8 if bits == 8 else np.uint16
+        if fmt == "jpeg":
+            # No alpha in JPEG: composite over black like videos and sheets, so previews agree.
+            pixels = to_display(rgba, dtype=dtype)
+            names = ("R", "G", "B")
+        else:
+            rgb = quantise(srgb_encode(rgba[..., :3]), dtype)
+            alpha = quantise(rgba[..., 3:4], dtype)  # alpha is coverage, never gamma-encoded
+            pixels = np.concatenate([rgb, alpha], axis=2)
+            names = _BEAUTY
+        pixels = np.ascontiguousarray(pixels)
+        spec = io.ImageSpec(width, height, len(names), "uint8" if bits == 8 else "uint16")
+        spec.channelnames = tuple(names)
+        if len(names) == 4:
+            spec.alpha_channel = 3
+            # Our alpha is straight; without this OIIO would un-premultiply PNG/TIFF colour.
+            spec.attribute("oiio:UnassociatedAlpha", 1)
+        spec.attribute("oiio:ColorSpace", _SRGB_CS)
+        if compression:
+            spec.attribute("compression", compression)
+        if fmt in ("tiff", "jpeg"):
+            spec.attribute("ImageDescription", params)  # TIFF drops custom attributes
+    spec.attribute(_PARAMS_ATTR, params)
+    spec.attribute("Software", software)
+    return spec, pixels
+
+
+def _write_pixels(tmp: Path, spec, pixels: np.ndarray) -> None:
+    """Write one complete file with OIIO, checking every step (OIIO reports failure by return value).
+
+    Messages name no path: the caller prefixes the final one, which is what the user asked for."""
+    io = _require_oiio()
+    out = io.ImageOutput.create(str(tmp))
+    if out is None:
+        raise RenderError(f"OpenImageIO has no writer for this file: {_oiio_error()}")
+    if not out.open(str(tmp), spec):
+        raise RenderError(f"could not open for writing: {_oiio_error(out)}")
+    try:
+        if not out.write_image(pixels):
+            raise RenderError(f"could not write pixels: {_oiio_error(out)}")
+    finally:
+        closed = out.close()
+    if not closed:
+        raise RenderError(f"could not finish writing: {_oiio_error(out)}")
+
+
+# ------------------------------------------------------------------------------------------- write
+
+def write_image(
+    path,
+    passes: Mapping[str, np.ndarray],
+    metadata: Mapping | None = None,
+    *,
+    bits: int | None = None,
+    compression: str | None = None,
+) -> Path:
+    """Write render passes to ``path`` atomically and return the final path.
+
+    ``passes["RGBA"]`` is float (H, W, 4) linear colour with straight alpha. EXR stores it as half
+    R,G,B,A (``bits=32`` for float) as-is (straight, not premultiplied) plus every other pass as float
+    channels ``name`` or ``name.X``..``name.W``; PNG (8/16-bit, default 8), TIFF (16/8, default 16)
+    and JPEG (8, RGB composited over black) store only the sRGB-encoded beauty. ``metadata`` is
+    stored as JSON in ``clbox:params`` (and ``ImageDescription`` for TIFF/JPEG), with ``Software``
+    set from ``metadata["clbox_version"]``. The file appears under its name only once complete.
+    """
+    path = Path(path)
+    fmt = _format_of(path)
+    spec, pixels = _build(path, fmt, passes, metadata, bits, compression)
+    _check_folder(path)
+
+    # Temp name keeps the real extension: OIIO chooses the plugin from it.
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:
+        raise RenderError(f"{path}: cannot create a file in {path.parent}: {_describe_oserror(exc)}") from exc
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        _write_pixels(tmp, spec, pixels)
+        _fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:  # pragma: no cover - nothing more we can do
+            pass
+        if isinstance(exc, RenderError):
+            raise RenderError(f"{path}: {exc}") from exc
+        if isinstance(exc, OSError):
+            raise RenderError(f"{path}: could not write: {_describe_oserror(exc)}") from exc
+        if isinstance(exc, Exception):
+            raise RenderError(f"{path}: could not write: {exc}") from exc
+        raise  # KeyboardInterrupt and friends keep their meaning, but leave no temp file
+    _fsync_dir(path.parent)
+    return path
+
+
+# -------------------------------------------------------------------------------------------- read
+
+def _open(path: Path):
+    io = _require_oiio()
+    if not path.exists():
+        raise RenderError(f"{path}: no such file")
+    if path.is_dir():
+        raise RenderError(f"{path}: is a folder, not an image file")
+    config = io.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)  # give back straight alpha, as written
+    inp = io.ImageInput.open(str(path), config)
+    if inp is None:
+        raise RenderError(f"{path}: cannot read image: {_oiio_error()}")
+    return inp
+
+
+def _group_channels(names, pixels: np.ndarray) -> dict[str, np.ndarray]:
+    """Reassemble ``name`` / ``name.X``.. channels into passes, in file order of first appearance."""
+    groups: dict[str, list[tuple[str, int]]] = {}
+    for index, name in enumerate(names):
+        if name in _BEAUTY:
+            continue
+        prefix, dot, suffix = name.rpartition(".")
+        if not dot:
+            prefix, suffix = name, ""
+        groups.setdefault(prefix, []).append((suffix, index))
+    result = {}
+    for prefix, members in groups.items():
+        if len(members) == 1 and members[0][0] == "":
+            result[prefix] = np.ascontiguousarray(pixels[:, :, members[0][1]])
+            continue
+        if all(s in _COMPONENTS for s, _ in members):
+            members = sorted(members, key=lambda m: _COMPONENTS.index(m[0]))
+        if any(s == "" for s, _ in members):  # 'foo' and 'foo.X' both present: keep them apart
+            for s, i in members:
+                result[f"{prefix}.{s}" if s else prefix] = np.ascontiguousarray(pixels[:, :, i])
+            continue
+        result[prefix] = np.ascontiguousarray(pixels[:, :, [i for _, i in members]])
+    return result
+
+
+def _beauty_from(names, values: np.ndarray, encoded: bool) -> np.ndarray:
+    """(H, W, 4) linear straight RGBA from whatever colour channels a file has."""
+    h, w = values.shape[:2]
+    index = {n: i for i, n in enumerate(names)}
+    nch = len(names)
+    if all(c in index for c in "RGB"):
+        rgb = values[:, :, [index["R"], index["G"], index["B"]]]
+    elif "Y" in index:
+        rgb = np.repeat(values[:, :, index["Y"]][:, :, None], 3, axis=2)
+    elif nch in (1, 2):  # grey / grey+alpha files
+        rgb = np.repeat(values[:, :, :1], 3, axis=2)
+    elif nch >= 3:
+        rgb = values[:, :, :3]
+    else:  # pragma: no cover
+        rgb = np.zeros((h, w, 3), np.float32)
+    if "A" in index:
+        alpha = values[:, :, index["A"]]
+    elif nch == 2:
+        alpha = values[:, :, 1]
+    else:
+        alpha = np.ones((h, w), np.float32)
+    if encoded:
+        rgb = srgb_decode(rgb)
+    out = np.empty((h, w, 4), np.float32)
+    out[:, :, :3] = rgb
+    out[:, :, 3] = alpha
+    return out
+
+
+def read_image(path) -> dict[str, np.ndarray]:
+    """Read a file written by :func:`write_image` (or any RGB(A) image) back into passes.
+
+    Returns ``"RGBA"`` as float32 (H, W, 4) linear with straight alpha (8/16-bit files are sRGB
+    decoded; files without alpha get 1) and, for EXR, every data pass as float32 (H, W) or (H, W, k).
+    """
+    path = Path(path)
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        names = list(spec.channelnames)
+        base = str(spec.format)
+        integer = base in ("uint8", "uint16")
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, base if integer else "float")
+        if pixels is None:
+            raise RenderError(f"{path}: cannot read pixels: {_oiio_error(inp)}")
+        colourspace = str(spec.getattribute("oiio:ColorSpace") or "")
+    finally:
+        inp.close()
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.ndim == 4:  # volumes/deep: only the first slice is meaningful here
+        pixels = pixels[0]
+    values = dequantise(pixels)
+    encoded = integer and not colourspace.lower().startswith("lin")
+    result = {"RGBA": _beauty_from(names, values, encoded)}
+    if not integer:
+        result.update(_group_channels(names, values))
+    return result
+
+
+def image_info(path) -> dict:
+    """Size and storage of an image without reading pixels: lets callers plan (e.g. video bit depth)."""
+    path = Path(path)
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        base = str(spec.format)
+        info = {
+            "width": spec.width,
+            "height": spec.height,
+            "channels": list(spec.channelnames),
+            "format": base,
+            "bits": {"uint8": 8, "uint16": 16, "half": 16, "float": 32}.get(base, 32),
+            "integer": base in ("uint8", "uint16"),
+        }
+    finally:
+        inp.close()
+    return info
+
+
+def read_display(path, *, dtype=np.uint8, background=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Display-referred sRGB RGB (H, W, 3) of any supported file, as videos and sheets show it.
+
+    Opaque 8/16-bit files whose depth matches ``dtype`` are passed through untouched (no decode and
+    re-encode round trip); everything else goes through :func:`read_image` and ``to_display``.
+    """
+    path = Path(path)
+    dtype = np.dtype(dtype)
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        base = str(spec.format)
+        names = list(spec.channelnames)
+        colourspace = str(spec.getattribute("oiio:ColorSpace") or "").lower()
+        direct = (
+            base == dtype.name
+            and not colourspace.startswith("lin")
+            and all(c in names for c in "RGB")
+        )
+        pixels = None
+        if direct:
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, base)
+            if pixels is None:
+                raise RenderError(f"{path}: cannot read pixels: {_oiio_error(inp)}")
+    finally:
+        inp.close()
+    if pixels is not None:
+        pixels = np.asarray(pixels)
+        if pixels.ndim == 2:
+            pixels = pixels[:, :, None]
+        alpha_opaque = "A" not in names or bool(np.all(pixels[:, :, names.index("A")] == np.iinfo(dtype).max))
+        if alpha_opaque:
+            return np.ascontiguousarray(pixels[:, :, [names.index(c) for c in "RGB"]])
+    return to_display(read_image(path)["RGBA"], dtype=dtype, background=background)
+
+
+def read_metadata(path) -> dict:
+    """The clbox parameters stored in an image (``clbox:params``, else ``ImageDescription``), or {}."""
+    path = Path(path)
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        params = spec.getattribute(_PARAMS_ATTR)
+        description = spec.getattribute("ImageDescription")
+    finally:
+        inp.close()
+    if params:
+        try:
+            value = json.loads(params)
+        except ValueError as exc:
+            raise RenderError(f"{path}: {_PARAMS_ATTR} metadata is not valid JSON: {exc}") from exc
+        if not isinstance(value, dict):
+            raise RenderError(f"{path}: {_PARAMS_ATTR} metadata is not a JSON object")
+        return value
+    if description:
+        try:  # another tool's free-text description is not an error, just not ours
+            value = json.loads(description)
+        except ValueError:
+            return {}
+        return value if isinstance(value, dict) else {}
+    return {}
+
+
+def file_checksum(path) -> str:
+    """sha256 hex digest of the file bytes: lets the animation manifest detect changed frames."""
+    path = Path(path)
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+    except FileNotFoundError as exc:
+        raise RenderError(f"{path}: no such file") from exc
+    except OSError as exc:
+        raise RenderError(f"{path}: cannot read: {_describe_oserror(exc)}") from exc
+    return digest.hexdigest()

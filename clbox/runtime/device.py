@@ -1,0 +1,211 @@
+"""Device selection and the per-process OpenCL context, queue and program memo.
+
+A PoCL CPU device is chosen by default with no environment needed; ``--device`` / ``CLBOX_DEVICE``
+(or pyopencl's own ``PYOPENCL_CTX``) choose another as ``platform[:device]`` by index or by a
+case-insensitive piece of the name. Everything is created lazily so ``clbox --help`` stays fast and
+each farm worker builds its own context.
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from ..errors import DeviceError, KernelBuildError
+
+log = logging.getLogger(__name__)
+
+NO_PLATFORM = ("No OpenCL platform was found. clbox renders on the CPU through PoCL: install it with "
+               "`pip install 'pyopencl[pocl]'` (or `apt-get install pocl-opencl-icd`), then run `clbox devices`.")
+
+
+def _cl():
+    import pyopencl as cl  # deferred: importing pyopencl costs ~0.2 s
+
+    return cl
+
+
+@lru_cache(maxsize=1)
+def kernels_dir() -> Path:
+    """The hand-written OpenCL sources: inside the installed package, or kernels/ in a checkout."""
+    packaged = Path(str(resources.files("clbox"))) / "kernels"
+    if (packaged / "clbox_common.h").is_file():
+        return packaged
+    repo = Path(__file__).resolve().parents[2] / "kernels"
+    if (repo / "clbox_common.h").is_file():
+        return repo
+    raise DeviceError("clbox's OpenCL kernels are missing from this installation (expected clbox/kernels)")
+
+
+def _platforms():
+    cl = _cl()
+    try:
+        return cl.get_platforms()
+    except cl.Error:  # the ICD loader found no platform at all
+        return []
+
+
+def list_devices() -> list[dict]:
+    """Every platform and device, for `clbox devices`."""
+    rows = []
+    for pi, p in enumerate(_platforms()):
+        for di, d in enumerate(p.get_devices()):
+            rows.append({
+                "id": f"{pi}:{di}", "platform": p.name, "device": d.name,
+                "type": _cl().device_type.to_string(d.type), "compute_units": d.max_compute_units,
+                "opencl": d.version, "fp64": "cl_khr_fp64" in d.extensions,
+                "vector_width_float": d.preferred_vector_width_float,
+            })
+    return rows
+
+
+def _match(items, spec: str, what: str):
+    if spec.isdigit():
+        i = int(spec)
+        if i < len(items):
+            return items[i]
+        raise DeviceError(f"there is no OpenCL {what} {i} (found {len(items)}); run `clbox devices`")
+    for item in items:
+        if spec.lower() in item.name.lower():
+            return item
+    names = ", ".join(repr(i.name) for i in items) or "none"
+    raise DeviceError(f"no OpenCL {what} matches {spec!r} (found {names}); run `clbox devices`")
+
+
+def choose_device(spec: str | None = None):
+    """The device for spec, $CLBOX_DEVICE, $PYOPENCL_CTX, or else the first PoCL CPU device."""
+    cl = _cl()
+    spec = spec or os.environ.get("CLBOX_DEVICE") or os.environ.get("PYOPENCL_CTX") or None
+    platforms = _platforms()
+    if not platforms:
+        raise DeviceError(NO_PLATFORM)
+    if spec:
+        pspec, _, dspec = spec.partition(":")
+        platform = _match(platforms, pspec, "platform")
+        devices = platform.get_devices()
+        if not devices:
+            raise DeviceError(f"OpenCL platform {platform.name!r} has no devices")
+        return _match(devices, dspec, "device") if dspec else devices[0]
+    # Prefer PoCL's CPU device, never a simulator such as Oclgrind that may be listed first.
+    candidates = []
+    for p in platforms:
+        for d in p.get_devices():
+            score = (("portable computing language" in p.name.lower()) * 2
+                     + bool(d.type & cl.device_type.CPU) - ("oclgrind" in p.name.lower()) * 4)
+            candidates.append((score, d))
+    if not candidates:
+        raise DeviceError(NO_PLATFORM)
+    candidates.sort(key=lambda sd: -sd[0])
+    return candidates[0][1]
+
+
+@dataclass
+class Runtime:
+    """One context and in-order queue on one device, and every program built on it.
+
+    Programs are memoised by sha256(source + options + device), kernels by (program, name), so a
+    process builds each kernel structure once however many frames it renders (``builds`` counts)."""
+
+    device: object
+    context: object = None
+    queue: object = None
+    builds: int = 0
+    _programs: dict = field(default_factory=dict)
+    _kernels: dict = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def __post_init__(self):
+        cl = _cl()
+        self.context = cl.Context([self.device])
+        self.queue = cl.CommandQueue(self.context)
+
+    @property
+    def has_fp64(self) -> bool:
+        return "cl_khr_fp64" in self.device.extensions
+
+    def describe(self) -> str:
+        return f"{self.device.platform.name} / {self.device.name}"
+
+    def program_key(self, source: str, options: tuple[str, ...]) -> str:
+        d = self.device
+        ident = "\0".join([source, " ".join(options), d.platform.name, d.platform.version, d.name, d.version,
+                           d.driver_version, _include_digest()])
+        return hashlib.sha256(ident.encode()).hexdigest()
+
+    def build(self, source: str, options: tuple[str, ...] = (), *, save_as: str = "kernel") -> object:
+        """A built program for source, from memory if this process built it before."""
+        cl = _cl()
+        key = self.program_key(source, options)
+        with self._lock:
+            prg = self._programs.get(key)
+            if prg is not None:
+                return prg
+            opts = [*options, "-I", str(kernels_dir())]
+            t0 = time.perf_counter()
+            try:
+                prg = cl.Program(self.context, source).build(options=opts)
+            except cl.RuntimeError as err:
+                path = _save_failed_source(source, save_as, key)
+                raise KernelBuildError(
+                    f"OpenCL could not build the generated kernel; this is a clbox bug if the scene was "
+                    f"accepted. Source saved to {path}\n{_build_log_tail(str(err))}") from None
+            self.builds += 1
+            log.debug("built %s in %.3f s (%s)", save_as, time.perf_counter() - t0, key[:12])
+            self._programs[key] = prg
+            return prg
+
+    def kernel(self, program, name: str):
+        """The one Kernel object per (program, name): pyopencl warns on repeated retrieval."""
+        cl = _cl()
+        k = (id(program), name)
+        with self._lock:
+            kern = self._kernels.get(k)
+            if kern is None:
+                kern = self._kernels[k] = cl.Kernel(program, name)
+            return kern
+
+
+def _build_log_tail(text: str, lines: int = 30) -> str:
+    return "\n".join(text.strip().splitlines()[-lines:])
+
+
+def _save_failed_source(source: str, name: str, key: str) -> Path:
+    import tempfile
+
+    folder = Path(tempfile.gettempdir()) / "clbox-failed-builds"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}-{key[:12]}.cl"
+    path.write_text(source)
+    return path
+
+
+@lru_cache(maxsize=1)
+def _include_digest() -> str:
+    """Hash of the hand-written headers, so an edited kernel file never reuses a stale program."""
+    h = hashlib.sha256()
+    for p in sorted(kernels_dir().glob("*")):
+        if p.suffix in (".h", ".cl"):
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+_RUNTIMES: dict[str | None, Runtime] = {}
+_RT_LOCK = threading.Lock()
+
+
+def get_runtime(spec: str | None = None) -> Runtime:
+    """The process's runtime for a device spec (None: the default device), created on first use."""
+    with _RT_LOCK:
+        rt = _RUNTIMES.get(spec)
+        if rt is None:
+            rt = Runtime(choose_device(spec))
+            log.info("OpenCL device: %s", rt.describe())
+            _RUNTIMES[spec] = rt
+        return rt

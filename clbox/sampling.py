@@ -1,0 +1,46 @@
+"""Evaluate a shape's radial function on the OpenCL device (``clbox shape sample`` and the tests)."""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from .codegen import assemble, emit_shapes
+from .dsl import CheckedShape
+from .runtime import get_runtime
+
+
+def shape_source(checked: CheckedShape):
+    """The sampler program for one shape: its C source and slot layout."""
+    prog = emit_shapes({"main": checked}, checked.dim)
+    return assemble(checked.dim, prog.source, "sample_rho.cl"), prog
+
+
+def device_rho(checked: CheckedShape, directions: np.ndarray, params: Mapping[str, float] | None = None,
+               *, double: bool = False, device: str | None = None) -> np.ndarray:
+    """rho(u) for each row of directions (N, dim), computed by the generated OpenCL code."""
+    import pyopencl as cl
+
+    rt = get_runtime(device)
+    source, prog = shape_source(checked)
+    dtype = np.float64 if double else np.float32
+    program = rt.build(source, ("-DCLBOX_DOUBLE",) if double else (), save_as="shape")
+    kernel = rt.kernel(program, "clbox_sample_rho")
+    dirs = np.ascontiguousarray(directions, dtype=dtype).reshape(-1, checked.dim)
+    n = len(dirs)
+    slots = prog.layout.values(params or {}, dtype)
+    mf = cl.mem_flags
+    d_buf = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=dirs)
+    p_buf = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=slots)
+    out = np.empty(n, dtype=dtype)
+    o_buf = cl.Buffer(rt.context, mf.WRITE_ONLY, out.nbytes)
+    kernel(rt.queue, (max(n, 1),), None, d_buf, o_buf, p_buf, np.int32(n))
+    cl.enqueue_copy(rt.queue, out, o_buf)
+    return out
+
+
+def random_directions(count: int, dim: int, seed: int = 0) -> np.ndarray:
+    """Uniform random unit vectors (float64), reproducible by seed."""
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(count, dim))
+    return u / np.linalg.norm(u, axis=1, keepdims=True)

@@ -1,0 +1,112 @@
+"""Combinators (union, intersect, blend) and transforms (scale, rotate) of radial functions."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .registry import ParamSpec, Primitive, register
+
+_SHAPES = ParamSpec("shapes", kind="shapes")
+
+
+def _fold(fn: str, c) -> str:
+    body = f"real r = {c.child(0)};"
+    for j in range(1, c.children()):
+        body += f" r = {fn}(r, {c.child(j)});"
+    return body + " return r;"
+
+
+def _fold_ref(np_fn):
+    def ref(q, v, kids, dim, **_):
+        out = kids[0](q)
+        for k in kids[1:]:
+            out = np_fn(out, k(q))
+        return out
+    return ref
+
+
+register(Primitive(
+    name="union", params=[_SHAPES], category="combinator",
+    emit=lambda c: _fold("fmax", c), reference=_fold_ref(np.maximum),
+    doc="union of star shapes: the largest radius in each direction (also written a | b)",
+))
+
+register(Primitive(
+    name="intersect", params=[_SHAPES], category="combinator",
+    emit=lambda c: _fold("fmin", c), reference=_fold_ref(np.minimum),
+    doc="intersection of star shapes: the smallest radius in each direction (also written a & b)",
+))
+
+register(Primitive(
+    name="blend",
+    params=[ParamSpec("a", kind="shape"), ParamSpec("b", kind="shape"),
+            ParamSpec("t", default=0.5, lo=0.0, hi=1.0, doc="0 gives a, 1 gives b")],
+    category="combinator",
+    emit=lambda c: f"return mix({c.child(0)}, {c.child(1)}, {c.slot(0)});",
+    reference=lambda q, v, kids, dim, **_: kids[0](q) * (1 - v[0]) + kids[1](q) * v[0],
+    doc="linear blend of the radii of a and b (the paper's sphere/cube blend)",
+))
+
+register(Primitive(
+    name="scale",
+    params=[ParamSpec("s", kind="shape"), ParamSpec("k", default=1.0, lo=0.0, lo_open=True, doc="factor")],
+    category="transform",
+    emit=lambda c: f"return {c.slot(0)} * {c.child(0)};",
+    reference=lambda q, v, kids, dim, **_: v[0] * kids[0](q),
+    doc="the shape s enlarged by the factor k about its centre",
+))
+
+# Rotation planes per dimension, in the order they are applied to the point.
+PLANES = {
+    2: [("a", (0, 1))],
+    3: [("x", (1, 2)), ("y", (2, 0)), ("z", (0, 1))],  # X, then Y, then Z, as in the reference
+    4: [("xy", (0, 1)), ("xz", (0, 2)), ("xw", (0, 3)), ("yz", (1, 2)), ("yw", (1, 3)), ("zw", (2, 3))],
+}
+
+
+def _rotate_params(dim: int):
+    return [ParamSpec("s", kind="shape"),
+            *[ParamSpec(name, default=0.0, doc=f"degrees in the {name} plane" if dim == 4 else "degrees")
+              for name, _ in PLANES[dim]]]
+
+
+def rotation_matrix(dim: int, angles) -> np.ndarray:
+    """Matrix M with q_shape = M q: the plane rotations applied in PLANES order (float64)."""
+    m = np.eye(dim)
+    for (name, (i, j)), deg in zip(PLANES[dim], angles):
+        c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+        r = np.eye(dim)
+        r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+        m = r @ m
+    return m
+
+
+def _rotate_emit(c) -> str:
+    comps = "xyzw"[:c.dim]
+    rows = []
+    for i in range(c.dim):
+        rows.append(" + ".join(f"{c.slot(i * c.dim + j)} * q.{comps[j]}" for j in range(c.dim)))
+    return f"vec_t r = ({c.vec})({', '.join(rows)}); return {c.child(0, 'r')};"
+
+
+def _rotate_ref(q, v, kids, dim, **_):
+    # Independent of rotation_matrix: rotate the points plane by plane.
+    p = q.copy()
+    for (name, (i, j)), deg in zip(PLANES[dim], v):
+        c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+        pi, pj = p[:, i].copy(), p[:, j].copy()
+        p[:, i] = c * pi - s * pj
+        p[:, j] = s * pi + c * pj
+    return kids[0](p)
+
+
+register(Primitive(
+    name="rotate", params=_rotate_params, category="transform",
+    emit=_rotate_emit, reference=_rotate_ref,
+    pack=lambda dim, v: rotation_matrix(dim, v).reshape(-1).tolist(),
+    nslots=lambda dim: dim * dim,
+    doc="the shape s evaluated at the rotated point, exactly as the reference shaders do: "
+        "rotate(s, a) in 2D; rotate(s, x=, y=, z=) in 3D (X, then Y, then Z, degrees); "
+        "rotate(s, xy=, xz=, xw=, yz=, yw=, zw=) in 4D (the six planes in that order)",
+))

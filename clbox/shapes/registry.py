@@ -1,0 +1,152 @@
+"""One registry entry per shape: its parameters, dimensions, OpenCL C emitter and float64 reference.
+
+Adding a shape means adding one ``register(Primitive(...))`` call; the parser, checker, codegen,
+Python API, documentation and tests all read from here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+ALL_DIMS = frozenset({2, 3, 4})
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One argument of a shape call.
+
+    kind: 'scalar' (a number or $param expression), 'shape' (one shape), 'shapes' (one or more shapes,
+    variadic), or 'formula' (a scalar expression in the coordinates x, y, z, w: gauge only).
+    Bounds are checked on the value of every frame, not only on literals.
+    """
+
+    name: str
+    kind: str = "scalar"
+    default: float | None = None  # None: required
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    integer: bool = False
+    doc: str = ""
+
+    def problem(self, value: float) -> str | None:
+        """Why value is not allowed, or None."""
+        if not math.isfinite(value):
+            return f"{self.name} must be a finite number, got {value}"
+        if self.integer and value != math.floor(value):
+            return f"{self.name} must be a whole number, got {_fmt(value)}"
+        if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
+            return f"{self.name} must be {'>' if self.lo_open else '>='} {_fmt(self.lo)}, got {_fmt(value)}"
+        if self.hi is not None and (value > self.hi or (self.hi_open and value == self.hi)):
+            return f"{self.name} must be {'<' if self.hi_open else '<='} {_fmt(self.hi)}, got {_fmt(value)}"
+        return None
+
+    def describe(self) -> str:
+        rng = ""
+        if self.lo is not None or self.hi is not None:
+            lo = "-inf" if self.lo is None else _fmt(self.lo)
+            hi = "inf" if self.hi is None else _fmt(self.hi)
+            rng = f" in {'(' if self.lo_open or self.lo is None else '['}{lo}, {hi}{')' if self.hi_open or self.hi is None else ']'}"
+        dflt = "" if self.default is None else f" = {_fmt(self.default)}"
+        return f"{self.name}{dflt}{rng}"
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+class EmitContext(Protocol):
+    """What an emitter may use: never user text, only slots, children and helper calls."""
+
+    dim: int
+    vec: str  # the C vector type of a point, e.g. "real3"
+
+    def slot(self, i: int) -> str: ...  # C expression reading packed slot i of this node
+    def child(self, j: int, q: str = "q") -> str: ...  # C expression: radius of child j at point q
+    def children(self) -> int: ...
+    def formula(self, q: str = "q") -> str: ...  # gauge: C expression of the formula at point q
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A shape. ``emit`` returns C statements over ``q`` (this node's point, never zero) that
+    ``return`` the radial distance rho(q/|q|). ``reference`` computes the same in float64 NumPy from
+    the user-facing values (not the packed slots), so the two are independent implementations."""
+
+    name: str
+    params: Callable[[int], Sequence[ParamSpec]] | Sequence[ParamSpec]
+    emit: Callable[[EmitContext], str]
+    reference: Callable[..., np.ndarray]  # (q (N,dim), values tuple, kids list[callable], dim) -> (N,)
+    dims: frozenset[int] = ALL_DIMS
+    pack: Callable[[int, tuple[float, ...]], Sequence[float]] | None = None  # values -> slot values
+    nslots: Callable[[int], int] | None = None
+    doc: str = ""
+    category: str = "primitive"  # primitive | combinator | transform
+    aliases: dict[str, frozenset[int]] = field(default_factory=dict)  # name -> dims it is valid in
+
+    def params_for(self, dim: int) -> tuple[ParamSpec, ...]:
+        return tuple(self.params(dim) if callable(self.params) else self.params)
+
+    def scalar_params(self, dim: int) -> tuple[ParamSpec, ...]:
+        return tuple(p for p in self.params_for(dim) if p.kind == "scalar")
+
+    def slot_count(self, dim: int) -> int:
+        if self.nslots is not None:
+            return self.nslots(dim)
+        return len(self.scalar_params(dim))
+
+    def packed(self, dim: int, values: tuple[float, ...]) -> list[float]:
+        return list(self.pack(dim, values)) if self.pack else list(values)
+
+    def signature(self, dim: int) -> str:
+        parts = []
+        for p in self.params_for(dim):
+            parts.append({"shape": "shape", "shapes": "shape, ...", "formula": "formula"}.get(p.kind) or p.describe())
+        return f"{self.name}({', '.join(parts)})"
+
+
+REGISTRY: dict[str, Primitive] = {}
+ALIASES: dict[str, tuple[str, frozenset[int]]] = {}
+
+
+def register(prim: Primitive) -> Primitive:
+    if prim.name in REGISTRY or prim.name in ALIASES:
+        raise ValueError(f"shape {prim.name} registered twice")
+    REGISTRY[prim.name] = prim
+    for alias, dims in prim.aliases.items():
+        ALIASES[alias] = (prim.name, frozenset(dims))
+    return prim
+
+
+def lookup(name: str) -> tuple[Primitive, frozenset[int]] | None:
+    """The primitive a name denotes and the dimensions the name is valid in."""
+    if name in REGISTRY:
+        p = REGISTRY[name]
+        return p, p.dims
+    if name in ALIASES:
+        kind, dims = ALIASES[name]
+        return REGISTRY[kind], dims
+    return None
+
+
+def all_names() -> list[str]:
+    return sorted(set(REGISTRY) | set(ALIASES))
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers shared by the reference implementations (float64, q of shape (N, dim))
+
+def norm(q: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.sum(q * q, axis=1))
+
+
+def linf(q: np.ndarray) -> np.ndarray:
+    return np.max(np.abs(q), axis=1)
+
+
+def l1(q: np.ndarray) -> np.ndarray:
+    return np.sum(np.abs(q), axis=1)
