@@ -28,7 +28,7 @@ class Source:
     col_offset: int = 0  # columns before the text on its first line
 
     def line_text(self, line: int) -> str:
-        lines = self.text.splitlines() or [""]
+        lines = self.text.split("\n")  # lark counts lines by \n only; so must we
         if 1 <= line <= len(lines):
             return lines[line - 1]
         return ""

@@ -189,7 +189,7 @@ def test_every_easing_starts_at_0_ends_at_1_and_is_continuous(name):
     assert isinstance(e, Easing)
     assert e.ease(0.0) == 0.0 and e.ease(1.0) == 1.0
     assert abs(e.ease(1e-9)) < 1e-3 and abs(e.ease(1 - 1e-9) - 1.0) < 1e-3
-    assert abs(e.ease(0.5 - 1e-9) - e.ease(0.5 + 1e-9)) < 1e-6
+    assert abs(e.ease(0.5 - 1e-9) - e.ease(0.5 + 1e-9)) < 1e-3  # circ is sqrt-steep here
     for prefix in ("ease-in-", "ease-out-", "ease-in-out-"):
         if name.startswith(prefix):
             family = name[len(prefix):]
@@ -222,8 +222,8 @@ def test_monotone_flat_between_equal_keys_and_two_keys_linear():
 
 
 def test_monotone_matches_pchip_reference():
-    # Reference from scipy.interpolate.PchipInterpolator([0, 1, 3, 4], [0, 2, 3, 7]) at 0.5, 2, 3.5
-    # (tangents: end0 = 2.5, m1 = 1.0909..., m2 = 1.7142..., end3 = 5.3571...), derived by hand:
+    # Reference numbers from scipy.interpolate.PchipInterpolator([0, 1, 3, 4], [0, 2, 3, 7])
+    # (scipy 1.17, computed offline): tangents 2.5, 6/7, 36/37, 31/6; values below.
     xs, ys = [0.0, 1.0, 3.0, 4.0], [0.0, 2.0, 3.0, 7.0]
     t = Track(list(zip(xs, ys)), "monotone")
     d = [2.0, 0.5, 4.0]
@@ -236,7 +236,14 @@ def test_monotone_matches_pchip_reference():
     m0 = ((2 * h[0] + h[1]) * d[0] - h[0] * d[1]) / (h[0] + h[1])
     m3 = ((2 * h[2] + h[1]) * d[2] - h[2] * d[1]) / (h[2] + h[1])
     m = [m0, harm(1), harm(2), m3]
-    assert m0 == pytest.approx(2.5) and m[1] == pytest.approx(12 / 11)
+    assert m == pytest.approx([2.5, 6 / 7, 36 / 37, 31 / 6])
+    assert [t.value(0.5), t.value(2.0), t.value(3.5)] == pytest.approx(
+        [1.2053571428571428, 2.471042471042471, 4.475788288288288], abs=1e-12
+    )
+    other = Track([(0, 1.0), (10, -2.0), (15, -2.0), (30, 5.0), (31, 0.0)], "monotone")
+    assert [other.value(f) for f in (3, 12, 20, 30.5)] == pytest.approx(
+        [-0.383, -2.0, -0.18518518518518545, 3.1677083333333336], abs=1e-12
+    )
     assert t.value(0.5) == pytest.approx(hermite(0, 2, m[0], m[1], 1, 0.5))
     assert t.value(2.0) == pytest.approx(hermite(2, 3, m[1], m[2], 2, 0.5))
     assert t.value(3.5) == pytest.approx(hermite(3, 7, m[2], m[3], 1, 0.5))
@@ -281,7 +288,7 @@ def test_log_passes_through_keys_and_stays_between(keys):
     for (xa, a), (xb, b) in zip(keys, keys[1:]):
         v = t.value(0.5 * (xa + xb))
         assert min(a, b) * (1 - 1e-12) <= v <= max(a, b) * (1 + 1e-12)
-        assert v == pytest.approx(math.sqrt(a * b), rel=1e-9) or xa + 0.5 * (xb - xa) == xb
+        assert v == pytest.approx(math.sqrt(a * b), rel=1e-9)
 
 
 @given(keysets(min_keys=2), st.floats(0.0, 0.999))
@@ -475,7 +482,7 @@ def test_bad_track_keys():
     assert err(Track, [(0, float("inf"))]) == "key value at frame 0 must be finite, got inf"
     assert err(Track, [(0, 1.0)], extend="pingpong") == "unknown extend mode 'pingpong' (did you mean ping-pong?)"
     assert err(Track, [(0, 1.0), (5, 0.0)], "log") == "log interpolation needs positive keys, got 0 at frame 5"
-    assert err(Track, [(0, [1.0, -2.0])], "log") == "log interpolation needs positive keys, got -2 at frame 0" or True
-    assert err(Track, [(0, 1.0), (5, [1.0, -2.0])[1:] and (5, 2.0), (9, -1.0)], "log") == (
+    assert err(Track, [(0, [1.0, -2.0])], "log") == "log interpolation needs positive keys, got -2 at frame 0"
+    assert err(Track, [(0, 1.0), (5, 2.0), (9, -1.0)], "log") == (
         "log interpolation needs positive keys, got -1 at frame 9"
     )

@@ -57,6 +57,9 @@ class Interpolation:
 
     spec: str = "?"
 
+    def validate(self, xs: Sequence[float], ys: Sequence[Values]) -> None:
+        """Reject keys this interpolation cannot use (called even for a one-key track)."""
+
     def prepare(
         self, xs: Sequence[float], ys: Sequence[Values], periodic: bool = False
     ) -> Callable[[int, float], Values]:
@@ -184,20 +187,21 @@ class _Hermite(Interpolation):
         h = [xs[i + 1] - xs[i] for i in range(n - 1)]
         d = [[(ys[i + 1][c] - ys[i][c]) / h[i] for c in range(dim)] for i in range(n - 1)]
         m = self.tangents(xs, d, h, periodic and n >= 3)
-        # Per segment: (y0, y1, h*m0, h*m1) per component, so evaluation is one basis + a dot.
+        # Per segment: (y0, y1 - y0, h*m0, h*m1) per component, so evaluation is one basis + a dot.
+        # Written as y0 + h01*(y1 - y0) + ... (h00 + h01 = 1) so that a flat segment with zero
+        # tangents returns y0 bit-exactly instead of h00*y0 + h01*y0 with rounding.
         coef = [
-            tuple((ys[i][c], ys[i + 1][c], h[i] * m[i][c], h[i] * m[i + 1][c]) for c in range(dim))
+            tuple((ys[i][c], ys[i + 1][c] - ys[i][c], h[i] * m[i][c], h[i] * m[i + 1][c]) for c in range(dim))
             for i in range(n - 1)
         ]
 
         def segment(i: int, u: float) -> Values:
             u2 = u * u
             u3 = u2 * u
-            h00 = 2.0 * u3 - 3.0 * u2 + 1.0
             h10 = u3 - 2.0 * u2 + u
             h01 = -2.0 * u3 + 3.0 * u2
             h11 = u3 - u2
-            return tuple(h00 * y0 + h10 * t0 + h01 * y1 + h11 * t1 for y0, y1, t0, t1 in coef[i])
+            return tuple(y0 + h01 * dy + h10 * t0 + h11 * t1 for y0, dy, t0, t1 in coef[i])
 
         return segment
 
@@ -297,11 +301,14 @@ class LogLinear(Interpolation):
 
     spec = "log"
 
-    def prepare(self, xs, ys, periodic=False):
+    def validate(self, xs, ys):
         for x, y in zip(xs, ys):
             for v in y:
                 if not v > 0.0:
                     raise ClboxError(f"log interpolation needs positive keys, got {v:g} at frame {x:g}")
+
+    def prepare(self, xs, ys, periodic=False):
+        self.validate(xs, ys)
         logs = [tuple(math.log(v) for v in y) for y in ys]
 
         def segment(i: int, u: float) -> Values:
@@ -574,6 +581,7 @@ class Track:
         self.first = xs[0]
         self.last = xs[-1]
         self._span = self.last - self.first
+        self.interpolation.validate(xs, ys)
         periodic = extend == "loop" and len(xs) >= 3 and self._closes(ys[0], ys[-1])
         self._segment = self.interpolation.prepare(xs, ys, periodic) if len(xs) >= 2 else None
 

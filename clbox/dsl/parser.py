@@ -133,15 +133,16 @@ def parse(source: Source | str) -> ast.Program:
 def _syntax_error(err: UnexpectedInput, source: Source) -> DslError:
     line, col = getattr(err, "line", 1) or 1, getattr(err, "column", 1) or 1
     if isinstance(err, UnexpectedCharacters):
-        ch = source.text.splitlines()[line - 1][col - 1] if source.text.splitlines() else "?"
+        ch = err.char
+        shown = ch if ch.isprintable() else repr(ch)[1:-1]
         hint = " ($ starts a parameter name, e.g. $spin)" if ch == "$" else ""
-        return DslError(f"unexpected character '{ch}'{hint}", source, Span(line, col, line, col + 1))
+        return DslError(f"unexpected character '{shown}'{hint}", source, Span(line, col, line, col + 1))
     if isinstance(err, (UnexpectedToken, UnexpectedEOF)):
         token = getattr(err, "token", None)
         expected = sorted({_FRIENDLY.get(t, t) for t in (err.expected or ())
                            if not t.startswith("__")})
         if token is None or token.type == "$END":
-            lines = source.text.rstrip().splitlines() or [""]
+            lines = source.text.rstrip().split("\n") or [""]
             line = len(lines)
             col = len(lines[-1]) + 1
             what = "unexpected end of input"

@@ -36,16 +36,26 @@ def _linear_rgb(path: Path) -> np.ndarray:
     return np.ascontiguousarray(np.clip(rgb, 0.0, 1.0) * alpha, dtype=np.float32)
 
 
+def _area_axis(values: np.ndarray, size: int, axis: int) -> np.ndarray:
+    """Exact box-filter resample of one axis: each output sample is the mean of the input area it
+    covers (fractional pixels weighted by overlap), via the running integral of the samples."""
+    n = values.shape[axis]
+    if n == size:
+        return values
+    moved = np.moveaxis(values, axis, 0).astype(np.float64)
+    integral = np.concatenate([np.zeros((1,) + moved.shape[1:]), np.cumsum(moved, axis=0)], axis=0)
+    edges = np.linspace(0.0, n, size + 1)
+    whole = np.minimum(np.floor(edges).astype(int), n - 1)
+    frac = (edges - whole)[(slice(None),) + (None,) * (moved.ndim - 1)]
+    at = integral[whole] + frac * moved[whole]  # integral evaluated at each fractional edge
+    result = (at[1:] - at[:-1]) / (n / size)
+    return np.moveaxis(result, 0, axis)
+
+
 def _resize(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Area-style resize with OIIO's filtered resize (handles non-integer factors)."""
-    if rgb.shape[1] == width and rgb.shape[0] == height:
-        return rgb
-    src = oiio.ImageBuf(np.ascontiguousarray(rgb, dtype=np.float32))
-    dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, 3))
-    if dst.has_error:
-        raise RenderError(f"cannot resize thumbnail: {dst.geterror()}")
-    pixels = np.asarray(dst.get_pixels("float"), dtype=np.float32).reshape(height, width, 3)
-    return np.clip(pixels, 0.0, 1.0)
+    """Area-average resize in linear light (exact means; no filter ringing or edge bias)."""
+    out = _area_axis(_area_axis(rgb, height, 0), width, 1)
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
 def _label_text(path: Path, index: int) -> str:

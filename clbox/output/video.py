@@ -14,7 +14,6 @@ import subprocess
 import tempfile
 from collections import deque
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -93,7 +92,8 @@ def _frames_list(frames) -> list[Path]:
     if isinstance(frames, (str, os.PathLike)) and Path(frames).is_dir():
         return find_sequence(frames)
     if isinstance(frames, (str, os.PathLike)):
-        raise RenderError(f"{frames}: no such folder")
+        what = "is a file; pass a folder or a list of frames" if Path(frames).exists() else "no such folder"
+        raise RenderError(f"{frames}: {what}")
     paths = [Path(f) for f in frames]
     if not paths:
         raise RenderError("no frames to encode")

@@ -1,0 +1,234 @@
+"""The scene model: frozen dataclasses mirroring docs/scenes.md key for key.
+
+Field names are the TOML keys, defaults are the values shown in docs/scenes.md (the paper's
+Figure 3c/3d preset). Per-field ``metadata`` tells the generic loader (clbox.scene.loader) how to
+check a value:
+
+    "min" / "max"   inclusive numeric bounds        "choices"   the allowed values
+    "len"           a vector's length: an int, or "dim" (the scene's fractal.dim)
+    "required"      the key must be present in a file (only fractal.dim)
+    "number_ok"     a str field that also accepts a TOML number (min_scale)
+
+Vectors are tuples of floats. A "dim"-length default is written for 3D; the engine pads/truncates an
+unspecified default to the scene's dimension (`vector_for_dim`).
+"""
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+
+def _f(default, **meta):
+    if isinstance(default, dict):
+        return field(default_factory=lambda: dict(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _sub(cls):
+    return field(default_factory=cls)
+
+
+_POS = 1e-12  # "strictly positive" lower bound
+_RGB = {"len": 3, "min": 0.0}
+_RGBW = {"len": 4}
+
+
+@dataclass(frozen=True)
+class Fractal:
+    dim: int = _f(3, choices=(2, 3, 4), required=True)
+    kind: str = _f("mandelbox", choices=("mandelbox", "juliabox"))
+    julia: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
+    iterations: int = _f(17, min=1, max=100000)
+    bailout: float = _f(31.6227766, min=_POS)
+    fold: float = _f(1.0, min=0.0)
+    scale: float = _f(1.913828)
+    shape: str = _f("cube(2.528)")
+    min_shape: str = _f("sphere(1.502137)")
+    min_scale: str | float = _f("ratio", number_ok=True)
+    min_factor: float = _f(1.0)
+    shape_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
+    min_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
+    rotation_axis: tuple[float, ...] = _f((1.0, 1.0, 1.0), len=3)
+    rotation_angle: float = _f(0.0)
+    z1: float = _f(0.0)
+    z2: float = _f(0.0)
+
+
+@dataclass(frozen=True)
+class View:
+    center: tuple[float, ...] = _f((0.0, 0.0), len=2)
+    width: float = _f(4.0, min=_POS)
+
+
+@dataclass(frozen=True)
+class Camera:
+    eye: tuple[float, ...] = _f((2.828954, 2.325113, -3.060299), len=3)
+    target: tuple[float, ...] = _f((2.902178, 7.246194, 5.644637), len=3)
+    up: tuple[float, ...] = _f((0.0126848, -0.8704981, 0.4920039), len=3)
+    fov: float = _f(43.6028, min=0.01, max=179.0)
+
+
+@dataclass(frozen=True)
+class Slice:
+    w: float = _f(0.0)
+    xw: float = _f(0.0)
+    yw: float = _f(0.0)
+    zw: float = _f(0.0)
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    width: int = _f(320, min=1, max=65536)
+    height: int = _f(180, min=1, max=65536)
+    aa: int = _f(1, min=1, max=16)
+    precision: str = _f("float", choices=("float", "double"))
+    max_steps: int = _f(474, min=1, max=1000000)
+    detail: float = _f(2.44e-4, min=_POS)
+    fudge: float = _f(0.373102, min=_POS, max=10.0)
+    max_distance: float = _f(100.0, min=_POS)
+
+
+@dataclass(frozen=True)
+class Shading:
+    color_iterations: int = _f(3, min=0)
+    orbit_strength: float = _f(1.0, min=0.0, max=1.0)
+    base_color: tuple[float, ...] = _f((1.0, 1.0, 1.0), **_RGB)
+    trap_x: tuple[float, ...] = _f((0.6667, 0.6667, 0.498, 1.0), **_RGBW)
+    trap_y: tuple[float, ...] = _f((1.0, 0.6, 0.0, 0.4175153), **_RGBW)
+    trap_z: tuple[float, ...] = _f((0.8, 0.78, 1.0, 0.209776), **_RGBW)
+    trap_r: tuple[float, ...] = _f((0.4, 0.7, 1.0, 0.0509165), **_RGBW)
+    cycle_colors: bool = _f(True)
+    cycles: float = _f(18.14254)
+    ao: float = _f(0.8482759, min=0.0)
+    ao_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
+    ao_detail: float = _f(0.316228, min=0.0)
+    spot_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.7714286), **_RGBW)
+    spot_dir: tuple[float, ...] = _f((1.0, 0.6892779), len=2)
+    cam_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.8952381), **_RGBW)
+    cam_light_min: float = _f(0.0, min=0.0, max=1.0)
+    specular: float = _f(0.4084507, min=0.0)
+    specular_exp: float = _f(16.0, min=0.0)
+    specular_max: float = _f(10.0, min=0.0)
+    shadows: float = _f(0.0, min=0.0)
+    shadow_soft: float = _f(16.0, min=0.0)
+    fog: float = _f(3.116371, min=0.0)
+    background: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
+    gradient_background: float = _f(0.04)
+    tone: str = _f("reinhard", choices=("linear", "reinhard", "filmic", "exponential"))
+    exposure: float = _f(0.7625, min=0.0)
+    gamma: float = _f(1.659836, min=_POS)
+    brightness: float = _f(1.652542, min=0.0)
+    contrast: float = _f(1.136364, min=0.0)
+    saturation: float = _f(1.0, min=0.0)
+
+
+@dataclass(frozen=True)
+class Shading2D:
+    coloring: int = _f(1, choices=(0, 1, 2))
+    color_factor: float = _f(0.15)
+    color_c: float = _f(0.1485714)
+    pre_iterations: int = _f(1, min=0)
+    phase: tuple[float, ...] = _f((0.13235, 0.55807, 1.0), len=3)
+    grayscale: bool = _f(False)
+    fade: float = _f(1.0)
+    flatten_escape: bool = _f(True)
+    escape_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
+    exposure: float = _f(1.0, min=0.0)
+    gamma: float = _f(1.2, min=_POS)
+    brightness: float = _f(1.184669, min=0.0)
+    contrast: float = _f(0.9966777, min=0.0)
+    saturation: float = _f(0.8333, min=0.0)
+
+
+SECTIONS = {"fractal": Fractal, "view": View, "camera": Camera, "slice": Slice, "render": RenderSettings,
+            "shading": Shading, "shading2d": Shading2D}
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str = _f("fig3d")
+    fractal: Fractal = _sub(Fractal)
+    params: dict[str, float] = _f({})
+    view: View = _sub(View)
+    camera: Camera = _sub(Camera)
+    slice: Slice = _sub(Slice)
+    render: RenderSettings = _sub(RenderSettings)
+    shading: Shading = _sub(Shading)
+    shading2d: Shading2D = _sub(Shading2D)
+
+    __hash__ = None  # params is a dict; use scene_hash() for a stable identity
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every resolved value, JSON-ready (tuples become lists), in TOML layout."""
+        return _jsonable(dataclasses.asdict(self))
+
+    def replace(self, **changes) -> "Scene":
+        """A copy with changes: top-level fields (``fractal=Fractal(...)``, ``params={...}``) or
+        dotted keys as the CLI's --set writes them, passed as a mapping: ``scene.replace(**{"fractal.scale": 2.1,
+        "camera.eye": (1, 2, 3), "spin": 30})`` (a bare name that is not a field is a $param)."""
+        top: dict[str, Any] = {}
+        sections: dict[str, dict[str, Any]] = {}
+        params = dict(self.params)
+        params_changed = False
+        top_names = {f.name for f in dataclasses.fields(self)}
+        for key, value in changes.items():
+            section, dot, name = key.partition(".")
+            if dot:
+                if section == "params":
+                    params[name] = float(value)
+                    params_changed = True
+                    continue
+                if section not in SECTIONS:
+                    raise KeyError(f"unknown scene section {section!r}")
+                names = {f.name for f in dataclasses.fields(SECTIONS[section])}
+                if name not in names:
+                    raise KeyError(f"unknown key {key!r}")
+                sections.setdefault(section, {})[name] = tuple(float(v) for v in value) \
+                    if isinstance(value, (list, tuple)) else value
+            elif key in top_names:
+                top[key] = value
+            else:
+                params[key] = float(value)
+                params_changed = True
+        for section, vals in sections.items():
+            top[section] = dataclasses.replace(top.get(section, getattr(self, section)), **vals)
+        if params_changed:
+            top["params"] = {**top.get("params", {}), **params} if "params" in top else params
+        return dataclasses.replace(self, **top)
+
+
+def vector_for_dim(values, dim: int) -> tuple[float, ...]:
+    """A "dim"-length vector for the scene's dimension: a 3-component default is padded with zeros
+    (4D) or truncated (2D)."""
+    v = tuple(float(x) for x in values)
+    return (v + (0.0,) * dim)[:dim]
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def scene_hash(scene: Scene) -> str:
+    """sha256 of the scene's full resolved values (canonical JSON, sorted keys)."""
+    text = json.dumps(scene.to_dict(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def from_dict(data: Mapping[str, Any]) -> Scene:
+    """A Scene from a nested mapping of already-validated values (no checks: use the loader for files)."""
+    top: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in SECTIONS:
+            cls = SECTIONS[key]
+            top[key] = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+        elif key == "params":
+            top[key] = {k: float(v) for k, v in value.items()}
+        else:
+            top[key] = value
+    return Scene(**top)
