@@ -175,3 +175,193 @@ def shape_plot(expr, dim, sets, output, size, w):
     write_image(output, {"RGBA": np.ascontiguousarray(rgba, dtype=np.float32)},
                 {"shape": expr, "dim": dim, "params": params, "clbox_version": __version__})
     click.echo(str(output))
+
+
+@shape.command("list")
+@click.option("--dim", type=click.IntRange(2, 4), default=None, help="Only the shapes of this dimension.")
+def shape_list(dim):
+    """Every shape, combinator and transform with its parameters (from the registry)."""
+    from .shapes import registry
+
+    for name in registry.all_names():
+        prim, dims = registry.lookup(name)
+        if dim is not None and dim not in dims:
+            continue
+        d = dim or min(dims)
+        alias = f"  (= {prim.name})" if name != prim.name else ""
+        sig = prim.signature(d).replace(prim.name + "(", name + "(", 1)
+        click.echo(f"{sig}  [{'/'.join(f'{x}D' for x in sorted(dims))}]{alias}")
+        click.echo(f"    {prim.doc}")
+
+
+# ------------------------------------------------------------------------------------------------
+def _size_overrides(size: str | None, aa: int | None) -> dict:
+    out = {}
+    if size:
+        w, x, h = size.lower().partition("x")
+        if not x or not w.strip().isdigit() or not h.strip().isdigit() or int(w) < 1 or int(h) < 1:
+            raise click.BadParameter(f"{size!r}: write WIDTHxHEIGHT, e.g. 640x360", param_hint="--size")
+        out["render.width"], out["render.height"] = int(w), int(h)
+    if aa is not None:
+        out["render.aa"] = aa
+    return out
+
+
+def _as_sets(overrides: dict) -> list[str]:
+    return [f"{k}={v}" for k, v in overrides.items()]
+
+
+_SIZE = click.option("--size", metavar="WxH", default=None, help="Override the scene's render size.")
+_AA = click.option("--aa", type=click.IntRange(1, 16), default=None, help="Samples per pixel per axis (2 = 2x2).")
+_SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+                          help="Override any scene key (fractal.scale=2.1, camera.eye=[1,2,3]) or $param (spin=30).")
+
+
+@cli.command()
+@click.argument("scene", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Image file (.exr, .png, .tif, .jpg). Default: renders/<scene name>.png")
+@_SIZE
+@_AA
+@_SCENE_SET
+@click.option("--from", "from_file", type=click.Path(exists=False, dir_okay=False, path_type=Path), default=None,
+              help="Re-render from the provenance stored in a clbox image instead of a scene file.")
+@click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None, help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@click.pass_context
+def render(ctx, scene, output, size, aa, sets, from_file, bits, quiet):
+    """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance."""
+    from .render_still import render_still
+
+    if (scene is None) == (from_file is None):
+        raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
+    overrides = _as_sets(_size_overrides(size, aa)) + list(sets)
+    result = render_still(scene, output, overrides=overrides, from_file=from_file, device=ctx.obj["device"],
+                          bits=int(bits) if bits else None, progress=not quiet)
+    click.echo(str(result["path"]))
+    click.echo(f"{result['width']}x{result['height']} in {result['seconds']:.2f} s on {result['device']}", err=True)
+
+
+@cli.command()
+@click.argument("animation", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", default=None, metavar="PATTERN",
+              help="Frame files, e.g. out/frame.%04d.exr. Default: renders/<name>/frame.%04d.png")
+@click.option("--frames", "frame_ranges", default=None, metavar="RANGES", help="Frames to render: 1-30,47,50-60:2")
+@_SIZE
+@_AA
+@_SCENE_SET
+@click.option("--preview", is_flag=True, help="First render every Nth frame at quarter size into <out>/preview/.")
+@click.option("--dry-run", is_flag=True, help="Print every track's value at every frame; render nothing.")
+@click.option("--json", "as_json", is_flag=True, help="With --dry-run: JSON lines.")
+@click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also encode the sequence to this video file.")
+@click.option("--fps", type=float, default=None, help="Video frame rate (default: the animation's fps).")
+@click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@click.pass_context
+def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, as_json, video, fps, order,
+            quiet):
+    """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
+    from .anim.animation import load_animation
+    from .anim.frameranges import parse_frame_ranges
+    from .anim.sequence import plan, run
+
+    anim = load_animation(animation, sets)
+    frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
+    extra = _size_overrides(size, aa)
+    if dry_run:
+        _dry_run(anim, frames, extra, as_json)
+        return
+    job = plan(anim, output, frames, extra)
+    if preview:
+        every = max(1, anim.preview_every)
+        small = {"render.width": max(16, job.tasks[0].scene.render.width // 4),
+                 "render.height": max(16, job.tasks[0].scene.render.height // 4), **{k: v for k, v in extra.items()
+                                                                                   if k == "render.aa"}}
+        pframes = [t.index for t in job.tasks][::every]
+        pjob = plan(anim, str(job.folder / "preview" / Path(job.pattern).name), pframes, small)
+        ps = run(pjob, device=ctx.obj["device"], progress=not quiet)
+        click.echo(f"preview: {ps.line()} -> {pjob.folder}", err=True)
+    summary = run(job, device=ctx.obj["device"], progress=not quiet, order=order)
+    click.echo(f"{anim.name}: {summary.line()}", err=True)
+    for index, message in sorted(summary.failed.items()):
+        click.echo(f"  frame {index} failed: {message}", err=True)
+    click.echo(str(job.folder))
+    if summary.failed:
+        from .errors import FramesFailed
+
+        raise FramesFailed(f"{len(summary.failed)} frame(s) failed; re-run the same command to retry them")
+    if video:
+        from .output import encode_video
+
+        info = encode_video([t.path for t in sorted(job.tasks, key=lambda t: t.index)], video,
+                            fps=fps or anim.fps)
+        click.echo(f"video: {info['path']} ({info['frames']} frames at {info['fps']:g} fps)", err=True)
+
+
+def _dry_run(anim, frames, extra, as_json):
+    indices = frames if frames is not None else list(range(anim.frames))
+    keys = [t.key for t in anim.tracks] + (["camera.eye", "camera.target", "camera.up"] if anim.camera else [])
+    rows = []
+    for i in indices:
+        vals = anim.values_at(i)
+        rows.append((i, vals))
+    if as_json:
+        for i, vals in rows:
+            click.echo(json.dumps({"frame": i, "time": i / anim.fps, **vals}))
+        return
+
+    def fmt(v):
+        if isinstance(v, tuple):
+            return "(" + ", ".join(f"{x:.4g}" for x in v) + ")"
+        return f"{v:.6g}"
+
+    header = ["frame", "time"] + keys
+    table = [[str(i), f"{i / anim.fps:.3f}"] + [fmt(vals[k]) for k in keys] for i, vals in rows]
+    widths = [max(len(h), *(len(r[c]) for r in table)) for c, h in enumerate(header)]
+    click.echo("  ".join(h.rjust(w) for h, w in zip(header, widths)))
+    for r in table:
+        click.echo("  ".join(x.rjust(w) for x, w in zip(r, widths)))
+    scene = anim.scene_at(indices[0], extra)
+    r = scene.render
+    click.echo(f"# {len(indices)} frames of {r.width}x{r.height}, aa {r.aa}, {anim.fps:g} fps", err=True)
+
+
+@cli.command()
+@click.argument("frames", type=click.Path(exists=True, path_type=Path))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--fps", type=float, default=None, help="Frame rate (default: the manifest's, else 24).")
+@click.option("--codec", type=click.Choice(["h264", "prores", "ffv1"]), default="h264")
+@click.option("--crf", type=click.IntRange(0, 51), default=18, help="h264 quality (lower is better).")
+def encode(frames, output, fps, codec, crf):
+    """Encode a frame sequence (a folder) to video with the ffmpeg that imageio-ffmpeg ships."""
+    from .output import encode_video
+
+    if fps is None:
+        fps = _manifest_fps(frames) or 24.0
+    info = encode_video(frames, output, fps=fps, codec=codec, crf=crf)
+    click.echo(f"{info['path']}: {info['frames']} frames, {info['width']}x{info['height']}, {info['fps']:g} fps, "
+               f"{info['codec']}")
+
+
+def _manifest_fps(folder: Path) -> float | None:
+    try:
+        return float(json.loads((folder / "manifest.json").read_text())["info"]["fps"])
+    except Exception:
+        return None
+
+
+@cli.command()
+@click.argument("frames", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--columns", type=click.IntRange(1, 100), default=None)
+@click.option("--thumb-width", type=click.IntRange(8, 4096), default=160)
+@click.option("--every", type=click.IntRange(1, 100000), default=1, help="Use every Nth frame.")
+@click.option("--label", is_flag=True, help="Print frame numbers under the thumbnails.")
+def sheet(frames, output, columns, thumb_width, every, label):
+    """A contact sheet of a frame sequence (a folder) as one PNG."""
+    from .output import contact_sheet, find_sequence
+
+    seq = find_sequence(frames)[::every]
+    contact_sheet(seq, output, columns=columns, thumb_width=thumb_width, label=label)
+    click.echo(str(output))

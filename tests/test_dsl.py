@@ -100,7 +100,7 @@ ERRORS = [
     ("cube(1, 2)", 3, "<expr>:1:9: cube takes at most 1 positional argument: cube(h = 1 in (0, inf))"),
     ("cube(side=1)", 3, "<expr>:1:6: cube has no argument 'side'; it takes cube(h = 1 in (0, inf))"),
     ("rotate(cube(1), yy=3)", 3, "<expr>:1:17: rotate has no argument 'yy' (did you mean y?); it takes "
-                                 "rotate(shape, x = 0, y = 0, z = 0)"),
+                                 "rotate(s, x = 0, y = 0, z = 0)"),
     ("union(cube(1), circle(1))", 3, "<expr>:1:16: circle is a 2D shape, but this scene is 3D"),
     ("cube(-1)", 3, "<expr>:1:6: cube: h must be > 0, got -1"),
     ("polygon(2, 1)", 2, "<expr>:1:9: polygon: n must be >= 3, got 2"),

@@ -1,0 +1,220 @@
+"""2D shapes: ellipse, regular polygon, superellipse, Fernandez-Guasti squircle and Gielis supershape.
+
+Every emitter works on the point ``q`` (never zero) and returns the radial distance rho(q/|q|) using
+only ``real`` arithmetic, so float32 and float64 builds share one source. Each reference is a float64
+NumPy implementation written from the user-facing values by a different route (polar angle, ray
+intersection or log-domain formulas) so the two can check each other.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .registry import ParamSpec, Primitive, norm, register
+
+TWO_D = frozenset({2})
+
+# Sizes (semi-axes, radii) are kept inside [1e-6, 1e6]: every intermediate (q / a, rho^2) then stays
+# well inside float32's range, and no fractal has a use for a wider span.
+SIZE = dict(lo=1e-6, hi=1e6)
+
+# Gielis radii can overflow or underflow for large exponents (|cos|^1000, S^(-1/0.001)); they are
+# clamped to [SUPER_MIN, SUPER_MAX] so every direction gets a finite positive radius. Exponents are
+# kept >= 1e-6 (not merely > 0) so no float32 slot can become a denormal or zero.
+EXPONENT = dict(lo=1e-6, hi=1000.0)
+SUPER_MIN, SUPER_MAX = 1e-6, 1e6
+LOG_SUPER_MAX = math.log(SUPER_MAX)
+
+
+def lit(x: float) -> str:
+    """A C literal of type real, printed with 17 significant digits (exact in float64 builds)."""
+    return f"(real){float(x):.17g}"
+
+
+# ---------------------------------------------------------------------------------------------
+# ellipse
+
+def _ellipse_emit(c) -> str:
+    # q / (a, b) stays within [1e-6, 1e6] per component for a, b in range: length() cannot overflow.
+    return (f"vec_t w = q / (vec_t)({c.slot(0)}, {c.slot(1)}); "
+            f"return length(q) / length(w);")
+
+
+def _ellipse_ref(q, v, kids, dim, **_):
+    a, b = v
+    t = np.arctan2(q[:, 1], q[:, 0])
+    return a * b / np.sqrt((a * np.sin(t)) ** 2 + (b * np.cos(t)) ** 2)
+
+
+register(Primitive(
+    name="ellipse", dims=TWO_D,
+    params=[ParamSpec("a", default=1.0, **SIZE, doc="semi-axis along x"),
+            ParamSpec("b", default=1.0, **SIZE, doc="semi-axis along y")],
+    emit=_ellipse_emit, reference=_ellipse_ref,
+    doc="ellipse (x/a)^2 + (y/b)^2 = 1 with semi-axes a along x and b along y",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# regular polygon
+
+def _polygon_pack(dim, v):
+    n, r = v
+    # sector, half-sector and apothem in float64; 2*(pi/n) and pi/n round consistently in float32.
+    return [2.0 * math.pi / n, math.pi / n, r * math.cos(math.pi / n)]
+
+
+def _polygon_emit(c) -> str:
+    sector, half, apothem = c.slot(0), c.slot(1), c.slot(2)
+    # t in [-pi, pi]; 2*pi is a whole number of sectors, so floor() on negative t needs no shift.
+    # Rounding can put f a hair outside [0, sector] at a sector edge (a vertex): clamping there is
+    # exact because rho is continuous at the vertices, and cos() of |f - half| <= pi/3 is >= 0.5.
+    return (f"real t = atan2(q.y, q.x); "
+            f"real f = t - floor(t / {sector}) * {sector}; "
+            f"f = clamp(f, (real)0, {sector}); "
+            f"return {apothem} / cos(f - {half});")
+
+
+def _polygon_ref(q, v, kids, dim, **_):
+    # Ray / polygon intersection: the ray u*s meets the line of edge k (outward unit normal at angle
+    # (2k+1)pi/n, distance apothem) at s = apothem / (u . n_k); the boundary is the nearest such hit,
+    # i.e. apothem / max_k (u . n_k).
+    n, r = int(v[0]), v[1]
+    u = q / norm(q)[:, None]
+    ang = (2 * np.arange(n) + 1) * np.pi / n
+    normals = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    return r * np.cos(np.pi / n) / np.max(u @ normals.T, axis=1)
+
+
+register(Primitive(
+    name="polygon", dims=TWO_D,
+    params=[ParamSpec("n", default=6.0, lo=3, hi=1000, integer=True, doc="number of sides"),
+            ParamSpec("r", default=1.0, **SIZE, doc="circumradius (centre to vertex)")],
+    emit=_polygon_emit, reference=_polygon_ref, pack=_polygon_pack, nslots=lambda dim: 3,
+    doc="regular n-gon with circumradius r and its first vertex on the +x axis (angle 0); "
+        "the apothem is r*cos(pi/n)",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# superellipse
+
+def _superellipse_emit(c) -> str:
+    a, b, p = c.slot(0), c.slot(1), c.slot(2)
+    # Divide by the largest term before pow: (w/m)^p <= 1 never overflows, the sum is in [1, 2].
+    return (f"vec_t w = fabs(q) / (vec_t)({a}, {b}); real m = fmax(w.x, w.y); "
+            f"vec_t t = pow(w / m, (vec_t)({p})); "
+            f"return length(q) / (m * pow(t.x + t.y, (real)1 / {p}));")
+
+
+def _superellipse_ref(q, v, kids, dim, **_):
+    # Polar form r = a b / (|b cos t|^p + |a sin t|^p)^(1/p), evaluated in the log domain, with
+    # (cos t, sin t) the unit direction itself (sin(pi) != 0 in floating point, and |1e-16|^0.05 is
+    # not small).
+    a, b, p = v
+    u = q / norm(q)[:, None]
+    with np.errstate(divide="ignore"):
+        la = p * np.log(np.abs(b * u[:, 0]))
+        lb = p * np.log(np.abs(a * u[:, 1]))
+    return a * b * np.exp(-np.logaddexp(la, lb) / p)
+
+
+register(Primitive(
+    name="superellipse", dims=TWO_D,
+    params=[ParamSpec("a", default=1.0, **SIZE, doc="semi-axis along x"),
+            ParamSpec("b", default=1.0, **SIZE, doc="semi-axis along y"),
+            ParamSpec("p", default=2.0, lo=0.05, hi=1e4,
+                      doc="exponent: 2 ellipse, 1 rhombus, < 1 astroid-like star, large -> rectangle")],
+    emit=_superellipse_emit, reference=_superellipse_ref,
+    doc="Lame curve |x/a|^p + |y/b|^p = 1: semi-axes a along x and b along y, exponent p",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# Fernandez-Guasti squircle
+
+def _squircle_emit(c) -> str:
+    r, s = c.slot(0), c.slot(1)
+    # rho = r sqrt(2) sqrt(1 - sqrt(1 - K)) / sqrt(K), K = s^2 sin^2 2t, rationalised with
+    # 1 - sqrt(1 - K) = K / (1 + sqrt(1 - K)) into rho = r sqrt(2 / (1 + sqrt(1 - K))), and
+    # 1 - K = cos^2 2t + (1 - s)(1 + s) sin^2 2t (two non-negative terms: no cancellation anywhere).
+    # sin 2t and cos 2t come straight from the components.
+    return (f"real n2 = dot(q, q); "
+            f"real s2 = (real)2 * q.x * q.y / n2; "
+            f"real c2 = (q.x - q.y) * (q.x + q.y) / n2; "
+            f"real d = sqrt(c2 * c2 + ((real)1 - {s}) * ((real)1 + {s}) * s2 * s2); "
+            f"return {r} * sqrt((real)2 / ((real)1 + d));")
+
+
+def _squircle_ref(q, v, kids, dim, **_):
+    # The quadratic in rho^2 from substituting (rho cos t, rho sin t) into the implicit equation,
+    # A rho^4 - rho^2 + r^2 = 0 with A = s^2 sin^2(2t) / (4 r^2), solved for the smaller root by the
+    # cancellation-free form rho^2 = 2 r^2 / (1 + sqrt(1 - 4 A r^2)); the discriminant is written
+    # as cos^2 2t + (1 - s^2) sin^2 2t, which equals 1 - s^2 sin^2 2t.
+    r, s = v
+    t = np.arctan2(q[:, 1], q[:, 0])
+    disc = np.cos(2 * t) ** 2 + (1.0 - s * s) * np.sin(2 * t) ** 2
+    return np.sqrt(2.0 * r * r / (1.0 + np.sqrt(disc)))
+
+
+register(Primitive(
+    name="squircle", dims=TWO_D,
+    params=[ParamSpec("r", default=1.0, **SIZE, doc="radius on the axes"),
+            ParamSpec("s", default=0.5, lo=0.0, hi=1.0,
+                      doc="squareness: 0 the circle of radius r, 1 the square of half-side r")],
+    emit=_squircle_emit, reference=_squircle_ref,
+    doc="Fernandez-Guasti squircle x^2 + y^2 - (s/r)^2 x^2 y^2 = r^2: touches the circle of radius r on "
+        "the axes; squareness s morphs it from that circle (s = 0) to the square of half-side r (s = 1, "
+        "corners at radius r*sqrt(2))",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# Gielis supershape
+
+def gielis_log_c(x: str, n1: str, n2: str, n3: str, a: str, b: str, out: str) -> str:
+    """C statements setting ``real out`` to the clamped Gielis radius at angle argument x (= m t/4),
+    computed in the log domain: log S = log(|cos x/a|^n2 + |sin x/b|^n3) by log-sum-exp, then
+    r = exp(-log S / n1) with the exponent clamped. log(0) = -inf is harmless: at most one of the two
+    terms can vanish, so the larger one is always finite."""
+    return (f"real {out}_la = {n2} * log(fabs(cos({x})) / {a}); "
+            f"real {out}_lb = {n3} * log(fabs(sin({x})) / {b}); "
+            f"real {out}_hi = fmax({out}_la, {out}_lb); "
+            f"real {out}_ls = {out}_hi + log1p(exp(fmin({out}_la, {out}_lb) - {out}_hi)); "
+            f"real {out} = exp(clamp(-{out}_ls / {n1}, -{lit(LOG_SUPER_MAX)}, {lit(LOG_SUPER_MAX)}));")
+
+
+def gielis_ref(x, n1, n2, n3, a=1.0, b=1.0):
+    """The Gielis radius (|cos x / a|^n2 + |sin x / b|^n3)^(-1/n1), straight from the formula in
+    float64 (overflow gives inf or 0), clamped to [SUPER_MIN, SUPER_MAX]."""
+    with np.errstate(all="ignore"):
+        s = np.abs(np.cos(x) / a) ** n2 + np.abs(np.sin(x) / b) ** n3
+        r = s ** (-1.0 / n1)
+    return np.clip(np.nan_to_num(r, nan=SUPER_MAX, posinf=SUPER_MAX), SUPER_MIN, SUPER_MAX)
+
+
+def _supershape_emit(c) -> str:
+    m, n1, n2, n3, a, b = (c.slot(i) for i in range(6))
+    return (f"real x = {m} * atan2(q.y, q.x) * (real)0.25; "
+            + gielis_log_c("x", n1, n2, n3, a, b, "r") + " return r;")
+
+
+def _supershape_ref(q, v, kids, dim, **_):
+    m, n1, n2, n3, a, b = v
+    t = np.arctan2(q[:, 1], q[:, 0])
+    return gielis_ref(m * t / 4.0, n1, n2, n3, a, b)
+
+
+register(Primitive(
+    name="supershape", dims=TWO_D,
+    params=[ParamSpec("m", default=4.0, lo=0.0, hi=64.0, doc="rotational symmetry (number of lobes)"),
+            ParamSpec("n1", default=1.0, **EXPONENT, doc="overall exponent"),
+            ParamSpec("n2", default=1.0, **EXPONENT, doc="exponent of the cos term"),
+            ParamSpec("n3", default=1.0, **EXPONENT, doc="exponent of the sin term"),
+            ParamSpec("a", default=1.0, **SIZE, doc="cos-term scale"),
+            ParamSpec("b", default=1.0, **SIZE, doc="sin-term scale")],
+    emit=_supershape_emit, reference=_supershape_ref,
+    doc="Gielis superformula r(t) = (|cos(m t/4)/a|^n2 + |sin(m t/4)/b|^n3)^(-1/n1), t the polar angle "
+        "in (-pi, pi]; radii clamped to [1e-6, 1e6] so extreme exponents stay finite",
+))

@@ -105,7 +105,8 @@ class Primitive:
     def signature(self, dim: int) -> str:
         parts = []
         for p in self.params_for(dim):
-            parts.append({"shape": "shape", "shapes": "shape, ...", "formula": "formula"}.get(p.kind) or p.describe())
+            parts.append({"shape": p.name, "shapes": "a, b, ...", "formula": "g(x, y, ...)"}.get(p.kind)
+                         or p.describe())
         return f"{self.name}({', '.join(parts)})"
 
 

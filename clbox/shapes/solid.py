@@ -1,0 +1,246 @@
+"""3D shapes: box, ellipsoid, the face-normal Platonic solids and the paper's Gielis supershape.
+
+The Platonic solids are given by their inradius h (the distance from the centre to every face):
+rho(u) = h / max_n (u . n) over the unit face normals n, the "platonic" method of the reference
+implementation (math note 2.2). The normals are fixed structure, emitted as C literals with 17
+significant digits so float64 builds carry them exactly; the references rebuild the full normal sets
+independently (sign patterns and cyclic permutations) and use max (u . n) rather than max |u . n|.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from .planar import EXPONENT, SIZE, gielis_log_c, gielis_ref, lit
+from .registry import ParamSpec, Primitive, norm, register
+
+THREE_D = frozenset({3})
+PHI = (1.0 + math.sqrt(5.0)) / 2.0
+SQRT3 = math.sqrt(3.0)
+
+
+def _unit(v):
+    n = math.sqrt(sum(x * x for x in v))
+    return tuple(x / n for x in v)
+
+
+def _cyclic(v):
+    return [v, (v[2], v[0], v[1]), (v[1], v[2], v[0])]
+
+
+# Normals for the C code. Tetrahedron: all four (they are not +- pairs). The others: one of each
+# +- pair, used as max |q . n|.
+C_NORMALS = {
+    "tetrahedron": [_unit(v) for v in [(1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)]],
+    "dodecahedron": [_unit(v) for v in _cyclic((0.0, 1.0, PHI)) + _cyclic((0.0, 1.0, -PHI))],
+    "icosahedron": [_unit(v) for v in [(1, 1, 1), (1, 1, -1), (1, -1, 1), (-1, 1, 1)]
+                    + _cyclic((0.0, 1.0 / PHI, PHI)) + _cyclic((0.0, 1.0 / PHI, -PHI))],
+}
+
+
+def _normals_emit(normals, paired: bool):
+    def term(n):
+        d = f"dot(q, (vec_t)({', '.join(lit(x) for x in n)}))"
+        return f"fabs({d})" if paired else d
+
+    def emit(c) -> str:
+        body = f"real d = {term(normals[0])}; "
+        for n in normals[1:]:
+            body += f"d = fmax(d, {term(n)}); "
+        return body + f"return {c.slot(0)} * length(q) / d;"
+    return emit
+
+
+# ---- independent float64 normal sets for the references ---------------------------------------
+
+def _signs(v):
+    """Every sign pattern of v (zeros stay zero), deduplicated."""
+    out = set()
+    for s in itertools.product((1.0, -1.0), repeat=len(v)):
+        out.add(tuple(a * b for a, b in zip(s, v)))
+    return sorted(out)
+
+
+def _ref_normals(kind: str) -> np.ndarray:
+    if kind == "tetrahedron":  # (+-1, +-1, +-1) with an even number of minus signs
+        vs = [s for s in _signs((1.0, 1.0, 1.0)) if sum(x < 0 for x in s) % 2 == 0]
+    elif kind == "octahedron":
+        vs = _signs((1.0, 1.0, 1.0))
+    elif kind == "dodecahedron":  # face normals = the icosahedron's vertices
+        vs = [p for s in _signs((0.0, 1.0, PHI)) for p in _cyclic(s)]
+    elif kind == "icosahedron":  # face normals = the dodecahedron's vertices
+        vs = _signs((1.0, 1.0, 1.0)) + [p for s in _signs((0.0, PHI - 1.0, PHI)) for p in _cyclic(s)]
+    else:
+        raise KeyError(kind)
+    a = np.array(sorted(set(vs)), dtype=np.float64)
+    return a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
+REF_NORMALS = {k: _ref_normals(k) for k in ("tetrahedron", "octahedron", "dodecahedron", "icosahedron")}
+assert [len(REF_NORMALS[k]) for k in REF_NORMALS] == [4, 8, 12, 20]
+
+
+def _polytope_ref(kind):
+    def ref(q, v, kids, dim, **_):
+        u = q / norm(q)[:, None]
+        return v[0] / np.max(u @ REF_NORMALS[kind].T, axis=1)
+    return ref
+
+
+# ---------------------------------------------------------------------------------------------
+# box and ellipsoid
+
+def _box_ref(q, v, kids, dim, **_):
+    # Ray / slab intersection: the ray s*u leaves the slab |x_i| <= a_i at s = a_i / |u_i|.
+    u = q / norm(q)[:, None]
+    half = np.array(v, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        exits = np.where(u != 0, half / np.abs(u), np.inf)
+    return np.min(exits, axis=1)
+
+
+_ABC = [ParamSpec("a", default=1.0, **SIZE, doc="half-extent along x"),
+        ParamSpec("b", default=1.0, **SIZE, doc="half-extent along y"),
+        ParamSpec("c", default=1.0, **SIZE, doc="half-extent along z")]
+
+register(Primitive(
+    name="box", dims=THREE_D, params=_ABC,
+    emit=lambda c: (f"vec_t d = fabs(q) / (vec_t)({c.slot(0)}, {c.slot(1)}, {c.slot(2)}); "
+                    f"return length(q) / CLBOX_HMAX(d);"),
+    reference=_box_ref,
+    doc="axis-aligned box with half-extents a, b, c along x, y, z (box(h, h, h) is cube(h))",
+))
+
+
+def _ellipsoid_ref(q, v, kids, dim, **_):
+    # Substitute rho*u into (x/a)^2 + (y/b)^2 + (z/c)^2 = 1 and solve for rho.
+    u = q / norm(q)[:, None]
+    return 1.0 / np.sqrt(np.sum((u / np.array(v)) ** 2, axis=1))
+
+
+register(Primitive(
+    name="ellipsoid", dims=THREE_D,
+    params=[ParamSpec("a", default=1.0, **SIZE, doc="semi-axis along x"),
+            ParamSpec("b", default=1.0, **SIZE, doc="semi-axis along y"),
+            ParamSpec("c", default=1.0, **SIZE, doc="semi-axis along z")],
+    emit=lambda c: (f"vec_t w = q / (vec_t)({c.slot(0)}, {c.slot(1)}, {c.slot(2)}); "
+                    f"return length(q) / length(w);"),
+    reference=_ellipsoid_ref,
+    doc="ellipsoid (x/a)^2 + (y/b)^2 + (z/c)^2 = 1 with semi-axes a, b, c along x, y, z",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# Platonic solids by inradius
+
+_H = [ParamSpec("h", default=1.0, **SIZE, doc="inradius (centre to face)")]
+
+register(Primitive(
+    name="octahedron", dims=THREE_D, params=_H,
+    # max |q . (+-1, +-1, +-1)/sqrt3| = L1(q)/sqrt3: the reference's octahedron, L1 <= sqrt3 h.
+    emit=lambda c: f"return {lit(SQRT3)} * {c.slot(0)} * length(q) / clbox_l1(q);",
+    reference=_polytope_ref("octahedron"),
+    doc="regular octahedron with inradius h (the reference's platonic octahedron): vertices on the axes "
+        "at sqrt(3)*h, i.e. |x| + |y| + |z| <= sqrt(3)*h",
+))
+
+register(Primitive(
+    name="tetrahedron", dims=THREE_D, params=_H,
+    emit=_normals_emit(C_NORMALS["tetrahedron"], paired=False),
+    reference=_polytope_ref("tetrahedron"),
+    doc="regular tetrahedron with inradius h: face normals (1,1,1), (1,-1,-1), (-1,1,-1), (-1,-1,1) "
+        "over sqrt(3); vertices at 3h opposite them",
+))
+
+register(Primitive(
+    name="dodecahedron", dims=THREE_D, params=_H,
+    emit=_normals_emit(C_NORMALS["dodecahedron"], paired=True),
+    reference=_polytope_ref("dodecahedron"),
+    doc="regular dodecahedron with inradius h: 12 faces with normals along (0, +-1, +-phi) and its "
+        "cyclic permutations (phi the golden ratio)",
+))
+
+register(Primitive(
+    name="icosahedron", dims=THREE_D, params=_H,
+    emit=_normals_emit(C_NORMALS["icosahedron"], paired=True),
+    reference=_polytope_ref("icosahedron"),
+    doc="regular icosahedron with inradius h: 20 faces with normals along (+-1, +-1, +-1) and "
+        "(0, +-1/phi, +-phi) with its cyclic permutations",
+))
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's 3D Gielis supershape (math note 2.3)
+
+_SS3_NAMES = ("s", "m1", "n1", "n2", "n3", "m2", "n4", "n5", "n6", "theta", "phi")
+
+
+def _ss3_pack(dim, v):
+    # The angle offsets are degrees for the user and radians in the kernel (the reference's units).
+    return [*v[:9], math.radians(v[9]), math.radians(v[10])]
+
+
+def _ss3_emit(c) -> str:
+    s, m1, n1, n2, n3, m2, n4, n5, n6, th, ph = (c.slot(i) for i in range(11))
+    return (
+        # The direction, so the reference's atan2(qy, 1e-5) substitution for qx = 0 is scale-free;
+        # -0 in y is read as +0 so the negative x axis always has phi0 = +pi.
+        "vec_t u = q / length(q); "
+        "real ux = (u.x == (real)0) ? (real)1e-5 : u.x; "
+        "real uy = (u.y == (real)0) ? (real)0 : u.y; "
+        # theta0 - pi/2 with theta0 = arccos(uz): -atan2(uz, sqrt(ux^2 + uy^2)) is the same angle,
+        # exact at and near the poles, with no arccos domain to clamp.
+        f"real mu = -atan2(u.z, sqrt(u.x * u.x + u.y * u.y)) + {th}; "
+        f"real lam = atan2(uy, ux) + {ph}; "
+        f"real x1 = {m1} * lam * (real)0.25; real x2 = {m2} * mu * (real)0.25; "
+        + gielis_log_c("x1", n1, n2, n3, "(real)1", "(real)1", "r1") + " "
+        + gielis_log_c("x2", n4, n5, n6, "(real)1", "(real)1", "r2") + " "
+        + "real cm = r1 * cos(mu); real sm = sin(mu); "
+        f"return {s} * r2 * sqrt(cm * cm + sm * sm);"
+    )
+
+
+def _ss3_ref(q, v, kids, dim, **_):
+    s, m1, n1, n2, n3, m2, n4, n5, n6, th_deg, ph_deg = v
+    u = q / norm(q)[:, None]
+    ux = np.where(u[:, 0] == 0, 1e-5, u[:, 0])
+    uy = np.where(u[:, 1] == 0, 0.0, u[:, 1])
+    uz = u[:, 2]
+    # theta0 = arccos(uz), by the chord to the nearer pole (arccos itself loses digits near +-1).
+    up = 2.0 * np.arcsin(np.clip(norm(u - np.array([0.0, 0.0, 1.0])) / 2.0, 0.0, 1.0))
+    down = np.pi - 2.0 * np.arcsin(np.clip(norm(u + np.array([0.0, 0.0, 1.0])) / 2.0, 0.0, 1.0))
+    theta0 = np.where(uz >= 0, up, down)
+    phi0 = np.arctan2(uy, ux)
+    theta = theta0 - np.pi / 2 + np.deg2rad(th_deg)
+    phi = phi0 + np.deg2rad(ph_deg)
+    lam, mu = phi, theta
+    r1 = gielis_ref(m1 * lam / 4.0, n1, n2, n3)
+    r2 = gielis_ref(m2 * mu / 4.0, n4, n5, n6)
+    i2 = s * s * r2 * r2 * (r1 * r1 * np.cos(mu) ** 2 + np.sin(mu) ** 2)
+    return np.sqrt(i2)
+
+
+_M = dict(lo=-20.0, hi=20.0)
+_ANGLE = dict(lo=-360.0, hi=360.0)
+
+register(Primitive(
+    name="supershape3", dims=THREE_D,
+    params=[ParamSpec("s", default=1.0, **SIZE, doc="overall size"),
+            ParamSpec("m1", default=0.0, **_M, doc="longitude symmetry"),
+            ParamSpec("n1", default=1.0, **EXPONENT, doc="longitude overall exponent"),
+            ParamSpec("n2", default=1.0, **EXPONENT, doc="longitude cos exponent"),
+            ParamSpec("n3", default=1.0, **EXPONENT, doc="longitude sin exponent"),
+            ParamSpec("m2", default=0.0, **_M, doc="latitude symmetry"),
+            ParamSpec("n4", default=1.0, **EXPONENT, doc="latitude overall exponent"),
+            ParamSpec("n5", default=1.0, **EXPONENT, doc="latitude cos exponent"),
+            ParamSpec("n6", default=1.0, **EXPONENT, doc="latitude sin exponent"),
+            ParamSpec("theta", default=0.0, **_ANGLE, doc="latitude offset, degrees (ThetaPiOffset)"),
+            ParamSpec("phi", default=0.0, **_ANGLE, doc="longitude offset, degrees (PhiPiOffset)")],
+    emit=_ss3_emit, reference=_ss3_ref, pack=_ss3_pack, nslots=lambda dim: 11,
+    doc="the paper's 3D Gielis supershape, exactly as its reference shader computes |I| (the spherical "
+        "product of two supercircles r1(longitude; m1, n1..n3) and r2(latitude; m2, n4..n6), size s, at "
+        "the parametric angles, not the true ray hit); theta/phi offsets in degrees (0 matches the "
+        "reference), radii clamped to [1e-6, 1e6]; Fig. 4c is supershape3(2.528, 4, 5, 5, 5, 4, 5, 5, 5)",
+))
