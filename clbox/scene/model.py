@@ -45,7 +45,7 @@ class Fractal:
     fold: float = _f(1.0, min=0.0)
     scale: float = _f(1.913828)
     shape: str = _f("cube(2.528)")
-    min_shape: str = _f("sphere(1.502137)")
+    min_shape: str = _f("ball(1.502137)")
     min_scale: str | float = _f("ratio", number_ok=True)
     min_factor: float = _f(1.0)
     shape_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")

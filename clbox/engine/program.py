@@ -1,0 +1,326 @@
+"""Scene -> kernel structure -> OpenCL source, build options and the real parameter buffer.
+
+The structure (and so the source) depends only on the dimension, the two shape expressions' *structure*,
+the fractal kind, whether min_scale is "ratio", and the precision. Every number (fractal, camera,
+shading, $params) is written into the parameter buffer P, whose engine part has the fixed layout
+``ENGINE_SLOTS`` (offsets reach the kernel as ``CLBOX_SL_<NAME>`` defines); shape slots follow it.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..codegen import assemble, emit_shapes
+from ..codegen.shapes import SlotLayout
+from ..dsl import CheckedShape, compile_shape
+from ..dsl.evaluate import evaluate
+from ..dsl.parser import parse
+from ..dsl.resolve import Resolver
+from ..errors import DslError, RenderError, SceneError
+from ..scene.model import Scene, vector_for_dim
+from ..span import Source
+
+# (name, count): the engine's fixed part of P. The order is arbitrary but fixed.
+ENGINE_SLOTS: tuple[tuple[str, int], ...] = (
+    # fractal
+    ("FOLD", 1), ("SCALE", 1), ("BAILOUT", 1), ("BAIL2", 1), ("MIN_SCALE", 1), ("MIN_FACTOR", 1),
+    ("ABS_SM1", 1), ("DE_TAIL", 1), ("Z1", 1), ("Z2", 1), ("SHAPE_C", 4), ("MIN_C", 4), ("JULIA", 4),
+    ("ITERS", 1), ("COLOR_ITERS", 1), ("ROTATE", 1), ("ROT", 9), ("SLICE", 16),
+    # 2D view and look
+    ("VIEW_C", 2), ("VIEW_W", 1), ("PRE_ITERS", 1), ("COLORING", 1), ("COLOR_FACTOR", 1), ("COLOR_C", 1),
+    ("PHASE", 3), ("GRAYSCALE", 1), ("FADE", 1), ("FLATTEN", 1), ("ESCAPE_COLOR", 3), ("EXPOSURE2D", 1),
+    ("GAMMA2D", 1), ("BRIGHTNESS2D", 1), ("CONTRAST2D", 1), ("SATURATION2D", 1),
+    # render
+    ("AA", 1), ("MAX_STEPS", 1), ("DETAIL", 1), ("FUDGE", 1), ("MAX_DIST", 1),
+    # camera
+    ("EYE", 3), ("DIR", 3), ("RIGHT", 3), ("UP", 3), ("FOV", 1),
+    # 3D look
+    ("BASE_COLOR", 3), ("ORBIT_STRENGTH", 1), ("TRAP_X", 4), ("TRAP_Y", 4), ("TRAP_Z", 4), ("TRAP_R", 4),
+    ("CYCLE", 1), ("CYCLES", 1), ("AO", 1), ("AO_COLOR", 3), ("AO_DETAIL", 1), ("SPOT_LIGHT", 4),
+    ("SPOT_L", 3), ("CAM_LIGHT", 4), ("CAM_LIGHT_MIN", 1), ("SPECULAR", 1), ("SPEC_EXP", 1), ("SPEC_MAX", 1),
+    ("SHADOWS", 1), ("SHADOW_SOFT", 1), ("FOG", 1), ("BACKGROUND", 3), ("GRADIENT", 1), ("TONE", 1),
+    ("EXPOSURE", 1), ("GAMMA", 1), ("BRIGHTNESS", 1), ("CONTRAST", 1), ("SATURATION", 1),
+)
+
+TONES = {"linear": 0, "reinhard": 1, "filmic": 2, "exponential": 3}
+PASSES_2D = ("RGBA", "iterations")
+PASSES_3D = ("RGBA", "Z", "N", "steps", "trap")
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Everything the program text depends on (the memo key of a built program)."""
+
+    dim: int
+    shape_sig: str
+    min_shape_sig: str
+    kind: str
+    ratio: bool
+    precision: str
+
+
+@dataclass
+class EngineProgram:
+    structure: Structure
+    source: str
+    options: tuple[str, ...]
+    layout: SlotLayout
+    kernel_name: str
+    kernel_hash: str
+
+    @property
+    def passes(self) -> tuple[str, ...]:
+        return PASSES_2D if self.structure.dim == 2 else PASSES_3D
+
+
+def _engine_layout() -> SlotLayout:
+    layout = SlotLayout()
+    for name, count in ENGINE_SLOTS:
+        layout.reserve(name, count)
+    return layout
+
+
+def _shape_signature(shape) -> str:
+    """The shape tree's structure: kinds, arity and formula shape, with every number and $param erased."""
+    from .. import ir
+
+    def scal(e) -> str:
+        if isinstance(e, (ir.Const, ir.Param)):
+            return "#"
+        if isinstance(e, ir.Coord):
+            return f"c{e.index}"
+        if isinstance(e, ir.Unary):
+            return f"(-{scal(e.arg)})"
+        if isinstance(e, ir.Binary):
+            return f"({scal(e.left)}{e.op}{scal(e.right)})"
+        return f"{e.name}({','.join(scal(a) for a in e.args)})"
+
+    def node(n) -> str:
+        args = ",".join(scal(a) for a in n.args) if n.kind == "gauge" else str(len(n.args))
+        return f"{n.kind}[{args}]({','.join(node(c) for c in n.children)})"
+
+    return node(shape)
+
+
+def compile_scene_shapes(scene: Scene) -> tuple[CheckedShape, CheckedShape]:
+    dim = scene.fractal.dim
+    shape = compile_shape(Source(scene.fractal.shape, "fractal.shape"), dim)
+    min_shape = compile_shape(Source(scene.fractal.min_shape, "fractal.min_shape"), dim)
+    return shape, min_shape
+
+
+def min_scale_value(scene: Scene) -> float | None:
+    """None for "ratio", else the constant (a number, or a scalar DSL expression of $params)."""
+    ms = scene.fractal.min_scale
+    if isinstance(ms, bool):
+        raise SceneError(f"fractal.min_scale must be \"ratio\" or a number, not {ms!r}")
+    if isinstance(ms, (int, float)):
+        return float(ms)
+    text = str(ms).strip()
+    if text == "ratio":
+        return None
+    source = Source(text, "fractal.min_scale")
+    prog = parse(source)
+    res = Resolver(source, scene.fractal.dim)
+    for let in prog.lets:
+        res.lets[let.name] = res.node(let.value)
+    val = res.node(prog.body)
+    if val.scalar is None:
+        raise DslError("fractal.min_scale must be \"ratio\", a number or a scalar expression such as "
+                       "\"2.528^2/1.502137^2\", not a shape", source, val.span)
+    from .. import ir
+    missing = sorted(ir.scalar_params(val.scalar) - set(scene.params))
+    if missing:
+        raise DslError(f"${missing[0]} has no value: set it in the scene's [params]", source, val.span)
+    v = float(evaluate(val.scalar, scene.params))
+    if not math.isfinite(v):
+        raise DslError(f"fractal.min_scale evaluates to {v}", source, val.span)
+    return v
+
+
+def structure_of(scene: Scene, shapes=None) -> Structure:
+    shape, min_shape = shapes or compile_scene_shapes(scene)
+    return Structure(scene.fractal.dim, _shape_signature(shape.shape), _shape_signature(min_shape.shape),
+                     scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision)
+
+
+def build_source(scene: Scene, shapes=None) -> EngineProgram:
+    """The program for a scene's structure (source, options, slot layout); values are not read here
+    except to classify min_scale."""
+    shapes = shapes or compile_scene_shapes(scene)
+    st = structure_of(scene, shapes)
+    layout = _engine_layout()
+    prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
+    defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items()}
+    if st.kind == "juliabox":
+        defines["CLBOX_JULIA"] = 1
+    if st.ratio:
+        defines["CLBOX_MIN_RATIO"] = 1
+    kernel_file = "render2d.cl" if st.dim == 2 else "render3d.cl"
+    source = assemble(st.dim, prog.source, kernel_file, defines)
+    options = ("-DCLBOX_DOUBLE",) if st.precision == "double" else ()
+    digest = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
+    name = "clbox_render2d" if st.dim == 2 else "clbox_render3d"
+    return EngineProgram(st, source, options, layout, name, digest)
+
+
+# -- values ------------------------------------------------------------------------------------------
+
+def _unit(v, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    n = float(np.linalg.norm(a))
+    if not math.isfinite(n) or n == 0.0:
+        raise SceneError(f"{what} must be a non-zero vector, got {tuple(a)}")
+    return a / n
+
+
+def rotation_matrix3(axis, angle_deg: float) -> np.ndarray:
+    """Rodrigues rotation of P by angle about the normalised axis (right-handed)."""
+    k = _unit(axis, "fractal.rotation_axis")
+    a = math.radians(angle_deg)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * (K @ K)
+
+
+def rotation_matrix2(angle_deg: float) -> np.ndarray:
+    a = math.radians(angle_deg)
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def slice_matrix(sl) -> np.ndarray:
+    """R such that P4 = R (x, y, z, w): rotations in the xw, then yw, then zw plane (degrees)."""
+    R = np.eye(4)
+    for axis, angle in ((0, sl.xw), (1, sl.yw), (2, sl.zw)):
+        a = math.radians(angle)
+        G = np.eye(4)
+        G[axis, axis] = G[3, 3] = math.cos(a)
+        G[axis, 3] = -math.sin(a)
+        G[3, axis] = math.sin(a)
+        R = G @ R
+    return R
+
+
+def camera_frame(cam) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """eye, forward, right, up (orthonormal) as the reference's 3D.frag builds them."""
+    eye = np.asarray(cam.eye, dtype=np.float64)
+    fwd = _unit(np.asarray(cam.target, dtype=np.float64) - eye, "camera.target - camera.eye")
+    up = np.asarray(cam.up, dtype=np.float64)
+    up = _unit(up - np.dot(fwd, up) * fwd, "camera.up (orthogonalised against the view direction)")
+    right = _unit(np.cross(fwd, up), "camera right vector")
+    return eye, fwd, right, up
+
+
+def spot_direction(spot_dir) -> np.ndarray:
+    """The reference's spherical SpotLightDir (x, y) -> unit vector (it uses 3.1415 for pi)."""
+    x, y = float(spot_dir[0]), float(spot_dir[1])
+    pi = 3.1415
+    v = np.array([math.sin(x * pi) * math.cos(y * pi / 2), math.sin(y * pi / 2) * math.sin(x * pi),
+                  math.cos(x * pi)])
+    return v / np.linalg.norm(v)
+
+
+def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
+    """The parameter buffer P for this scene's values (engine slots + shape slots)."""
+    layout = prog.layout
+    buf = np.zeros(max(layout.size, 1), dtype=np.float64)
+
+    def put(name: str, value) -> None:
+        off, count = layout.reserved[name]
+        v = np.ravel(np.asarray(value, dtype=np.float64))
+        if len(v) > count:
+            raise AssertionError(f"slot {name} holds {count} values, got {len(v)}")
+        buf[off:off + len(v)] = v
+
+    f, dim = scene.fractal, scene.fractal.dim
+    S = float(f.scale)
+    ms = min_scale_value(scene)
+    put("FOLD", f.fold)
+    put("SCALE", S)
+    put("BAILOUT", f.bailout)
+    put("BAIL2", f.bailout * f.bailout)
+    put("MIN_SCALE", 1.0 if ms is None else ms)
+    put("MIN_FACTOR", f.min_factor)
+    put("ABS_SM1", abs(S - 1.0))
+    put("DE_TAIL", abs(S) ** (1 - f.iterations) if S != 0 else 0.0)
+    put("Z1", math.copysign(f.z1 * f.z1, f.z1))
+    put("Z2", math.copysign(f.z2 * f.z2, f.z2))
+    put("SHAPE_C", vector_for_dim(f.shape_center, dim))
+    put("MIN_C", vector_for_dim(f.min_center, dim))
+    put("JULIA", vector_for_dim(f.julia, dim))
+    put("ITERS", f.iterations)
+    put("COLOR_ITERS", scene.shading.color_iterations)
+    rotate = dim in (2, 3) and f.rotation_angle % 360.0 != 0.0
+    put("ROTATE", 1.0 if rotate else 0.0)
+    if rotate:
+        put("ROT", rotation_matrix2(f.rotation_angle) if dim == 2 else rotation_matrix3(f.rotation_axis, f.rotation_angle))
+    if dim == 4:
+        R = slice_matrix(scene.slice)
+        # P4 = x*R[:,0] + y*R[:,1] + z*R[:,2] + w*R[:,3]
+        put("SLICE", np.concatenate([R[:, 0], R[:, 1], R[:, 2], scene.slice.w * R[:, 3]]))
+    v, s2 = scene.view, scene.shading2d
+    put("VIEW_C", v.center)
+    put("VIEW_W", v.width)
+    put("PRE_ITERS", s2.pre_iterations)
+    put("COLORING", s2.coloring)
+    put("COLOR_FACTOR", s2.color_factor)
+    put("COLOR_C", s2.color_c)
+    put("PHASE", s2.phase)
+    put("GRAYSCALE", float(s2.grayscale))
+    put("FADE", s2.fade)
+    put("FLATTEN", float(s2.flatten_escape))
+    put("ESCAPE_COLOR", s2.escape_color)
+    put("EXPOSURE2D", s2.exposure)
+    put("GAMMA2D", s2.gamma)
+    put("BRIGHTNESS2D", s2.brightness)
+    put("CONTRAST2D", s2.contrast)
+    put("SATURATION2D", s2.saturation)
+    r = scene.render
+    put("AA", r.aa)
+    put("MAX_STEPS", r.max_steps)
+    put("DETAIL", r.detail)
+    put("FUDGE", r.fudge)
+    put("MAX_DIST", r.max_distance)
+    if dim >= 3:
+        eye, fwd, right, up = camera_frame(scene.camera)
+        put("EYE", eye)
+        put("DIR", fwd)
+        put("RIGHT", right)
+        put("UP", up)
+        put("FOV", math.tan(math.radians(scene.camera.fov) / 2))
+    sh = scene.shading
+    put("BASE_COLOR", sh.base_color)
+    put("ORBIT_STRENGTH", sh.orbit_strength)
+    put("TRAP_X", sh.trap_x)
+    put("TRAP_Y", sh.trap_y)
+    put("TRAP_Z", sh.trap_z)
+    put("TRAP_R", sh.trap_r)
+    put("CYCLE", float(sh.cycle_colors))
+    put("CYCLES", sh.cycles)
+    put("AO", sh.ao)
+    put("AO_COLOR", sh.ao_color)
+    put("AO_DETAIL", sh.ao_detail)
+    put("SPOT_LIGHT", sh.spot_light)
+    put("SPOT_L", spot_direction(sh.spot_dir))
+    put("CAM_LIGHT", sh.cam_light)
+    put("CAM_LIGHT_MIN", sh.cam_light_min)
+    put("SPECULAR", sh.specular)
+    put("SPEC_EXP", sh.specular_exp)
+    put("SPEC_MAX", sh.specular_max)
+    put("SHADOWS", sh.shadows)
+    put("SHADOW_SOFT", sh.shadow_soft)
+    put("FOG", sh.fog)
+    put("BACKGROUND", sh.background)
+    put("GRADIENT", sh.gradient_background)
+    put("TONE", TONES[sh.tone])
+    put("EXPOSURE", sh.exposure)
+    put("GAMMA", sh.gamma)
+    put("BRIGHTNESS", sh.brightness)
+    put("CONTRAST", sh.contrast)
+    put("SATURATION", sh.saturation)
+    layout.fill(buf, scene.params)
+    if not np.all(np.isfinite(buf)):
+        raise RenderError("a scene value is not finite (check the fractal, camera and shading numbers)")
+    return buf.astype(dtype)
