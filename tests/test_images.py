@@ -336,3 +336,18 @@ def test_file_checksum(tmp_path):
     assert file_checksum(path) == hashlib.sha256(path.read_bytes()).hexdigest()
     other = write_image(tmp_path / "b.exr", {"RGBA": _rgba(5)}, META)
     assert file_checksum(other) != file_checksum(path)
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    """mkstemp creates 0600 files; a finished frame must be readable like any other file."""
+    import os
+    import stat
+
+    import numpy as np
+
+    from clbox.output import write_image
+
+    out = write_image(tmp_path / "f.png", {"RGBA": np.zeros((4, 4, 4), np.float32)})
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask

@@ -12,6 +12,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..fsutil import make_public
 from ..errors import RenderError
 
 NAME = "manifest.json"
@@ -67,6 +68,7 @@ class Manifest:
                 fh.write(text)
                 fh.flush()
                 os.fsync(fh.fileno())
+            make_public(tmp)
             os.replace(tmp, self.path)
         except OSError as err:
             try:

@@ -21,6 +21,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..fsutil import make_public
 from ..errors import RenderError
 from .colour import dequantise, quantise, srgb_decode, srgb_encode, to_display
 
@@ -287,6 +288,7 @@ def write_image(
     try:
         _write_pixels(tmp, spec, pixels)
         _fsync_file(tmp)
+        make_public(tmp)
         os.replace(tmp, path)
     except BaseException as exc:
         try:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RenderError
+from ..fsutil import make_public
 from .images import _check_folder, image_info, read_display
 
 __all__ = ["CODECS", "FRAME_EXTENSIONS", "encode_video", "find_sequence", "ffmpeg_exe"]
@@ -234,6 +235,7 @@ def encode_video(
         count = _count_frames(tmp)
         if count != len(paths):
             raise RenderError(f"{output}: encoded video has {count} frames, expected {len(paths)}")
+        make_public(tmp)
         os.replace(tmp, output)
     except BaseException as exc:
         if proc is not None and proc.poll() is None:
