@@ -30,17 +30,15 @@ class SourceError(ClboxError):
         if self.source is None or self.span is None:
             prefix = f"{self.source.name}: " if self.source is not None else ""
             return prefix + self.message
-        line, col = self.source.file_position(self.span)
-        text = self.source.line_text(self.span.line)
-        width = 1
-        if self.span.end_line == self.span.line and self.span.end_col > self.span.col:
-            width = self.span.end_col - self.span.col
-        start = self.span.col - 1 + (self.source.col_offset if self.span.line == 1 else 0)
-        shown = self.source.line_text(self.span.line)
-        if self.source.col_offset and self.span.line == 1:
-            shown = " " * self.source.col_offset + text
-        caret = " " * max(start, 0) + "^" + "~" * max(width - 1, 0)
-        return f"{self.source.name}:{line}:{col}: {self.message}\n  {shown}\n  {caret}"
+        src, span = self.source, self.span
+        line, col = src.file_position(span)
+        width = span.end_col - span.col if span.end_line == span.line and span.end_col > span.col else 1
+        if src.file_text is not None:
+            shown = (src.file_text.split("\n") + [""])[line - 1]
+        else:
+            shown = " " * (src.col_offset if span.line == 1 else 0) + src.line_text(span.line)
+        caret = " " * max(col - 1, 0) + "^" + "~" * max(width - 1, 0)
+        return f"{src.name}:{line}:{col}: {self.message}\n  {shown}\n  {caret}"
 
 
 class DslError(SourceError, ValueError):

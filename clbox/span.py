@@ -26,6 +26,7 @@ class Source:
     name: str = "<expr>"
     line_offset: int = 0  # lines before this text in its file (a DSL string inside a TOML file)
     col_offset: int = 0  # columns before the text on its first line
+    file_text: str | None = None  # the enclosing file, to quote its real line in messages
 
     def line_text(self, line: int) -> str:
         lines = self.text.split("\n")  # lark counts lines by \n only; so must we

@@ -835,8 +835,9 @@ def _expr_source(path: tuple[str, ...], text: str, layer: _Layer) -> Source:
         return Source(text, f"<{key}>")
     if loc.content is not None:
         line, col = loc.content
-        return Source(text, loc.source.name, line_offset=line - 1, col_offset=col - 1)
-    return Source(text, loc.source.name, line_offset=(loc.span.line - 1) if loc.span else 0)
+        return Source(text, loc.source.name, line_offset=line - 1, col_offset=col - 1, file_text=loc.source.text)
+    return Source(text, loc.source.name, line_offset=(loc.span.line - 1) if loc.span else 0,
+                  file_text=loc.source.text)
 
 
 def _walk_params(node, out: list) -> None:
