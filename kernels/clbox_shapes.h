@@ -1,23 +1,31 @@
 /* Helpers for generated radial functions. A radial function rho(q) returns the distance from the
- * shape's centre to its boundary along the ray through q; every helper is scale-invariant in q. */
+ * shape's centre to its boundary along the ray through q; every helper is scale-invariant in q.
+ * All of them work lane-wise (see clbox_common.h): q is a vec_t, results are lane_t. */
 #ifndef CLBOX_SHAPES_H
 #define CLBOX_SHAPES_H
 #include "clbox_common.h"
 
-static inline real clbox_linf(vec_t q) { vec_t a = fabs(q); return CLBOX_HMAX(a); }
-static inline real clbox_l1(vec_t q) { vec_t a = fabs(q); return CLBOX_HSUM(a); }
+CLBOX_FN lane_t clbox_linf(vec_t q) { return v_hmax(v_abs(q)); }
+CLBOX_FN lane_t clbox_l1(vec_t q) { return v_hsum(v_abs(q)); }
 
-/* Scale q so its largest component is 1 (radial functions only see the direction); the zero vector,
- * where no direction exists, is read as the +x axis so no radius is ever NaN. */
-static inline vec_t clbox_unitize(vec_t q) {
-    real m = clbox_linf(q);
-    return (m > REAL_TINY && m < REAL_MAX) ? q / m : CLBOX_EX;
+/* The point a radial function sees: radial functions only depend on the direction and every emitter
+ * is safe for points of any moderate size, so q is passed on as it is unless its largest component is
+ * outside [2^-60, 2^60] (never in the fold's normal range; then it is scaled to a largest component of
+ * 1). The zero vector, where no direction exists, is read as the +x axis so no radius is ever NaN. */
+CLBOX_FN vec_t clbox_unitize(vec_t q) {
+    lane_t m = clbox_linf(q);
+    mask_t ok = (m > (real)REAL_TINY) & (m < (real)REAL_MAX);
+    mask_t rescale = ok & ((m < (real)0x1p-60) | (m > (real)0x1p60));
+    if (L_ANY(rescale)) q = v_sel(rescale, v_muls(q, (real)1 / m), q);
+    return v_sel(ok, q, v_ex());
 }
 
 /* A radius that is not finite and positive (only reachable through a user gauge formula or extreme
  * parameters) falls back to 1 rather than poisoning the fold with NaN or infinity. */
-static inline real clbox_guard(real r) { return (r > REAL_TINY && r < REAL_MAX) ? r : (real)1; }
+CLBOX_FN lane_t clbox_guard(lane_t r) {
+    return L_SEL((r > (real)REAL_TINY) & (r < (real)REAL_MAX), r, L(1));
+}
 
 /* Polar angle in [-pi, pi]; atan2(0, 0) is defined as 0 in OpenCL C. */
-static inline real clbox_angle2(real2 q) { return atan2(q.y, q.x); }
+CLBOX_FN lane_t clbox_angle2(lane_t y, lane_t x) { return L_ATAN2(y, x); }
 #endif

@@ -1,43 +1,39 @@
-/* The shape-inversion Mandelbox fold, shared by the 2D, 3D and 4D render kernels.
+/* The shape-inversion Mandelbox fold, shared by the 2D, 3D and 4D render kernels, lane-wise (one pixel
+ * per lane, see clbox_common.h).
  *
  * Every number lives in the real parameter buffer P at the offsets CLBOX_SL_* that clbox.engine.program
  * defines (a fixed engine layout at the front of P, the shape slots after it), so changing a value never
- * rebuilds. Structure comes from defines: CLBOX_DIM, CLBOX_JULIA (C = julia instead of P0) and
- * CLBOX_MIN_RATIO (inside the min shape scale by |I|^2/|K|^2 rather than the constant min_scale).
+ * rebuilds. Structure comes from defines: CLBOX_DIM, CLBOX_W (lanes), CLBOX_JULIA (C = julia instead of
+ * P0) and CLBOX_MIN_RATIO (inside the min shape scale by |I|^2/|K|^2 rather than the constant min_scale).
  * The generated code before this file provides clbox_rho_max(q, P) = |I| and clbox_rho_min(q, P) = |K|.
+ *
+ * Lanes that are not `live` (finished rays, padding pixels) are carried along without being updated, so
+ * a lane's result is exactly what the one-pixel kernel computes for it; loops run while any lane works.
  */
 #ifndef CLBOX_MANDELBOX_H
 #define CLBOX_MANDELBOX_H
 #include "clbox_shapes.h"
 
-static inline vec_t clbox_loadv(__global const real *restrict P, int o) {
-#if CLBOX_DIM == 2
-    return (vec_t)(P[o], P[o + 1]);
-#elif CLBOX_DIM == 3
-    return (vec_t)(P[o], P[o + 1], P[o + 2]);
-#else
-    return (vec_t)(P[o], P[o + 1], P[o + 2], P[o + 3]);
-#endif
-}
-
-static inline real3 clbox_load3(__global const real *restrict P, int o) {
+CLBOX_FN real3 clbox_load3(__global const real *restrict P, int o) {
     return (real3)(P[o], P[o + 1], P[o + 2]);
 }
 
-static inline real4 clbox_load4(__global const real *restrict P, int o) {
+CLBOX_FN real4 clbox_load4(__global const real *restrict P, int o) {
     return (real4)(P[o], P[o + 1], P[o + 2], P[o + 3]);
 }
 
-/* The values the fold loop reads, copied out of P once per work-item. */
+/* The values the fold loop reads, copied out of P once per work-item (loop-invariant scalars). */
 typedef struct {
     real fold, scale, abs_scale, bail2, min_scale, min_factor, abs_sm1, de_tail, z1, z2;
-    vec_t shape_c, min_c, julia;
+    real shape_c[4], min_c[4], julia[4];
     int iters, color_iters, rotate;
     real rot[9];           /* row-major: 3x3 in 3D, 2x2 (first 4) in 2D; unused in 4D */
-#if CLBOX_DIM == 4
-    real4 sl_x, sl_y, sl_z, sl_o; /* the slice map: P4 = x*sl_x + y*sl_y + z*sl_z + sl_o */
-#endif
+    real sl[16];           /* 4D slice map: P4 = x*sl[0..3] + y*sl[4..7] + z*sl[8..11] + sl[12..15] */
 } clbox_frac_t;
+
+/* Work counters of CLBOX_COUNT builds (the benchmark's iteration counts): fold iterations, DE
+ * evaluations and march steps of live lanes, and fold-loop trips and DE calls of the work-item. */
+typedef struct { lane_t fold, de, steps; real trips, calls; } clbox_work_t;
 
 static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     F->fold = P[CLBOX_SL_FOLD];
@@ -50,108 +46,209 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     F->de_tail = P[CLBOX_SL_DE_TAIL];
     F->z1 = P[CLBOX_SL_Z1];
     F->z2 = P[CLBOX_SL_Z2];
-    F->shape_c = clbox_loadv(P, CLBOX_SL_SHAPE_C);
-    F->min_c = clbox_loadv(P, CLBOX_SL_MIN_C);
-    F->julia = clbox_loadv(P, CLBOX_SL_JULIA);
+    for (int k = 0; k < 4; k++) {
+        F->shape_c[k] = P[CLBOX_SL_SHAPE_C + k];
+        F->min_c[k] = P[CLBOX_SL_MIN_C + k];
+        F->julia[k] = P[CLBOX_SL_JULIA + k];
+    }
     F->iters = (int)P[CLBOX_SL_ITERS];
     F->color_iters = (int)P[CLBOX_SL_COLOR_ITERS];
     F->rotate = P[CLBOX_SL_ROTATE] != (real)0;
     for (int k = 0; k < 9; k++) F->rot[k] = P[CLBOX_SL_ROT + k];
-#if CLBOX_DIM == 4
-    F->sl_x = clbox_load4(P, CLBOX_SL_SLICE);
-    F->sl_y = clbox_load4(P, CLBOX_SL_SLICE + 4);
-    F->sl_z = clbox_load4(P, CLBOX_SL_SLICE + 8);
-    F->sl_o = clbox_load4(P, CLBOX_SL_SLICE + 12);
+    for (int k = 0; k < 16; k++) F->sl[k] = P[CLBOX_SL_SLICE + k];
+}
+
+/* A centre (shape_c, min_c, julia) as a point of lanes. */
+CLBOX_FN vec_t clbox_centre(const real *c) {
+#if CLBOX_DIM == 2
+    return v_make(L(c[0]), L(c[1]));
+#elif CLBOX_DIM == 3
+    return v_make(L(c[0]), L(c[1]), L(c[2]));
+#else
+    return v_make(L(c[0]), L(c[1]), L(c[2]), L(c[3]));
 #endif
 }
 
 /* Per-iteration rotation of P before the box fold (3D: axis-angle matrix; 2D: in-plane; 4D: none). */
-static inline vec_t clbox_rotate(vec_t p, const clbox_frac_t *F) {
+CLBOX_FN vec_t clbox_rotate(vec_t p, const real *R) {
 #if CLBOX_DIM == 2
-    return (vec_t)(F->rot[0] * p.x + F->rot[1] * p.y, F->rot[2] * p.x + F->rot[3] * p.y);
+    return v_make(R[0] * p.x + R[1] * p.y, R[2] * p.x + R[3] * p.y);
 #elif CLBOX_DIM == 3
-    return (vec_t)(F->rot[0] * p.x + F->rot[1] * p.y + F->rot[2] * p.z,
-                   F->rot[3] * p.x + F->rot[4] * p.y + F->rot[5] * p.z,
-                   F->rot[6] * p.x + F->rot[7] * p.y + F->rot[8] * p.z);
+    return v_make(R[0] * p.x + R[1] * p.y + R[2] * p.z,
+                  R[3] * p.x + R[4] * p.y + R[5] * p.z,
+                  R[6] * p.x + R[7] * p.y + R[8] * p.z);
 #else
     return p;
 #endif
 }
 
 /* Box fold with limit F, per axis: x > F -> 2F - x; x < -F -> -2F - x; otherwise x (exactly: 2x - x = x). */
-static inline vec_t clbox_box_fold(vec_t p, real fold) {
-    return clamp(p, -fold, fold) * (real)2 - p;
-}
-
-/* Shape fold about the inversion centre (3D/4D): scales p and *dr by the same factor. */
-static inline vec_t clbox_shape_fold(vec_t p, real *dr, const clbox_frac_t *F, __global const real *restrict P) {
-    vec_t q = p - F->shape_c;
-    vec_t qm = p - F->min_c;
-    real r2 = dot(q, q);
-    real m2 = dot(qm, qm);
-    real K = clbox_rho_min(qm, P);
-    real K2 = K * K;
-    if (m2 < K2) {
-#ifdef CLBOX_MIN_RATIO
-        real I = clbox_rho_max(q, P);
-        real R = (I * I) / K2;
-#else
-        real R = F->min_scale;
-#endif
-        R *= F->min_factor;
-        q *= R;
-        *dr *= R;
-    } else {
-        real I = clbox_rho_max(q, P);
-        real I2 = I * I;
-        if (r2 < I2) {
-            real R = I2 / fmax(r2, REAL_TINY); /* q = 0 stays 0: no NaN */
-            q *= R;
-            *dr *= R;
-        }
-    }
-    return q + F->shape_c;
-}
+#define E_(c) (L_FMIN(L_FMAX(p.c, L(-fold)), L(fold)) * (real)2 - p.c)
+CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
+#undef E_
 
 #if CLBOX_DIM >= 3
-/* The distance estimate at a point of the fractal's space (3D, or the lifted 4D point), raw (no fudge).
+/* Shape fold about the inversion centre (3D/4D): scales p and *dr by the same factor R, chosen per lane
+ * by region (inside the min shape / inside the inversion shape / outside: R = 1, exact). One division
+ * per lane: R = I^2 / (K^2 or |q|^2). */
+CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_t sc, vec_t mc,
+                                __global const real *restrict P) {
+    vec_t q = v_sub(p, sc);
+    vec_t qm = v_sub(p, mc);
+    lane_t r2 = v_dot(q, q);
+    lane_t m2 = v_dot(qm, qm);
+    lane_t K = clbox_rho_min(qm, P);
+    lane_t K2 = K * K;
+    mask_t in_min = m2 < K2;
+#if CLBOX_W == 1
+    /* The scalar kernel branches (speculation hides the division's latency outside the shapes and the
+     * shape function is skipped where it is not needed); the arithmetic is the packet kernel's. */
+    if (in_min) {
+#ifdef CLBOX_MIN_RATIO
+        lane_t I = clbox_rho_max(q, P);
+        lane_t R = (I * I) / K2;
+        R = R * F->min_factor;
+#else
+        lane_t R = F->min_scale * F->min_factor;
+#endif
+        q = v_muls(q, R);
+        *dr = *dr * R;
+    } else {
+        lane_t I = clbox_rho_max(q, P);
+        lane_t I2 = I * I;
+        if (r2 < I2) {
+            lane_t R = I2 / L_FMAX(r2, L(REAL_TINY));
+            q = v_muls(q, R);
+            *dr = *dr * R;
+        }
+    }
+    return v_add(q, sc);
+#else
+#ifdef CLBOX_MIN_RATIO
+    lane_t I = clbox_rho_max(q, P);
+    lane_t I2 = I * I;
+#else
+    /* the constant min scale needs |I| only outside the min shape: skip it when no lane is there */
+    lane_t I2 = L(0);
+    if (L_ANY(!in_min)) {
+        lane_t I = clbox_rho_max(q, P);
+        I2 = I * I;
+    }
+#endif
+    mask_t in_max = !in_min & (r2 < I2);
+#ifdef CLBOX_MIN_RATIO
+    lane_t R = I2 / L_SEL(in_min, K2, L_FMAX(r2, L(REAL_TINY))); /* q = 0 stays 0: no NaN */
+    R = L_SEL(in_min, R * F->min_factor, R);
+#else
+    lane_t R = I2 / L_FMAX(r2, L(REAL_TINY));
+    R = L_SEL(in_min, L(F->min_scale * F->min_factor), R);
+#endif
+    R = L_SEL(in_min | in_max, R, L(1)); /* outside: R = 1, q * 1 = q exactly */
+    q = v_muls(q, R);
+    *dr = *dr * R;
+    return v_add(q, sc);
+#endif
+}
+
+/* Trap lanes: running min of (|x|, |y|, |z|, |P|^2) after the box fold. */
+typedef struct { lane_t x, y, z, w; } clbox_trap_t;
+
+CLBOX_FN clbox_trap_t clbox_trap_start(void) {
+    clbox_trap_t t;
+    t.x = t.y = t.z = t.w = L(1e4);
+    return t;
+}
+
+/* One fold iteration of the live lanes `act`: rotate, box fold, (trap), shape fold, scale and add c;
+ * then the bailout test. Lanes not in `act` keep p, dr and r2; `act` loses the lanes that bail out. */
+#if CLBOX_DIM == 3
+#define CLBOX_ROTATE_ if (rotate) q = clbox_rotate(q, F->rot);
+#else
+#define CLBOX_ROTATE_
+#endif
+#define CLBOX_TRAP_                                                                         \
+    t.x = L_SEL(act, L_FMIN(L_ABS(q.x), t.x), t.x);                                         \
+    t.y = L_SEL(act, L_FMIN(L_ABS(q.y), t.y), t.y);                                         \
+    t.z = L_SEL(act, L_FMIN(L_ABS(q.z), t.z), t.z);                                         \
+    t.w = L_SEL(act, L_FMIN(q.x * q.x + q.y * q.y + q.z * q.z, t.w), t.w);
+#ifdef CLBOX_COUNT
+#define CLBOX_COUNT_ work->fold += L_SEL(act, L(1), L(0)); work->trips += (real)1;
+#else
+#define CLBOX_COUNT_
+#endif
+#if CLBOX_W == 1
+#define CLBOX_COMMIT_ p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2); it += L_SEL(act, L(1), L(0));
+#else
+#define CLBOX_COMMIT_                                                                       \
+    p = v_sel(act, q, p);                                                                   \
+    dr = L_SEL(act, ndr, dr);                                                               \
+    r2 = v_dot(p, p);                                                                       \
+    act = act & !(r2 > bail2);                                                              \
+    it += L_SEL(act, L(1), L(0));
+#endif
+#define CLBOX_FOLD_STEP_(TRAP)                                                              \
+    {                                                                                       \
+        vec_t q = p;                                                                        \
+        CLBOX_ROTATE_                                                                       \
+        q = clbox_box_fold(q, fold);                                                        \
+        TRAP                                                                                \
+        lane_t ndr = dr;                                                                    \
+        q = clbox_shape_fold(q, &ndr, F, sc, mc, P);                                        \
+        q = v_fmas(q, L(scale), c);                                                         \
+        ndr = ndr * abs_scale + (real)1;                                                    \
+        CLBOX_COUNT_                                                                        \
+        CLBOX_COMMIT_                                                                       \
+    }
+
+/* The distance estimate at a point of the fractal's space (3D, or the lifted 4D point), raw (no fudge),
+ * for the lanes in `live` (the others return garbage and leave *trap alone).
  * trap: running min of (|x|, |y|, |z|, |P|^2) after the box fold over the first color_iters iterations
- * (4D: xyz only). *iters: the 0-based iteration at which |P| passed the bailout, or F->iters. */
-static real clbox_de(vec_t p0, const clbox_frac_t *F, __global const real *restrict P, real4 *trap, int *iters) {
+ * (4D: xyz only). *iters: the 0-based iteration at which |P| passed the bailout, or F->iters.
+ * *work: counted in CLBOX_COUNT builds only. The iterations with a trap update are a loop of their own,
+ * so the main loop carries no trap registers. */
+CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global const real *restrict P,
+                         clbox_trap_t *trap, lane_t *iters, clbox_work_t *work) {
     vec_t p = p0;
 #ifdef CLBOX_JULIA
-    const vec_t c = F->julia;
+    const vec_t c = clbox_centre(F->julia);
 #else
     const vec_t c = p0;
 #endif
-    real dr = (real)1;
-    real r2 = dot(p, p);
-    int i;
-    for (i = 0; i < F->iters; i++) {
-#if CLBOX_DIM == 3
-        if (F->rotate) p = clbox_rotate(p, F);
+    const vec_t sc = clbox_centre(F->shape_c), mc = clbox_centre(F->min_c);
+    const real fold = F->fold, scale = F->scale, abs_scale = F->abs_scale, bail2 = F->bail2;
+    const int n = F->iters, ci = min(F->color_iters, F->iters);
+    const int rotate = F->rotate;
+    clbox_trap_t t = *trap;
+    lane_t dr = L(1);
+    lane_t r2 = v_dot(p, p);
+    lane_t it = L(0);
+    mask_t act = live;
+#ifdef CLBOX_COUNT
+    work->de += L_SEL(live, L(1), L(0));
+    work->calls += (real)1;
 #endif
-        p = clbox_box_fold(p, F->fold);
-        if (i < F->color_iters) {
-            real3 a = p.xyz;
-            *trap = fmin(*trap, (real4)(fabs(a), dot(a, a)));
-        }
-        p = clbox_shape_fold(p, &dr, F, P);
-        p = F->scale * p + c;
-        dr = dr * F->abs_scale + (real)1;
-        r2 = dot(p, p);
-        if (r2 > F->bail2) break;
+    int i = 0;
+    for (; i < ci; i++) {
+        if (!L_ANY(act)) break;
+        CLBOX_FOLD_STEP_(CLBOX_TRAP_)
     }
-    *iters = i;
-    return (sqrt(r2) - F->abs_sm1) / fabs(dr) - F->de_tail;
+    for (; i < n; i++) {
+        if (!L_ANY(act)) break;
+        CLBOX_FOLD_STEP_()
+    }
+    *trap = t;
+    *iters = it;
+    return (L_SQRT(r2) - F->abs_sm1) / L_ABS(dr) - F->de_tail;
 }
 
 /* A point of the 3D view in the fractal's space: itself in 3D, the rotated, offset slice point in 4D. */
-static inline vec_t clbox_lift(real3 p, const clbox_frac_t *F) {
+CLBOX_FN vec_t clbox_lift(lane_t x, lane_t y, lane_t z, const clbox_frac_t *F) {
 #if CLBOX_DIM == 4
-    return p.x * F->sl_x + p.y * F->sl_y + p.z * F->sl_z + F->sl_o;
+    const real *s = F->sl;
+    return v_make(x * s[0] + y * s[4] + z * s[8] + s[12], x * s[1] + y * s[5] + z * s[9] + s[13],
+                  x * s[2] + y * s[6] + z * s[10] + s[14], x * s[3] + y * s[7] + z * s[11] + s[15]);
 #else
-    return p;
+    return v_make(x, y, z);
 #endif
 }
 #endif

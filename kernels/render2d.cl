@@ -1,114 +1,172 @@
 /* 2D escape-time render: the reference's figure_3a/3b iteration with z1/z2 and the smooth colouring of
  * Progressive2DColoring (math note 2.0 "2D figure_3b", 4 "2D escape-time", 5 "2D").
- * One work-item per pixel of a tile; aa x aa stratified sub-samples at (k + 0.5)/aa, averaged in a fixed
- * order. RGBA receives the DISPLAY colour in [0, 1]; "iterations" the escape iteration of the central
- * sub-sample (0-based index of the iteration whose |P| first exceeded the bailout after pre_iterations,
- * or the iteration count if it never did). */
+ * One work-item per packet of CLBOX_W pixels (CLBOX_PW x CLBOX_PH, one per lane; CLBOX_W = 1 is the
+ * one-pixel scalar kernel, the same source; see render3d.cl). aa x aa stratified sub-samples at
+ * (k + 0.5)/aa, averaged in a fixed order. RGBA receives the DISPLAY colour in [0, 1]; "iterations" the
+ * escape iteration of the central sub-sample (0-based index of the iteration whose |P| first exceeded
+ * the bailout after pre_iterations, or the iteration count if it never did). */
 #include "mandelbox.h"
 #include "clbox_post.h"
 
-/* One 2D iteration count and colour (before ^gamma) for the point c0. Returns the reference's i. */
-static int clbox_sample2d(vec_t c0, const clbox_frac_t *F, __global const real *restrict P, real3 *colour) {
+#ifndef CLBOX_PW
+#define CLBOX_PW 1
+#define CLBOX_PH 1
+#endif
+#ifndef CLBOX_LANE_DX
+#define CLBOX_LANE_DX ((real)0)
+#define CLBOX_LANE_DY ((real)0)
+#endif
+
+/* The 2D iteration count and colour (before ^gamma) for the points c0 of the live lanes. Returns the
+ * reference's i per lane. */
+static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __global const real *restrict P,
+                             col_t *colour, clbox_work_t *work) {
     vec_t p = c0;
 #ifdef CLBOX_JULIA
-    const vec_t c = F->julia;
+    const vec_t c = clbox_centre(F->julia);
 #else
     const vec_t c = c0;
 #endif
+    const vec_t sc = clbox_centre(F->shape_c), mc = clbox_centre(F->min_c);
     const int pre = (int)P[CLBOX_SL_PRE_ITERS];
     const int coloring = (int)P[CLBOX_SL_COLORING];
     const real cfac = P[CLBOX_SL_COLOR_FACTOR];
     const real escape = P[CLBOX_SL_BAILOUT];
-    real m = 0, dsum = 0, dist = 0;
-    int i;
-    for (i = 0; i < F->iters; i++) {
-        if (F->rotate) p = clbox_rotate(p, F);
-        p = clbox_box_fold(p, F->fold);
+    const real fold = F->fold, scale = F->scale, z1 = F->z1, z2 = F->z2;
+    const int n = F->iters, rotate = F->rotate;
+    lane_t m = L(0), dsum = L(0), dist = L(0), it = L(0);
+    mask_t act = live;
+    for (int i = 0; i < n; i++) {
+        if (!L_ANY(act)) break;
+        vec_t q = p;
+        if (rotate) q = clbox_rotate(q, F->rot);
+        q = clbox_box_fold(q, fold);
         /* shape inversion, figure_3b form: region tests without the z terms, ratios with them */
-        vec_t q = p - F->shape_c;
-        vec_t qm = p - F->min_c;
-        real r2 = dot(q, q);
-        real m2 = dot(qm, qm);
-        real I = clbox_rho_max(q, P);
-        real K = clbox_rho_min(qm, P);
-        real I2 = I * I, K2 = K * K;
-        real e2 = I2 + F->z2;
-        if (m2 < K2) {
+        vec_t qi = v_sub(q, sc);
+        vec_t qm = v_sub(q, mc);
+        lane_t r2 = v_dot(qi, qi);
+        lane_t m2 = v_dot(qm, qm);
+        lane_t I = clbox_rho_max(qi, P);
+        lane_t K = clbox_rho_min(qm, P);
+        lane_t I2 = I * I, K2 = K * K;
+        lane_t e2 = I2 + z2;
+        mask_t in_min = m2 < K2;
+        mask_t in_max = !in_min & (r2 < I2);
+        lane_t d2 = r2 + z1;
 #ifdef CLBOX_MIN_RATIO
-            q *= (e2 / K2) * F->min_factor;
+        lane_t R = e2 / L_SEL(in_min, K2, L_SEL(d2 != (real)0, d2, L(REAL_TINY)));
+        R = L_SEL(in_min, R * F->min_factor, R);
 #else
-            q *= F->min_scale * F->min_factor;
+        lane_t R = e2 / L_SEL(d2 != (real)0, d2, L(REAL_TINY));
+        R = L_SEL(in_min, L(F->min_scale * F->min_factor), R);
 #endif
-        } else if (r2 < I2) {
-            real d2 = r2 + F->z1;
-            q *= e2 / (d2 != (real)0 ? d2 : REAL_TINY);
-        }
-        p = q + F->shape_c;
-        p = F->scale * p + c;
-        dist = length(p);
+        R = L_SEL(in_min | in_max, R, L(1));
+        qi = v_muls(qi, R);
+        q = v_add(qi, sc);
+        q = v_fmas(q, L(scale), c);
+        lane_t nd = v_len(q);
+        p = v_sel(act, q, p);
+        dist = L_SEL(act, nd, dist);
+#ifdef CLBOX_COUNT
+        work->fold += L_SEL(act, L(1), L(0));
+        work->trips += (real)1;
+#endif
         if (i > pre) {
-            dsum += dist;
-            m = mix(m, dist, cfac);
-            if (dist > escape) break;
+            dsum = L_SEL(act, dsum + dist, dsum);
+            m = L_SEL(act, L_MIX(m, dist, cfac), m);
+            act = act & !(dist > escape);
         }
+        it += L_SEL(act, L(1), L(0));
     }
     const real C = P[CLBOX_SL_COLOR_C];
-    real col;
+    lane_t col;
     if (coloring == 0) {
-        col = (real)1 - log2((real)0.5 * log2(((real)(i - pre) / dsum) / C));
+        col = (real)1 - L_LOG2((real)0.5 * L_LOG2(((it - (real)pre) / dsum) / C));
     } else if (coloring == 1) {
-        col = (real)1 - log2((real)0.5 * log2(m / C));
+        col = (real)1 - L_LOG2((real)0.5 * L_LOG2(m / C));
     } else {
-        col = (real)i + (real)1 - log2((real)0.5 * log2(dist * dist));
+        col = it + (real)1 - L_LOG2((real)0.5 * L_LOG2(dist * dist));
     }
-    if (dist >= escape && P[CLBOX_SL_FLATTEN] != (real)0) {
-        *colour = clbox_load3(P, CLBOX_SL_ESCAPE_COLOR);
-    } else {
-        real3 phase = P[CLBOX_SL_GRAYSCALE] != (real)0 ? (real3)(0) : clbox_load3(P, CLBOX_SL_PHASE);
-        *colour = ((real)0.5 + (real)0.5 * cos((real)6 * col + phase)) * P[CLBOX_SL_FADE];
-    }
-    return i;
+    const real3 phase = P[CLBOX_SL_GRAYSCALE] != (real)0 ? (real3)(0) : clbox_load3(P, CLBOX_SL_PHASE);
+    const real fade = P[CLBOX_SL_FADE];
+    col_t cyc = c_make(((real)0.5 + (real)0.5 * L_COS((real)6 * col + phase.x)) * fade,
+                       ((real)0.5 + (real)0.5 * L_COS((real)6 * col + phase.y)) * fade,
+                       ((real)0.5 + (real)0.5 * L_COS((real)6 * col + phase.z)) * fade);
+    mask_t flat = dist >= escape;
+    if (P[CLBOX_SL_FLATTEN] == (real)0) flat = MASK_FALSE;
+    *colour = c_sel(flat, c_splat3(clbox_load3(P, CLBOX_SL_ESCAPE_COLOR)), cyc);
+    return it;
 }
 
 __kernel void clbox_render2d(__global const real *restrict P, const int x0, const int y0, const int tw,
                              const int th, const int W, const int H, const int passmask,
-                             __global float *restrict rgba, __global float *restrict iters_out) {
-    const int gx = get_global_id(0), gy = get_global_id(1);
-    if (gx >= tw || gy >= th) return;
-    const int px = x0 + gx, py = y0 + gy;
+                             __global float *restrict rgba, __global float *restrict iters_out,
+                             __global float *restrict counters) {
+    const int bx = get_global_id(0) * CLBOX_PW, by = get_global_id(1) * CLBOX_PH;
+    if (bx >= tw || by >= th) {
+#ifdef CLBOX_COUNT
+        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
+        for (int k = 0; k < 5; k++) counters[5 * wi + k] = 0.0f;
+#endif
+        return;
+    }
+    lane_t lx = L(bx) + CLBOX_LANE_DX, ly = L(by) + CLBOX_LANE_DY;
+    const mask_t valid = (lx < (real)tw) & (ly < (real)th);
+    lx = L_MIN(lx, L(tw - 1));
+    ly = L_MIN(ly, L(th - 1));
+    const lane_t px = lx + (real)x0, py = ly + (real)y0;
     clbox_frac_t F;
     clbox_load_frac(&F, P);
+    clbox_work_t work;
+    work.fold = work.de = work.steps = L(0);
+    work.trips = work.calls = 0;
     const int n = (int)P[CLBOX_SL_AA];
     const real gamma = P[CLBOX_SL_GAMMA2D];
-    const real2 centre = (real2)(P[CLBOX_SL_VIEW_C], P[CLBOX_SL_VIEW_C + 1]);
+    const real cx0 = P[CLBOX_SL_VIEW_C], cy0 = P[CLBOX_SL_VIEW_C + 1];
     const real width = P[CLBOX_SL_VIEW_W];
     const real aspect = (real)H / (real)W;
-    real3 acc = (real3)(0);
-    real wsum = 0;
-    int it_keep = 0;
+    col_t acc = c_make(L(0), L(0), L(0));
+    lane_t wsum = L(0);
+    lane_t it_keep = L(0);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
-            real fx = ((real)px + ((real)sx + (real)0.5) / (real)n) / (real)W;
-            real fy = ((real)py + ((real)sy + (real)0.5) / (real)n) / (real)H;
-            real2 c0 = centre + width * (real2)(fx - (real)0.5, ((real)0.5 - fy) * aspect);
-            real3 col;
-            int it = clbox_sample2d(c0, &F, P, &col);
+            lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;
+            lane_t fy = (py + ((real)sy + (real)0.5) / (real)n) / (real)H;
+            vec_t c0 = v_make(cx0 + width * (fx - (real)0.5), cy0 + width * (((real)0.5 - fy) * aspect));
+            col_t col;
+            lane_t it = clbox_sample2d(c0, valid, &F, P, &col, &work);
             if (sx == n / 2 && sy == n / 2) it_keep = it;
-            col = pow(col, (real3)(gamma));
-            if (!(isfinite(col.x) && isfinite(col.y) && isfinite(col.z))) continue; /* NaN: weight 0 */
-            acc += col;
-            wsum += (real)1;
+            col = c_pow(col, gamma);
+            mask_t ok = L_ISFINITE(col.x) & L_ISFINITE(col.y) & L_ISFINITE(col.z); /* NaN: weight 0 */
+            acc = c_make(acc.x + L_SEL(ok, col.x, L(0)), acc.y + L_SEL(ok, col.y, L(0)),
+                         acc.z + L_SEL(ok, col.z, L(0)));
+            wsum += L_SEL(ok, L(1), L(0));
         }
     }
-    const int o = gy * tw + gx;
-    if (passmask & 1) {
-        real3 c = wsum > 0 ? acc / wsum : (real3)(0);
+    col_t c = c_make(acc.x / wsum, acc.y / wsum, acc.z / wsum);
+    c = c_sel(wsum > (real)0, c, c_make(L(0), L(0), L(0)));
+    if (passmask & 1)
         c = clbox_display(c, 0, P[CLBOX_SL_EXPOSURE2D], P[CLBOX_SL_BRIGHTNESS2D], P[CLBOX_SL_SATURATION2D],
                           P[CLBOX_SL_CONTRAST2D], gamma);
-        rgba[4 * o] = (float)c.x;
-        rgba[4 * o + 1] = (float)c.y;
-        rgba[4 * o + 2] = (float)c.z;
-        rgba[4 * o + 3] = 1.0f;
+    for (int k = 0; k < CLBOX_W; k++) {
+        if (!L_LANE(valid, k)) continue;
+        const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
+        if (passmask & 1) {
+            rgba[4 * o] = (float)L_LANE(c.x, k);
+            rgba[4 * o + 1] = (float)L_LANE(c.y, k);
+            rgba[4 * o + 2] = (float)L_LANE(c.z, k);
+            rgba[4 * o + 3] = 1.0f;
+        }
+        if (passmask & 2) iters_out[o] = (float)L_LANE(it_keep, k);
     }
-    if (passmask & 2) iters_out[o] = (float)it_keep;
+#ifdef CLBOX_COUNT
+    {
+        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
+        counters[5 * wi] = (float)L_HSUM(work.fold);
+        counters[5 * wi + 1] = (float)L_HSUM(work.de);
+        counters[5 * wi + 2] = (float)L_HSUM(work.steps);
+        counters[5 * wi + 3] = (float)work.trips;
+        counters[5 * wi + 4] = (float)work.calls;
+    }
+#endif
 }

@@ -1,220 +1,344 @@
 /* 3D render, and the 3D slice of 4D (the DE iterates in CLBOX_DIM = 4 on the lifted point): the
- * reference DE-Raytracer (math note section 8). One work-item per pixel of a tile; aa x aa stratified
- * sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their pre-tone-map
- * colours averaged in a fixed order, then tone map, CSB and 1/gamma: RGBA is the DISPLAY colour.
- * The other passes come from the sub-sample with the nearest hit (the first sub-sample if all miss):
- * Z = ray distance (+inf on a miss), N = world normal (0 on a miss), steps = march steps,
- * trap = (min|x|, min|y|, min|z|, min|P|) used for the colour (0 on a miss). */
+ * reference DE-Raytracer (math note section 8).
+ *
+ * One work-item per PACKET of CLBOX_W pixels: a CLBOX_PW x CLBOX_PH tile of neighbouring pixels (coherent
+ * rays), one per lane (CLBOX_W = 1: the one-pixel-per-work-item scalar kernel, the same source). Lane k
+ * is the pixel (CLBOX_LANE_DX[k], CLBOX_LANE_DY[k]) of the packet; pixels beyond the tile's edge repeat
+ * the last valid pixel and are not written. The march, the normal, AO, shadows and shading run lane-wise
+ * with masks, so every pixel gets exactly the operations of the scalar kernel.
+ *
+ * aa x aa stratified sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their
+ * pre-tone-map colours averaged in a fixed order, then tone map, CSB and 1/gamma: RGBA is the DISPLAY
+ * colour. The other passes come from the sub-sample with the nearest hit (the first sub-sample if all
+ * miss): Z = ray distance (+inf on a miss), N = world normal (0 on a miss), steps = march steps,
+ * trap = (min|x|, min|y|, min|z|, min|P|) used for the colour (0 on a miss).
+ *
+ * Structure defines: CLBOX_NORMAL4 (4-tap tetrahedral normal instead of 6-tap central differences),
+ * CLBOX_COUNT (count work into `counters`, for the benchmark). */
 #include "mandelbox.h"
 #include "clbox_post.h"
 
-#define CLBOX_TRAP_START ((real4)((real)1e4))
+#ifndef CLBOX_PW
+#define CLBOX_PW 1
+#define CLBOX_PH 1
+#endif
+#ifndef CLBOX_LANE_DX
+#define CLBOX_LANE_DX ((real)0)
+#define CLBOX_LANE_DY ((real)0)
+#endif
 
-static inline real clbox_de3(real3 p, const clbox_frac_t *F, __global const real *restrict P, real4 *trap) {
-    int it;
-    return clbox_de(clbox_lift(p, F), F, P, trap, &it);
+/* The DE at a point of the 3D view (lifted through the slice in 4D): the one call site of the fold loop. */
+__attribute__((noinline)) static lane_t clbox_de3(lane_t x, lane_t y, lane_t z, mask_t live, const clbox_frac_t *F,
+                        __global const real *restrict P, clbox_trap_t *trap, clbox_work_t *work) {
+    lane_t it;
+    return clbox_de(clbox_lift(x, y, z, F), live, F, P, trap, &it, work);
 }
 
-static inline real3 clbox_cycle(real3 phase, real s, real cycles) {
-    return (real)0.5 + (real)0.5 * cos(s * cycles + phase);
+CLBOX_FN lane_t clbox_cycle(real phase, lane_t s, real cycles) {
+    return (real)0.5 + (real)0.5 * L_COS(s * cycles + phase);
+}
+
+CLBOX_FN clbox_trap_t clbox_trap_sel(mask_t m, clbox_trap_t a, clbox_trap_t b) {
+    clbox_trap_t t;
+    t.x = L_SEL(m, a.x, b.x);
+    t.y = L_SEL(m, a.y, b.y);
+    t.z = L_SEL(m, a.z, b.z);
+    t.w = L_SEL(m, a.w, b.w);
+    return t;
 }
 
 typedef struct {
-    real3 colour;   /* before tone mapping */
-    real z;
-    real3 n;
-    real steps;
-    real4 trap;
+    col_t colour;   /* before tone mapping */
+    lane_t z;
+    lane_t nx, ny, nz;
+    lane_t steps;
+    clbox_trap_t trap;
 } clbox_sample3d_t;
 
-static void clbox_trace(real3 from, real3 dir, real2 coord, const clbox_frac_t *F,
-                        __global const real *restrict P, clbox_sample3d_t *out) {
+/* One ray per lane from the eye along (dx, dy, dz); (cx, cy) the screen coordinate (background gradient). */
+static void clbox_trace(lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy, mask_t valid,
+                        const clbox_frac_t *F, __global const real *restrict P, clbox_sample3d_t *out,
+                        clbox_work_t *work) {
     const int max_steps = (int)P[CLBOX_SL_MAX_STEPS];
     const real detail = P[CLBOX_SL_DETAIL];
     const real fudge = P[CLBOX_SL_FUDGE];
     const real max_dist = P[CLBOX_SL_MAX_DIST];
-    real4 trap = CLBOX_TRAP_START;
-    real dist = 0, total = 0, eps = 0;
-    int steps;
-    bool hit = false;
-    for (steps = 0; steps < max_steps; steps++) {
-        trap = CLBOX_TRAP_START;
-        real3 p = from + total * dir;
-        dist = clbox_de3(p, F, P, &trap) * fudge;
-        total += dist;
-        eps = total * detail;
-        if (dist < eps) {
-            total -= eps - dist;
-            hit = true;
-            break;
-        }
-        if (total > max_dist) break;
+    const real3 from = clbox_load3(P, CLBOX_SL_EYE);
+    clbox_trap_t trap = clbox_trap_start();
+    lane_t total = L(0), eps = L(0), steps = L(0);
+    mask_t act = valid, hit = MASK_FALSE;
+    for (int s = 0; s < max_steps; s++) {
+        if (!L_ANY(act)) break;
+        clbox_trap_t t = clbox_trap_start();
+        lane_t d = clbox_de3(from.x + total * dx, from.y + total * dy, from.z + total * dz, act, F, P, &t, work)
+                 * fudge;
+        lane_t nt = total + d;
+        lane_t ne = nt * detail;
+        mask_t h = act & (d < ne);
+        total = L_SEL(act, L_SEL(h, nt - (ne - d), nt), total);
+        eps = L_SEL(act, ne, eps);
+        trap = clbox_trap_sel(act, t, trap);
+        hit = hit | h;
+#ifdef CLBOX_COUNT
+        work->steps += L_SEL(act, L(1), L(0));
+#endif
+        act = act & !h & !(nt > max_dist);
+        steps += L_SEL(act, L(1), L(0));
     }
     /* background: BackgroundColor darkened radially by GradientBackground */
-    real3 back = clbox_load3(P, CLBOX_SL_BACKGROUND);
+    col_t back = c_splat3(clbox_load3(P, CLBOX_SL_BACKGROUND));
     const real grad = P[CLBOX_SL_GRADIENT];
-    if (grad > 0) back = mix(back, (real3)(0), length(coord) * grad);
-    out->steps = (real)steps;
-    if (!hit) {
-        out->colour = back;
-        out->z = INFINITY;
-        out->n = (real3)(0);
-        out->trap = (real4)(0);
-        return;
+    if (grad > 0) back = c_mix(back, c_make(L(0), L(0), L(0)), L_SQRT(cx * cx + cy * cy) * grad);
+    out->steps = steps;
+    out->colour = back;
+    out->z = L(INFINITY);
+    out->nx = out->ny = out->nz = L(0);
+    out->trap.x = out->trap.y = out->trap.z = out->trap.w = L(0);
+    if (!L_ANY(hit)) return;
+
+    const lane_t hx = from.x + total * dx, hy = from.y + total * dy, hz = from.z + total * dz;
+    /* normal at hit - eps*dir, h = max(eps/2, 1e-7); the trap keeps its min */
+    const lane_t h = L_MAX(eps * (real)0.5, L(1e-7));
+    const lane_t px = hx - eps * dx, py = hy - eps * dy, pz = hz - eps * dz;
+    lane_t nx, ny, nz;
+#ifdef CLBOX_NORMAL4
+    /* tetrahedral: sum over k of k * DE(p + h k), k = (1,-1,-1), (-1,-1,1), (-1,1,-1), (1,1,1) */
+    {
+        const lane_t d0 = clbox_de3(px + h, py - h, pz - h, hit, F, P, &trap, work);
+        const lane_t d1 = clbox_de3(px - h, py - h, pz + h, hit, F, P, &trap, work);
+        const lane_t d2 = clbox_de3(px - h, py + h, pz - h, hit, F, P, &trap, work);
+        const lane_t d3 = clbox_de3(px + h, py + h, pz + h, hit, F, P, &trap, work);
+        nx = (d0 - d1) + (d3 - d2);
+        ny = (d2 - d1) + (d3 - d0);
+        nz = (d1 - d0) + (d3 - d2);
     }
-    const real3 hitp = from + total * dir;
-    /* normal: central differences at hit - eps*dir, h = max(eps/2, 1e-7); the trap keeps its min */
-    const real h = fmax(eps * (real)0.5, (real)1e-7);
-    const real3 np = hitp - eps * dir;
-    real3 n = (real3)(clbox_de3(np + (real3)(h, 0, 0), F, P, &trap) - clbox_de3(np - (real3)(h, 0, 0), F, P, &trap),
-                      clbox_de3(np + (real3)(0, h, 0), F, P, &trap) - clbox_de3(np - (real3)(0, h, 0), F, P, &trap),
-                      clbox_de3(np + (real3)(0, 0, h), F, P, &trap) - clbox_de3(np - (real3)(0, 0, h), F, P, &trap));
-    real nl = length(n);
-    n = nl > 0 ? n / nl : -dir;
+#else
+    /* central differences */
+    nx = clbox_de3(px + h, py, pz, hit, F, P, &trap, work) - clbox_de3(px - h, py, pz, hit, F, P, &trap, work);
+    ny = clbox_de3(px, py + h, pz, hit, F, P, &trap, work) - clbox_de3(px, py - h, pz, hit, F, P, &trap, work);
+    nz = clbox_de3(px, py, pz + h, hit, F, P, &trap, work) - clbox_de3(px, py, pz - h, hit, F, P, &trap, work);
+#endif
+    {
+        lane_t nl = L_SQRT(nx * nx + ny * ny + nz * nz);
+        mask_t ok = nl > (real)0;
+        nx = L_SEL(ok, nx / nl, -dx);
+        ny = L_SEL(ok, ny / nl, -dy);
+        nz = L_SEL(ok, nz / nl, -dz);
+    }
     /* orbit-trap colour */
-    real4 t = (real4)(trap.xyz, sqrt(trap.w));
+    clbox_trap_t t = trap;
+    t.w = L_SQRT(t.w);
     const real4 X = clbox_load4(P, CLBOX_SL_TRAP_X), Y = clbox_load4(P, CLBOX_SL_TRAP_Y);
     const real4 Z = clbox_load4(P, CLBOX_SL_TRAP_Z), R = clbox_load4(P, CLBOX_SL_TRAP_R);
-    real3 orbit;
+    col_t orbit;
     if (P[CLBOX_SL_CYCLE] != (real)0) {
         const real cy = P[CLBOX_SL_CYCLES];
-        orbit = clbox_cycle(X.xyz, t.x, cy) * X.w * t.x + clbox_cycle(Y.xyz, t.y, cy) * Y.w * t.y
-              + clbox_cycle(Z.xyz, t.z, cy) * Z.w * t.z + clbox_cycle(R.xyz, t.w, cy) * R.w * t.w;
+#define ORBIT_(c) (clbox_cycle(X.c, t.x, cy) * X.w * t.x + clbox_cycle(Y.c, t.y, cy) * Y.w * t.y \
+                 + clbox_cycle(Z.c, t.z, cy) * Z.w * t.z + clbox_cycle(R.c, t.w, cy) * R.w * t.w)
+        orbit = c_make(ORBIT_(x), ORBIT_(y), ORBIT_(z));
+#undef ORBIT_
     } else {
-        orbit = X.xyz * X.w * t.x + Y.xyz * Y.w * t.y + Z.xyz * Z.w * t.z + R.xyz * R.w * t.w;
+#define ORBIT_(c) (X.c * X.w * t.x + Y.c * Y.w * t.y + Z.c * Z.w * t.z + R.c * R.w * t.w)
+        orbit = c_make(ORBIT_(x), ORBIT_(y), ORBIT_(z));
+#undef ORBIT_
     }
-    real3 colour = mix(clbox_load3(P, CLBOX_SL_BASE_COLOR), (real)3 * orbit, P[CLBOX_SL_ORBIT_STRENGTH]);
-    colour = pow(clamp(colour, (real)0, (real)1), (real3)(P[CLBOX_SL_GAMMA]));
+    orbit = c_make((real)3 * orbit.x, (real)3 * orbit.y, (real)3 * orbit.z);
+    col_t colour = c_mix(c_splat3(clbox_load3(P, CLBOX_SL_BASE_COLOR)), orbit, L(P[CLBOX_SL_ORBIT_STRENGTH]));
+    colour = c_pow(c_clamp01(colour), P[CLBOX_SL_GAMMA]);
     /* 5-tap ambient occlusion along the normal */
     const real ao_w = P[CLBOX_SL_AO];
     if (ao_w > 0) {
-        real4 scratch = CLBOX_TRAP_START;
+        clbox_trap_t scratch = clbox_trap_start();
         const real ao_eps = P[CLBOX_SL_AO_DETAIL];
-        const real de0 = clbox_de3(hitp, F, P, &scratch);
-        real ao = 0, wsum = 0, w = 1;
+        const lane_t de0 = clbox_de3(hx, hy, hz, hit, F, P, &scratch, work);
+        lane_t ao = L(0);
+        real wsum = 0, w = 1;
         for (int i = 1; i < 6; i++) {
             real d = (real)(i * i) * ao_eps;
-            real D = (clbox_de3(hitp + n * d, F, P, &scratch) - de0) / d;
+            lane_t D = (clbox_de3(hx + nx * d, hy + ny * d, hz + nz * d, hit, F, P, &scratch, work) - de0) / d;
             w *= (real)0.6;
-            ao += w * clamp((real)1 - D, (real)0, (real)1);
+            ao += w * L_CLAMP((real)1 - D, L(0), L(1));
             wsum += w;
         }
-        ao = clamp(ao_w * ao / wsum, (real)0, (real)1);
-        colour = mix(colour, clbox_load3(P, CLBOX_SL_AO_COLOR), ao);
+        ao = L_CLAMP(ao_w * ao / wsum, L(0), L(1));
+        colour = c_mix(colour, c_splat3(clbox_load3(P, CLBOX_SL_AO_COLOR)), ao);
     }
     /* lighting: spot light (diffuse + specular) and camera headlight */
-    const real3 L = clbox_load3(P, CLBOX_SL_SPOT_L);
+    const real3 Ls = clbox_load3(P, CLBOX_SL_SPOT_L);
     const real4 spot = clbox_load4(P, CLBOX_SL_SPOT_LIGHT), cam = clbox_load4(P, CLBOX_SL_CAM_LIGHT);
     const real e = P[CLBOX_SL_SPEC_EXP];
-    real ndl = fmax((real)0, dot(n, L));
-    real3 hv = normalize(L - dir);
-    real diffuse = ndl * spot.w;
-    real ambient = fmax(P[CLBOX_SL_CAM_LIGHT_MIN], dot(-n, dir)) * cam.w;
-    real hdn = fmax((real)0, dot(n, hv));
-    real spec = ((e + (real)2) / (real)8) * pow(hdn, e) * (e + ((real)1 - e) * pow((real)1 - hdn, (real)5))
-              * ndl * P[CLBOX_SL_SPECULAR];
-    spec = fmin(P[CLBOX_SL_SPEC_MAX], spec);
+    lane_t ndl = L_MAX(L(0), nx * Ls.x + ny * Ls.y + nz * Ls.z);
+    lane_t hvx = Ls.x - dx, hvy = Ls.y - dy, hvz = Ls.z - dz;
+    {
+        lane_t hl = L_SQRT(hvx * hvx + hvy * hvy + hvz * hvz);
+        hvx = hvx / hl;
+        hvy = hvy / hl;
+        hvz = hvz / hl;
+    }
+    lane_t diffuse = ndl * spot.w;
+    lane_t ambient = L_MAX(L(P[CLBOX_SL_CAM_LIGHT_MIN]), (-nx) * dx + (-ny) * dy + (-nz) * dz) * cam.w;
+    lane_t hdn = L_MAX(L(0), nx * hvx + ny * hvy + nz * hvz);
+    lane_t spec = ((e + (real)2) / (real)8) * L_POW(hdn, L(e)) * (e + ((real)1 - e) * L_POW((real)1 - hdn, L(5)))
+                * ndl * P[CLBOX_SL_SPECULAR];
+    spec = L_MIN(L(P[CLBOX_SL_SPEC_MAX]), spec);
     const real shadows = P[CLBOX_SL_SHADOWS];
     if (shadows > 0) {
         /* Quilez soft shadow towards the spot light, from just off the surface */
         const real soft = P[CLBOX_SL_SHADOW_SOFT];
-        real4 scratch = CLBOX_TRAP_START;
-        real s = 1, st = 2 * eps, strength = -1;
-        const real3 sp = hitp + n * eps;
-        for (int k = 0; k < max_steps && st < max_dist; k++) {
-            real d = clbox_de3(sp + st * L, F, P, &scratch);
-            if (d < eps) { strength = 1; break; }
-            s = fmin(s, soft * sqrt(d / st));
-            st += d * fudge;
+        clbox_trap_t scratch = clbox_trap_start();
+        lane_t s = L(1), st = (real)2 * eps, strength = L(-1);
+        const lane_t sx = hx + nx * eps, sy = hy + ny * eps, sz = hz + nz * eps;
+        mask_t go = hit;
+        for (int k = 0; k < max_steps; k++) {
+            go = go & (st < max_dist);
+            if (!L_ANY(go)) break;
+            lane_t d = clbox_de3(sx + st * Ls.x, sy + st * Ls.y, sz + st * Ls.z, go, F, P, &scratch, work);
+            mask_t blocked = go & (d < eps);
+            strength = L_SEL(blocked, L(1), strength);
+            go = go & !blocked;
+            s = L_SEL(go, L_MIN(s, soft * L_SQRT(d / st)), s);
+            st = L_SEL(go, st + d * fudge, st);
         }
-        if (strength < 0) strength = (real)1 - clamp(s, (real)0, (real)1);
-        ambient = mix(ambient, (real)0, shadows * strength);
-        diffuse = mix(diffuse, (real)0, shadows * strength);
-        if (strength > 0) spec = 0;
+        strength = L_SEL(strength < (real)0, (real)1 - L_CLAMP(s, L(0), L(1)), strength);
+        ambient = L_MIX(ambient, L(0), shadows * strength);
+        diffuse = L_MIX(diffuse, L(0), shadows * strength);
+        spec = L_SEL(strength > (real)0, L(0), spec);
     }
-    colour = (spot.xyz * (diffuse + spec) + cam.xyz * ambient) * colour;
+    lane_t ds = diffuse + spec;
+    colour = c_make((spot.x * ds + cam.x * ambient) * colour.x, (spot.y * ds + cam.y * ambient) * colour.y,
+                    (spot.z * ds + cam.z * ambient) * colour.z);
     /* exp^2 fog to the background */
     const real fog = P[CLBOX_SL_FOG];
-    colour = mix(colour, back, (real)1 - exp(-(fog * fog) * (fog * fog) * total * total));
-    out->colour = colour;
-    out->z = total;
-    out->n = n;
-    out->trap = t;
+    colour = c_mix(colour, back, (real)1 - L_EXP(-((fog * fog) * (fog * fog)) * total * total));
+    out->colour = c_sel(hit, colour, out->colour);
+    out->z = L_SEL(hit, total, out->z);
+    out->nx = L_SEL(hit, nx, L(0));
+    out->ny = L_SEL(hit, ny, L(0));
+    out->nz = L_SEL(hit, nz, L(0));
+    out->trap = clbox_trap_sel(hit, t, out->trap);
 }
 
 __kernel void clbox_render3d(__global const real *restrict P, const int x0, const int y0, const int tw,
                              const int th, const int W, const int H, const int passmask,
                              __global float *restrict rgba, __global float *restrict zbuf,
                              __global float *restrict nbuf, __global float *restrict stepbuf,
-                             __global float *restrict trapbuf) {
-    const int gx = get_global_id(0), gy = get_global_id(1);
-    if (gx >= tw || gy >= th) return;
-    const int px = x0 + gx, py = y0 + gy;
+                             __global float *restrict trapbuf, __global float *restrict counters) {
+    const int bx = get_global_id(0) * CLBOX_PW, by = get_global_id(1) * CLBOX_PH;
+    if (bx >= tw || by >= th) {
+#ifdef CLBOX_COUNT
+        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
+        for (int k = 0; k < 5; k++) counters[5 * wi + k] = 0.0f;
+#endif
+        return;
+    }
+    /* tile-local pixel of each lane; lanes past the edge repeat the last pixel and are not written */
+    lane_t lx = L(bx) + CLBOX_LANE_DX, ly = L(by) + CLBOX_LANE_DY;
+    const mask_t valid = (lx < (real)tw) & (ly < (real)th);
+    lx = L_MIN(lx, L(tw - 1));
+    ly = L_MIN(ly, L(th - 1));
+    const lane_t px = lx + (real)x0, py = ly + (real)y0;
     clbox_frac_t F;
     clbox_load_frac(&F, P);
+    clbox_work_t work;
+    work.fold = work.de = work.steps = L(0);
+    work.trips = work.calls = 0;
     const int n = (int)P[CLBOX_SL_AA];
-    const real3 eye = clbox_load3(P, CLBOX_SL_EYE);
     const real3 fwd = clbox_load3(P, CLBOX_SL_DIR);
     const real3 right = clbox_load3(P, CLBOX_SL_RIGHT);
     const real3 up = clbox_load3(P, CLBOX_SL_UP);
     const real fov = P[CLBOX_SL_FOV];
     const real aspect = (real)W / (real)H;
-    real3 acc = (real3)(0);
+    col_t acc = c_make(L(0), L(0), L(0));
     clbox_sample3d_t best, s;
-    best.z = -1;
+    best.z = L(-1);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
-            real fx = ((real)px + ((real)sx + (real)0.5) / (real)n) / (real)W;
-            real fy = ((real)py + ((real)sy + (real)0.5) / (real)n) / (real)H;
+            lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;
+            lane_t fy = (py + ((real)sy + (real)0.5) / (real)n) / (real)H;
             /* screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
-            real2 coord = (real2)(((real)2 * fx - (real)1) * aspect, (real)1 - (real)2 * fy) * fov;
-            real3 dir = normalize(fwd + coord.x * right + coord.y * up);
-            clbox_trace(eye, dir, coord, &F, P, &s);
-            acc += s.colour;
-            if (best.z < 0 || s.z < best.z) best = s;
+            lane_t cx = (((real)2 * fx - (real)1) * aspect) * fov;
+            lane_t cy = ((real)1 - (real)2 * fy) * fov;
+            lane_t dx = fwd.x + cx * right.x + cy * up.x;
+            lane_t dy = fwd.y + cx * right.y + cy * up.y;
+            lane_t dz = fwd.z + cx * right.z + cy * up.z;
+            lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
+            clbox_trace(dx / dl, dy / dl, dz / dl, cx, cy, valid, &F, P, &s, &work);
+            acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
+            mask_t better = (best.z < (real)0) | (s.z < best.z);
+            best.z = L_SEL(better, s.z, best.z);
+            best.nx = L_SEL(better, s.nx, best.nx);
+            best.ny = L_SEL(better, s.ny, best.ny);
+            best.nz = L_SEL(better, s.nz, best.nz);
+            best.steps = L_SEL(better, s.steps, best.steps);
+            best.trap = clbox_trap_sel(better, s.trap, best.trap);
         }
     }
-    const int o = gy * tw + gx;
-    if (passmask & 1) {
-        real3 c = acc / (real)(n * n);
+    col_t c = c_make(acc.x / (real)(n * n), acc.y / (real)(n * n), acc.z / (real)(n * n));
+    if (passmask & 1)
         c = clbox_display(c, (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE], P[CLBOX_SL_BRIGHTNESS],
                           P[CLBOX_SL_SATURATION], P[CLBOX_SL_CONTRAST], P[CLBOX_SL_GAMMA]);
-        rgba[4 * o] = (float)c.x;
-        rgba[4 * o + 1] = (float)c.y;
-        rgba[4 * o + 2] = (float)c.z;
-        rgba[4 * o + 3] = 1.0f;
+    for (int k = 0; k < CLBOX_W; k++) {
+        if (!L_LANE(valid, k)) continue;
+        const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
+        if (passmask & 1) {
+            rgba[4 * o] = (float)L_LANE(c.x, k);
+            rgba[4 * o + 1] = (float)L_LANE(c.y, k);
+            rgba[4 * o + 2] = (float)L_LANE(c.z, k);
+            rgba[4 * o + 3] = 1.0f;
+        }
+        if (passmask & 2) zbuf[o] = (float)L_LANE(best.z, k);
+        if (passmask & 4) {
+            nbuf[3 * o] = (float)L_LANE(best.nx, k);
+            nbuf[3 * o + 1] = (float)L_LANE(best.ny, k);
+            nbuf[3 * o + 2] = (float)L_LANE(best.nz, k);
+        }
+        if (passmask & 8) stepbuf[o] = (float)L_LANE(best.steps, k);
+        if (passmask & 16) {
+            trapbuf[4 * o] = (float)L_LANE(best.trap.x, k);
+            trapbuf[4 * o + 1] = (float)L_LANE(best.trap.y, k);
+            trapbuf[4 * o + 2] = (float)L_LANE(best.trap.z, k);
+            trapbuf[4 * o + 3] = (float)L_LANE(best.trap.w, k);
+        }
     }
-    if (passmask & 2) zbuf[o] = (float)best.z;
-    if (passmask & 4) {
-        nbuf[3 * o] = (float)best.n.x;
-        nbuf[3 * o + 1] = (float)best.n.y;
-        nbuf[3 * o + 2] = (float)best.n.z;
+#ifdef CLBOX_COUNT
+    {
+        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
+        counters[5 * wi] = (float)L_HSUM(work.fold);
+        counters[5 * wi + 1] = (float)L_HSUM(work.de);
+        counters[5 * wi + 2] = (float)L_HSUM(work.steps);
+        counters[5 * wi + 3] = (float)work.trips;
+        counters[5 * wi + 4] = (float)work.calls;
     }
-    if (passmask & 8) stepbuf[o] = (float)best.steps;
-    if (passmask & 16) {
-        trapbuf[4 * o] = (float)best.trap.x;
-        trapbuf[4 * o + 1] = (float)best.trap.y;
-        trapbuf[4 * o + 2] = (float)best.trap.z;
-        trapbuf[4 * o + 3] = (float)best.trap.w;
-    }
+#endif
 }
 
 /* Debug/test entry: the raw DE (no fudge), escape iteration and trap at N points of the 3D view space
- * (lifted through the slice in 4D). out: N x 6 reals = (de, iterations, trap.x, trap.y, trap.z, trap.w). */
+ * (lifted through the slice in 4D), CLBOX_W points per work-item. out: N x 6 reals =
+ * (de, iterations, trap.x, trap.y, trap.z, trap.w). */
 __kernel void clbox_de_points(__global const real *restrict pts, __global real *restrict out,
                               __global const real *restrict P, const int count) {
-    const int i = get_global_id(0);
-    if (i >= count) return;
+    const int i0 = get_global_id(0) * CLBOX_W;
+    if (i0 >= count) return;
     clbox_frac_t F;
     clbox_load_frac(&F, P);
-    real3 p = (real3)(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
-    real4 trap = CLBOX_TRAP_START;
-    int it;
-    real de = clbox_de(clbox_lift(p, &F), &F, P, &trap, &it);
-    out[6 * i] = de;
-    out[6 * i + 1] = (real)it;
-    out[6 * i + 2] = trap.x;
-    out[6 * i + 3] = trap.y;
-    out[6 * i + 4] = trap.z;
-    out[6 * i + 5] = trap.w;
+    clbox_work_t work;
+    lane_t x = L(0), y = L(0), z = L(0);
+    for (int k = 0; k < CLBOX_W; k++) {
+        const int i = min(i0 + k, count - 1);
+        L_SETLANE(x, k, pts[3 * i]);
+        L_SETLANE(y, k, pts[3 * i + 1]);
+        L_SETLANE(z, k, pts[3 * i + 2]);
+    }
+    clbox_trap_t trap = clbox_trap_start();
+    lane_t it;
+    lane_t de = clbox_de(clbox_lift(x, y, z, &F), MASK_TRUE, &F, P, &trap, &it, &work);
+    for (int k = 0; k < CLBOX_W && i0 + k < count; k++) {
+        const int i = i0 + k;
+        out[6 * i] = L_LANE(de, k);
+        out[6 * i + 1] = L_LANE(it, k);
+        out[6 * i + 2] = L_LANE(trap.x, k);
+        out[6 * i + 3] = L_LANE(trap.y, k);
+        out[6 * i + 4] = L_LANE(trap.z, k);
+        out[6 * i + 5] = L_LANE(trap.w, k);
+    }
 }

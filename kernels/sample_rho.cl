@@ -1,5 +1,6 @@
 /* Evaluates the generated radial function clbox_rho_main on a batch of directions: the kernel behind
- * `clbox shape sample` and the NumPy comparison tests. Directions are packed DIM reals apiece. */
+ * `clbox shape sample` and the NumPy comparison tests. Directions are packed DIM reals apiece; one
+ * direction per work-item (a scalar build, CLBOX_W = 1). */
 #include "clbox_shapes.h"
 
 __kernel void clbox_sample_rho(__global const real *restrict dirs, __global real *restrict out,
@@ -8,11 +9,11 @@ __kernel void clbox_sample_rho(__global const real *restrict dirs, __global real
     if (i >= n) return;
     __global const real *d = dirs + i * CLBOX_DIM;
 #if CLBOX_DIM == 2
-    vec_t q = (vec_t)(d[0], d[1]);
+    vec_t q = v_make(d[0], d[1]);
 #elif CLBOX_DIM == 3
-    vec_t q = (vec_t)(d[0], d[1], d[2]);
+    vec_t q = v_make(d[0], d[1], d[2]);
 #else
-    vec_t q = (vec_t)(d[0], d[1], d[2], d[3]);
+    vec_t q = v_make(d[0], d[1], d[2], d[3]);
 #endif
-    out[i] = clbox_rho_main(q, P);
+    out[i] = L_LANE(clbox_rho_main(q, P), 0);
 }

@@ -1,10 +1,15 @@
 """Emit radial functions for shape trees, and the parameter-slot layout that feeds them values.
 
-Each IR node becomes one static C function ``clbox_s<N>(vec_t q, P)`` preceded by a ``#line``
-directive naming the DSL text it came from, so a build error points at the user's line. Numbers and
-$params never appear in the source: each node reads its packed arguments from ``P[offset + i]``,
-filled per frame by ``SlotLayout.fill``. No user text reaches the source: identifiers are generated,
-file names are sanitised.
+Each IR node becomes one always-inlined C function ``lane_t clbox_s<N>(vec_t q, P)`` preceded by a
+``#line`` directive naming the DSL text it came from, so a build error points at the user's line.
+Numbers and $params never appear in the source: each node reads its packed arguments from
+``P[offset + i]``, filled per frame by ``SlotLayout.fill``. No user text reaches the source:
+identifiers are generated, file names are sanitised.
+
+The code is lane-wise (kernels/clbox_common.h): ``q`` is a struct of ``lane_t`` components and results
+are ``lane_t``, so one text compiles both to the scalar kernel (``lane_t`` = ``real``) and to the packet
+kernel (``lane_t`` = ``real16``...). Emitters use the ``v_*`` / ``L_*`` helpers instead of OpenCL
+builtins (inline instructions on PoCL, where builtins are calls).
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from .. import ir
 from ..dsl import CheckedShape
 from ..dsl.evaluate import evaluate
 from ..dsl.mathfuncs import COORDS, FUNCS
+from ..dsl.mathfuncs import R as _RAD  # the DSL's trigonometry takes degrees
 from ..errors import DslError
 from ..shapes import registry
 from ..span import Source
@@ -151,7 +157,7 @@ class ShapeProgram:
 class _Emitter:
     def __init__(self, dim: int, layout: SlotLayout):
         self.dim = dim
-        self.vec = f"real{dim}"
+        self.vec = "vec_t"
         self.layout = layout
         self.out: list[str] = []
         self.count = 0
@@ -174,8 +180,36 @@ class _Emitter:
         line = node.span.line + source.line_offset if node.span else 1
         fname_file = _SAFE_NAME.sub("_", source.name) or "expr"
         self.out.append(f"#line {line} \"{fname_file}\"\n"
-                        f"static real {fname}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
+                        f"CLBOX_FN lane_t {fname}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
         return fname
+
+
+def _chain(fn: str):
+    def emit(*a: str) -> str:
+        out = a[0]
+        for x in a[1:]:
+            out = f"{fn}({out}, {x})"
+        return out
+    return emit
+
+
+# The DSL's functions in lane form: the same meaning as clbox.dsl.mathfuncs' C text (OpenCL builtins),
+# through the L_* helpers (inline instructions, or library calls that give scalar and packet builds the
+# same bits). A function missing here falls back to mathfuncs' text with lane_t arguments.
+_LANE_FUNCS = {
+    "sin": lambda a: f"L_SIN(({a})*{_RAD})",
+    "cos": lambda a: f"L_COS(({a})*{_RAD})",
+    "tan": lambda a: f"L_TAN(({a})*{_RAD})",
+    "log": lambda a: f"L_LOG({a})",
+    "pow": lambda a, b: f"L_POW({a}, {b})",
+    "sqrt": lambda a: f"L_SQRT({a})",
+    "abs": lambda a: f"L_ABS({a})",
+    "exp": lambda a: f"L_EXP({a})",
+    "min": _chain("L_MIN"),
+    "max": _chain("L_MAX"),
+    "clamp": lambda x, lo, hi: f"L_CLAMP({x}, {lo}, {hi})",
+    "mix": lambda a, b, t: f"L_MIX({a}, {b}, {t})",
+}
 
 
 def _leaves(expr: ir.Scalar) -> list[ir.Scalar]:
@@ -202,6 +236,10 @@ class _Ctx:
     def slot(self, i: int) -> str:
         return f"P[{self.base + int(i)}]"
 
+    def lane(self, expr: str) -> str:
+        """A real expression (a slot, a literal) widened to lane_t."""
+        return f"L({expr})"
+
     def child(self, j: int, q: str = "q") -> str:
         return f"{self.kids[j]}({q}, P)"
 
@@ -214,16 +252,18 @@ class _Ctx:
 
         def c(e: ir.Scalar) -> str:
             if isinstance(e, (ir.Const, ir.Param)):
-                return self.slot(next(counter))
+                return self.lane(self.slot(next(counter)))
             if isinstance(e, ir.Coord):
                 return f"({q}).{comps[e.index]}"
             if isinstance(e, ir.Unary):
                 return f"(-{c(e.arg)})"
             if isinstance(e, ir.Binary):
                 if e.op == "^":
-                    return f"pow({c(e.left)}, {c(e.right)})"
+                    return f"L_POW({c(e.left)}, {c(e.right)})"
                 return f"({c(e.left)} {e.op} {c(e.right)})"
-            return "(" + FUNCS[e.name].c(*[c(a) for a in e.args]) + ")"
+            args = [c(a) for a in e.args]
+            lane_fn = _LANE_FUNCS.get(e.name)
+            return "(" + (lane_fn(*args) if lane_fn else FUNCS[e.name].c(*args)) + ")"
 
         return c(self.node.args[0])
 
@@ -242,7 +282,7 @@ def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout
             raise ValueError(f"shape {name} was checked for {checked.dim}D, not {dim}D")
         root = em.node(checked.shape, checked.source)
         entry = f"clbox_rho_{name}"
-        em.out.append(f"static real {entry}(vec_t q, __global const real *restrict P) "
+        em.out.append(f"CLBOX_FN lane_t {entry}(vec_t q, __global const real *restrict P) "
                       f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
         entries[name] = entry
     code = "".join(em.out)

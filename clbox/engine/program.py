@@ -1,9 +1,14 @@
 """Scene -> kernel structure -> OpenCL source, build options and the real parameter buffer.
 
 The structure (and so the source) depends only on the dimension, the two shape expressions' *structure*,
-the fractal kind, whether min_scale is "ratio", and the precision. Every number (fractal, camera,
-shading, $params) is written into the parameter buffer P, whose engine part has the fixed layout
+the fractal kind, whether min_scale is "ratio", the precision, and the kernel configuration (scalar or
+packet execution, lanes, packet shape, normal stencil). Every number (fractal, camera, shading,
+$params) is written into the parameter buffer P, whose engine part has the fixed layout
 ``ENGINE_SLOTS`` (offsets reach the kernel as ``CLBOX_SL_<NAME>`` defines); shape slots follow it.
+
+Packet execution: each work-item renders a packet of ``lanes`` neighbouring pixels (a ``pw`` x ``ph``
+tile) in ``floatN`` lanes with masks; scalar execution (``lanes`` = 1) is the one-pixel-per-work-item
+form of the same source. See kernels/clbox_common.h.
 """
 from __future__ import annotations
 
@@ -50,6 +55,48 @@ PASSES_2D = ("RGBA", "iterations")
 PASSES_3D = ("RGBA", "Z", "N", "steps", "trap")
 
 
+KERNELS = ("packet", "scalar")
+NORMALS = ("central", "tetra")
+
+
+@dataclass(frozen=True)
+class KernelConfig:
+    """How the render kernel executes: ``scalar`` (one pixel per work-item) or ``packet`` (``lanes``
+    pixels per work-item, a ``pw`` x ``ph`` tile of neighbours, ``pw * ph == lanes``). ``normal``:
+    6-tap central differences (the reference) or the 4-tap tetrahedral stencil. ``count`` builds count
+    fold iterations, DE evaluations and march steps (the benchmark; slightly slower)."""
+
+    mode: str = "scalar"
+    lanes: int = 1
+    pw: int = 1
+    ph: int = 1
+    normal: str = "central"
+    count: bool = False
+
+    def __post_init__(self):
+        from ..errors import RenderError
+
+        if self.mode not in KERNELS:
+            raise RenderError(f"kernel must be one of {', '.join(KERNELS)}, got {self.mode!r}")
+        if self.normal not in NORMALS:
+            raise RenderError(f"normal must be one of {', '.join(NORMALS)}, got {self.normal!r}")
+        if self.mode == "scalar" and (self.lanes, self.pw, self.ph) != (1, 1, 1):
+            raise RenderError("the scalar kernel has one lane (1 x 1 packets)")
+        if self.mode == "packet" and self.lanes not in (4, 8, 16, 32):
+            raise RenderError(f"packet lanes must be 4, 8, 16 or 32, got {self.lanes}")
+        if self.pw * self.ph != self.lanes or min(self.pw, self.ph) < 1:
+            raise RenderError(f"a packet of {self.lanes} lanes cannot be {self.pw} x {self.ph} pixels")
+
+
+#: The packet shape used for each lane count unless one is asked for (measured: docs/performance.md).
+DEFAULT_PACKET = {4: (2, 2), 8: (4, 2), 16: (4, 4), 32: (8, 4)}
+
+
+def packet_config(lanes: int, packet: tuple[int, int] | None = None, **kw) -> KernelConfig:
+    pw, ph = packet or DEFAULT_PACKET.get(lanes, (lanes, 1))
+    return KernelConfig("packet", lanes, pw, ph, **kw)
+
+
 @dataclass(frozen=True)
 class Structure:
     """Everything the program text depends on (the memo key of a built program)."""
@@ -60,6 +107,7 @@ class Structure:
     kind: str
     ratio: bool
     precision: str
+    config: KernelConfig = KernelConfig()
 
 
 @dataclass
@@ -141,17 +189,28 @@ def min_scale_value(scene: Scene) -> float | None:
     return v
 
 
-def structure_of(scene: Scene, shapes=None) -> Structure:
+def structure_of(scene: Scene, shapes=None, config: KernelConfig | None = None) -> Structure:
     shape, min_shape = shapes or compile_scene_shapes(scene)
     return Structure(scene.fractal.dim, _shape_signature(shape.shape), _shape_signature(min_shape.shape),
-                     scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision)
+                     scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision,
+                     config or KernelConfig())
 
 
-def build_source(scene: Scene, shapes=None) -> EngineProgram:
+def _lane_offsets(cfg: KernelConfig) -> str:
+    """CLBOX_LANE_DX/DY: the pixel offset of each lane inside its packet (row-major pw x ph)."""
+    if cfg.lanes == 1:
+        return ""
+    dx = ", ".join(f"(real){k % cfg.pw}" for k in range(cfg.lanes))
+    dy = ", ".join(f"(real){k // cfg.pw}" for k in range(cfg.lanes))
+    return f"#define CLBOX_LANE_DX ((lane_t)({dx}))\n#define CLBOX_LANE_DY ((lane_t)({dy}))\n"
+
+
+def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) -> EngineProgram:
     """The program for a scene's structure (source, options, slot layout); values are not read here
-    except to classify min_scale."""
+    except to classify min_scale. ``config``: scalar (the default here) or packet execution."""
     shapes = shapes or compile_scene_shapes(scene)
-    st = structure_of(scene, shapes)
+    st = structure_of(scene, shapes, config)
+    cfg = st.config
     layout = _engine_layout()
     prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
     defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items()}
@@ -159,8 +218,15 @@ def build_source(scene: Scene, shapes=None) -> EngineProgram:
         defines["CLBOX_JULIA"] = 1
     if st.ratio:
         defines["CLBOX_MIN_RATIO"] = 1
+    defines["CLBOX_W"] = cfg.lanes
+    defines["CLBOX_PW"] = cfg.pw
+    defines["CLBOX_PH"] = cfg.ph
+    if cfg.normal == "tetra":
+        defines["CLBOX_NORMAL4"] = 1
+    if cfg.count:
+        defines["CLBOX_COUNT"] = 1
     kernel_file = "render2d.cl" if st.dim == 2 else "render3d.cl"
-    source = assemble(st.dim, prog.source, kernel_file, defines)
+    source = assemble(st.dim, prog.source, kernel_file, defines, extra=_lane_offsets(cfg))
     options = ("-DCLBOX_DOUBLE",) if st.precision == "double" else ()
     digest = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
     name = "clbox_render2d" if st.dim == 2 else "clbox_render3d"

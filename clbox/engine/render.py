@@ -4,6 +4,11 @@ RGBA: the kernel computes the reference's DISPLAY colour (after tone map, contra
 and 1/gamma) in [0, 1]; it is returned decoded to LINEAR light with the exact sRGB curve, so an image
 writer that re-encodes sRGB shows exactly the reference's display values. Alpha is 1 everywhere: the
 background (including ray misses) is part of the picture.
+
+Kernels: ``kernel="packet"`` (the default on CPU devices) renders packets of 8 or 16 neighbouring
+pixels per work-item in SIMD lanes; ``kernel="scalar"`` one pixel per work-item. Both run the same
+arithmetic per pixel (see docs/performance.md for where the two can differ). Device buffers and host
+tiles are kept between frames of the same size; programs are built once per structure (``builds``).
 """
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ import numpy as np
 from ..errors import RenderError, SceneError
 from ..scene.model import Scene
 from . import program as prog_mod
-from .program import PASSES_2D, PASSES_3D, EngineProgram
+from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 
 try:  # another module owns the colour transforms; fall back to the same exact curve
     from ..output.colour import srgb_decode as _srgb_decode_impl
@@ -24,6 +29,9 @@ except ImportError:  # pragma: no cover
     _srgb_decode_impl = None
 
 DEFAULT_TILE = 256
+# Work-group sizes, in work-items (packets or pixels). Left to PoCL, large work-groups of packet
+# work-items overflow its worker threads' stacks (a crash at 640x360 in one tile) and gain nothing.
+LOCAL_SIZE = {"packet": (1, 1), "scalar": (8, 1)}
 _PASS_BITS_2D = {"RGBA": 1, "iterations": 2}
 _PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16}
 _PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4}
@@ -76,16 +84,61 @@ def validate_scene(scene: Scene) -> None:
         raise SceneError(f"shading2d.coloring must be 0, 1 or 2, got {scene.shading2d.coloring}")
 
 
-class Renderer:
-    """Holds one OpenCL runtime; programs are built once per structure (``builds`` counts them)."""
+def device_lanes(device, precision: str = "float") -> int:
+    """The packet width for a device: 16 lanes where it prefers 16-wide float vectors (AVX-512), else 8
+    (doubles: 8 where it prefers 8-wide double vectors, else 4)."""
+    try:
+        if precision == "double":
+            return 8 if int(device.preferred_vector_width_double) >= 8 else 4
+        return 16 if int(device.preferred_vector_width_float) >= 16 else 8
+    except Exception:  # pragma: no cover - an exotic device without the query
+        return 8
 
-    def __init__(self, device: str | None = None, *, tile_size: int | tuple[int, int] = DEFAULT_TILE):
+
+def _is_cpu(device) -> bool:
+    try:
+        import pyopencl as cl
+
+        return bool(device.type & cl.device_type.CPU)
+    except Exception:  # pragma: no cover
+        return True
+
+
+class Renderer:
+    """Holds one OpenCL runtime; programs are built once per structure (``builds`` counts them).
+
+    kernel: "packet" (SIMD packets of neighbouring pixels; the default on CPU devices) or "scalar" (one
+    pixel per work-item; the default elsewhere). lanes: 4, 8 or 16 (default: chosen from the device);
+    packet: the packet's (width, height) in pixels (default ``program.DEFAULT_PACKET``); normal:
+    "central" (6-tap, the reference) or "tetra" (4-tap)."""
+
+    def __init__(self, device: str | None = None, *, tile_size: int | tuple[int, int] = DEFAULT_TILE,
+                 kernel: str | None = None, lanes: int | None = None, packet: tuple[int, int] | None = None,
+                 normal: str = "central", count: bool = False, local_size: tuple[int, int] | None = None):
         from ..runtime import get_runtime
 
         self.runtime = get_runtime(device)
         self.tile_size = (tile_size, tile_size) if isinstance(tile_size, int) else tuple(tile_size)
         if min(self.tile_size) < 1:
             raise RenderError(f"tile size must be positive, got {tile_size}")
+        if kernel is None:
+            kernel = "packet" if _is_cpu(self.runtime.device) else "scalar"
+        if kernel not in prog_mod.KERNELS:
+            raise RenderError(f"kernel must be one of {', '.join(prog_mod.KERNELS)}, got {kernel!r}")
+        self.kernel = kernel
+        self._lanes, self._packet, self._normal, self._count = lanes, packet, normal, count
+        for precision in ("float", "double"):  # validate the options now, not at the first frame
+            self.config(precision)
+        self.local_size = tuple(local_size or LOCAL_SIZE[kernel])
+        self._bufs: dict = {}
+        self.last_counts: dict | None = None
+
+    def config(self, precision: str = "float") -> KernelConfig:
+        """The kernel configuration this renderer uses for a precision."""
+        if self.kernel == "scalar":
+            return KernelConfig("scalar", normal=self._normal, count=self._count)
+        lanes = self._lanes or device_lanes(self.runtime.device, precision)
+        return prog_mod.packet_config(lanes, self._packet, normal=self._normal, count=self._count)
 
     @property
     def builds(self) -> int:
@@ -102,7 +155,7 @@ class Renderer:
         if scene.render.precision == "double" and not self.runtime.has_fp64:
             raise RenderError(f"render.precision = \"double\" needs a device with fp64 (cl_khr_fp64); "
                               f"{self.runtime.describe()} has none: use precision = \"float\"")
-        ep = prog_mod.build_source(scene)
+        ep = prog_mod.build_source(scene, config=self.config(scene.render.precision))
         built = self.runtime.build(ep.source, ep.options, save_as=f"render{ep.structure.dim}d")
         return ep, built
 
@@ -115,10 +168,36 @@ class Renderer:
         return np.float64 if scene.render.precision == "double" else np.float32
 
     # -- rendering ------------------------------------------------------------------------------
+    def _buffers(self, dtype, n_values: int, tile_px: int, wanted: tuple[str, ...], order, n_counts: int):
+        """Device buffers and host tiles for this frame geometry, reused across frames."""
+        import pyopencl as cl
+
+        key = (np.dtype(dtype).str, n_values, tile_px, wanted, tuple(order), n_counts)
+        got = self._bufs.get(key)
+        if got is not None:
+            return got
+        ctx, mf = self.runtime.context, cl.mem_flags
+        if len(self._bufs) > 8:  # a long session of varied sizes: keep the memory bounded
+            self._bufs.clear()
+        p_buf = cl.Buffer(ctx, mf.READ_ONLY, max(n_values, 1) * np.dtype(dtype).itemsize)
+        dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
+        dev_bufs, host_tiles = [], {}
+        for p in order:
+            ch = _PASS_CHANNELS[p]
+            if p in wanted:
+                dev_bufs.append(cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * ch * 4))
+                host_tiles[p] = np.empty(tile_px * ch, dtype=np.float32)
+            else:
+                dev_bufs.append(dummy)
+        counts = (cl.Buffer(ctx, mf.WRITE_ONLY, n_counts * 4), np.empty(n_counts, np.float32)) if n_counts else None
+        got = self._bufs[key] = (p_buf, dummy, dev_bufs, host_tiles, counts)
+        return got
+
     def render(self, scene: Scene, passes: tuple[str, ...] | None = None,
                progress: Callable[[int, int], None] | None = None) -> Frame:
         import pyopencl as cl
 
+        t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim
         known = PASSES_2D if dim == 2 else PASSES_3D
@@ -132,32 +211,34 @@ class Renderer:
         for p in wanted:
             mask |= bits[p]
         W, H = int(scene.render.width), int(scene.render.height)
-        values = prog_mod.fill_values(ep, scene, self._dtype(scene))
+        dtype = self._dtype(scene)
+        values = prog_mod.fill_values(ep, scene, dtype)
         rt = self.runtime
         kernel = rt.kernel(built, ep.kernel_name)
-        ctx, queue = rt.context, rt.queue
-        mf = cl.mem_flags
-        p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
+        queue = rt.queue
+        cfg = ep.structure.config
         tw_max, th_max = min(self.tile_size[0], W), min(self.tile_size[1], H)
         tile_px = tw_max * th_max
         order = PASSES_2D if dim == 2 else PASSES_3D
-        dev_bufs, host_tiles, out = [], {}, {}
-        dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
-        for p in order:
-            ch = _PASS_CHANNELS[p]
-            if p in wanted:
-                dev_bufs.append(cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * ch * 4))
-                host_tiles[p] = np.empty(tile_px * ch, dtype=np.float32)
-                out[p] = np.empty((H, W, ch) if ch > 1 else (H, W), dtype=np.float32)
-            else:
-                dev_bufs.append(dummy)
+        lsize = self.local_size
+        n_packets = (-(-tw_max // (cfg.pw * lsize[0])) * lsize[0]) * (-(-th_max // (cfg.ph * lsize[1])) * lsize[1])
+        p_buf, dummy, dev_bufs, host_tiles, counts = self._buffers(
+            dtype, len(values), tile_px, wanted, order, 5 * n_packets if cfg.count else 0)
+        cl.enqueue_copy(queue, p_buf, values)
+        out = {p: np.empty((H, W, _PASS_CHANNELS[p]) if _PASS_CHANNELS[p] > 1 else (H, W), dtype=np.float32)
+               for p in order if p in wanted}
+        count_total = np.zeros(5, dtype=np.float64)
         tiles = [(x0, y0) for y0 in range(0, H, th_max) for x0 in range(0, W, tw_max)]
         seconds = 0.0
         for k, (x0, y0) in enumerate(tiles):
             tw, th = min(tw_max, W - x0), min(th_max, H - y0)
+            gsize = (-(-tw // cfg.pw), -(-th // cfg.ph))
+            lsize = self.local_size
+            gpad = (-(-gsize[0] // lsize[0]) * lsize[0], -(-gsize[1] // lsize[1]) * lsize[1])
             t0 = time.perf_counter()
-            kernel(queue, (tw, th), None, p_buf, np.int32(x0), np.int32(y0), np.int32(tw), np.int32(th),
-                   np.int32(W), np.int32(H), np.int32(mask), *dev_bufs).wait()
+            kernel(queue, gpad, lsize, p_buf, np.int32(x0), np.int32(y0), np.int32(tw), np.int32(th),
+                   np.int32(W), np.int32(H), np.int32(mask), *dev_bufs,
+                   counts[0] if counts else dummy).wait()
             seconds += time.perf_counter() - t0
             for p, buf in zip(order, dev_bufs):
                 if p not in wanted:
@@ -171,11 +252,20 @@ class Renderer:
                     out[p][y0:y0 + th, x0:x0 + tw, 3] = block[..., 3]
                 else:
                     out[p][y0:y0 + th, x0:x0 + tw] = block
+            if counts:
+                n = gpad[0] * gpad[1] * 5
+                cl.enqueue_copy(queue, counts[1][:n], counts[0], is_blocking=True)
+                count_total += counts[1][:n].reshape(-1, 5).sum(axis=0, dtype=np.float64)
             if progress is not None:
                 progress(k + 1, len(tiles))
         queue.finish()
-        return Frame(out, ep.kernel_hash, seconds, scene, len(tiles), rt.describe(),
-                     {"structure": ep.structure, "passes": wanted})
+        meta = {"structure": ep.structure, "passes": wanted, "kernel": cfg.mode, "lanes": cfg.lanes,
+                "packet": (cfg.pw, cfg.ph), "wall_seconds": time.perf_counter() - t_start}
+        if cfg.count:
+            self.last_counts = meta["counts"] = dict(zip(
+                ("fold_iterations", "de_evaluations", "march_steps", "fold_trips", "de_calls"),
+                (float(v) for v in count_total)))
+        return Frame(out, ep.kernel_hash, seconds, scene, len(tiles), rt.describe(), meta)
 
     def de_points(self, scene: Scene, points: np.ndarray) -> np.ndarray:
         """Raw DE (no fudge), escape iteration and trap at (N, 3) points of the 3D view space (4D: lifted
@@ -196,7 +286,8 @@ class Renderer:
         p_buf = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
         out = np.empty(max(n, 1) * 6, dtype=dtype)
         o_buf = cl.Buffer(rt.context, mf.WRITE_ONLY, out.nbytes)
-        kernel(rt.queue, (max(n, 1),), None, pts_buf, o_buf, p_buf, np.int32(n))
+        lanes = ep.structure.config.lanes
+        kernel(rt.queue, (max(-(-n // lanes), 1),), None, pts_buf, o_buf, p_buf, np.int32(n))
         cl.enqueue_copy(rt.queue, out, o_buf)
         return out.reshape(-1, 6)[:n].astype(np.float64)
 

@@ -11,7 +11,7 @@ _SHAPES = ParamSpec("shapes", kind="shapes")
 
 
 def _fold(fn: str, c) -> str:
-    body = f"real r = {c.child(0)};"
+    body = f"lane_t r = {c.child(0)};"
     for j in range(1, c.children()):
         body += f" r = {fn}(r, {c.child(j)});"
     return body + " return r;"
@@ -28,13 +28,13 @@ def _fold_ref(np_fn):
 
 register(Primitive(
     name="union", params=[_SHAPES], category="combinator",
-    emit=lambda c: _fold("fmax", c), reference=_fold_ref(np.maximum),
+    emit=lambda c: _fold("L_MAX", c), reference=_fold_ref(np.maximum),
     doc="union of star shapes: the largest radius in each direction (also written a | b)",
 ))
 
 register(Primitive(
     name="intersect", params=[_SHAPES], category="combinator",
-    emit=lambda c: _fold("fmin", c), reference=_fold_ref(np.minimum),
+    emit=lambda c: _fold("L_MIN", c), reference=_fold_ref(np.minimum),
     doc="intersection of star shapes: the smallest radius in each direction (also written a & b)",
 ))
 
@@ -43,7 +43,7 @@ register(Primitive(
     params=[ParamSpec("a", kind="shape"), ParamSpec("b", kind="shape"),
             ParamSpec("t", default=0.5, lo=0.0, hi=1.0, doc="0 gives a, 1 gives b")],
     category="combinator",
-    emit=lambda c: f"return mix({c.child(0)}, {c.child(1)}, {c.slot(0)});",
+    emit=lambda c: f"return L_MIX({c.child(0)}, {c.child(1)}, {c.slot(0)});",
     reference=lambda q, v, kids, dim, **_: kids[0](q) * (1 - v[0]) + kids[1](q) * v[0],
     doc="linear blend of the radii of a and b (the paper's sphere/cube blend)",
 ))
@@ -87,7 +87,7 @@ def _rotate_emit(c) -> str:
     rows = []
     for i in range(c.dim):
         rows.append(" + ".join(f"{c.slot(i * c.dim + j)} * q.{comps[j]}" for j in range(c.dim)))
-    return f"vec_t r = ({c.vec})({', '.join(rows)}); return {c.child(0, 'r')};"
+    return f"vec_t r = v_make({', '.join(rows)}); return {c.child(0, 'r')};"
 
 
 def _rotate_ref(q, v, kids, dim, **_):

@@ -9,7 +9,7 @@ _POS = dict(lo=0.0, lo_open=True)
 
 register(Primitive(
     name="ball", params=[ParamSpec("r", default=1.0, **_POS, doc="radius")],
-    emit=lambda c: f"return {c.slot(0)};",
+    emit=lambda c: f"return {c.lane(c.slot(0))};",
     reference=lambda q, v, kids, dim, **_: np.full(len(q), v[0]),
     doc="circle / sphere / hypersphere of radius r: plain sphere inversion",
     aliases={"circle": {2}, "sphere": {3}, "hypersphere": {4}},
@@ -17,7 +17,7 @@ register(Primitive(
 
 register(Primitive(
     name="cube", params=[ParamSpec("h", default=1.0, **_POS, doc="half-side")],
-    emit=lambda c: f"return {c.slot(0)} * length(q) / clbox_linf(q);",
+    emit=lambda c: f"return {c.slot(0)} * v_len(q) / clbox_linf(q);",
     reference=lambda q, v, kids, dim, **_: v[0] * norm(q) / linf(q),
     doc="square / cube / tesseract of half-side h (the paper's cube inversion: |I| = h|q|/max|q_i|)",
     aliases={"square": {2}, "hypercube": {4}},
@@ -25,7 +25,7 @@ register(Primitive(
 
 register(Primitive(
     name="cross", params=[ParamSpec("h", default=1.0, **_POS, doc="vertex radius (vertices at distance h on the axes)")],
-    emit=lambda c: f"return {c.slot(0)} * length(q) / clbox_l1(q);",
+    emit=lambda c: f"return {c.slot(0)} * v_len(q) / clbox_l1(q);",
     reference=lambda q, v, kids, dim, **_: v[0] * norm(q) / l1(q),
     doc="L1 ball |x|_1 <= h: diamond / octahedron / 16-cell with vertices on the axes at distance h "
         "(h is the vertex radius; octahedron(h) is the same solid given by its inradius)",
@@ -45,8 +45,8 @@ register(Primitive(
     name="pnorm",
     params=[ParamSpec("r", default=1.0, **_POS, doc="radius on the axes"),
             ParamSpec("p", default=2.0, lo=0.05, hi=1e4, doc="exponent: 2 ball, 1 cross, large -> cube")],
-    emit=lambda c: (f"vec_t a = fabs(q); real m = clbox_linf(q); vec_t t = pow(a / m, ({c.vec})({c.slot(1)})); "
-                    f"return {c.slot(0)} * length(q) / (m * pow(CLBOX_HSUM(t), (real)1 / {c.slot(1)}));"),
+    emit=lambda c: (f"vec_t a = v_abs(q); lane_t m = clbox_linf(q); vec_t t = v_pow(v_divs(a, m), {c.lane(c.slot(1))}); "
+                    f"return {c.slot(0)} * v_len(q) / (m * L_POW(v_hsum(t), L((real)1 / {c.slot(1)})));"),
     reference=_pnorm_ref,
     doc="p-norm ball |x|_p <= r: p = 2 is the ball, p -> infinity the cube (the sphere-to-cube morph)",
 ))
@@ -63,7 +63,7 @@ def _gauge_ref(q, v, kids, dim, node=None, params=None, **_):
 
 register(Primitive(
     name="gauge", params=[ParamSpec("g", kind="formula", doc="g(x, y, z, w), homogeneous of degree 1")],
-    emit=lambda c: f"vec_t u = q / length(q); real g = {c.formula('u')}; return clbox_guard((real)1 / g);",
+    emit=lambda c: f"vec_t u = v_divs(q, v_len(q)); lane_t g = {c.formula('u')}; return clbox_guard((real)1 / g);",
     reference=_gauge_ref, nslots=lambda dim: 0,
     doc="the shape whose boundary is g = 1 for a user formula g, positively homogeneous of degree 1: "
         "rho(u) = 1/g(u). The escape hatch for shapes clbox does not ship",

@@ -1,7 +1,8 @@
 """2D shapes: ellipse, regular polygon, superellipse, Fernandez-Guasti squircle and Gielis supershape.
 
 Every emitter works on the point ``q`` (never zero) and returns the radial distance rho(q/|q|) using
-only ``real`` arithmetic, so float32 and float64 builds share one source. Each reference is a float64
+only ``real``/``lane_t`` arithmetic and the lane helpers, so float32 and float64, scalar and packet
+builds share one source. Each reference is a float64
 NumPy implementation written from the user-facing values by a different route (polar angle, ray
 intersection or log-domain formulas) so the two can check each other.
 """
@@ -37,8 +38,8 @@ def lit(x: float) -> str:
 
 def _ellipse_emit(c) -> str:
     # q / (a, b) stays within [1e-6, 1e6] per component for a, b in range: length() cannot overflow.
-    return (f"vec_t w = q / (vec_t)({c.slot(0)}, {c.slot(1)}); "
-            f"return length(q) / length(w);")
+    return (f"vec_t w = v_div(q, v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))})); "
+            f"return v_len(q) / v_len(w);")
 
 
 def _ellipse_ref(q, v, kids, dim, **_):
@@ -70,10 +71,10 @@ def _polygon_emit(c) -> str:
     # t in [-pi, pi]; 2*pi is a whole number of sectors, so floor() on negative t needs no shift.
     # Rounding can put f a hair outside [0, sector] at a sector edge (a vertex): clamping there is
     # exact because rho is continuous at the vertices, and cos() of |f - half| <= pi/3 is >= 0.5.
-    return (f"real t = atan2(q.y, q.x); "
-            f"real f = t - floor(t / {sector}) * {sector}; "
-            f"f = clamp(f, (real)0, {sector}); "
-            f"return {apothem} / cos(f - {half});")
+    return (f"lane_t t = L_ATAN2(q.y, q.x); "
+            f"lane_t f = t - L_FLOOR(t / {sector}) * {sector}; "
+            f"f = L_CLAMP(f, L(0), L({sector})); "
+            f"return {apothem} / L_COS(f - {half});")
 
 
 def _polygon_ref(q, v, kids, dim, **_):
@@ -103,9 +104,9 @@ register(Primitive(
 def _superellipse_emit(c) -> str:
     a, b, p = c.slot(0), c.slot(1), c.slot(2)
     # Divide by the largest term before pow: (w/m)^p <= 1 never overflows, the sum is in [1, 2].
-    return (f"vec_t w = fabs(q) / (vec_t)({a}, {b}); real m = fmax(w.x, w.y); "
-            f"vec_t t = pow(w / m, (vec_t)({p})); "
-            f"return length(q) / (m * pow(t.x + t.y, (real)1 / {p}));")
+    return (f"vec_t w = v_div(v_abs(q), v_make(L({a}), L({b}))); lane_t m = L_MAX(w.x, w.y); "
+            f"vec_t t = v_pow(v_divs(w, m), L({p})); "
+            f"return v_len(q) / (m * L_POW(t.x + t.y, L((real)1 / {p})));")
 
 
 def _superellipse_ref(q, v, kids, dim, **_):
@@ -140,11 +141,11 @@ def _squircle_emit(c) -> str:
     # 1 - sqrt(1 - K) = K / (1 + sqrt(1 - K)) into rho = r sqrt(2 / (1 + sqrt(1 - K))), and
     # 1 - K = cos^2 2t + (1 - s)(1 + s) sin^2 2t (two non-negative terms: no cancellation anywhere).
     # sin 2t and cos 2t come straight from the components.
-    return (f"real n2 = dot(q, q); "
-            f"real s2 = (real)2 * q.x * q.y / n2; "
-            f"real c2 = (q.x - q.y) * (q.x + q.y) / n2; "
-            f"real d = sqrt(c2 * c2 + ((real)1 - {s}) * ((real)1 + {s}) * s2 * s2); "
-            f"return {r} * sqrt((real)2 / ((real)1 + d));")
+    return (f"lane_t n2 = v_dot(q, q); "
+            f"lane_t s2 = (real)2 * q.x * q.y / n2; "
+            f"lane_t c2 = (q.x - q.y) * (q.x + q.y) / n2; "
+            f"lane_t d = L_SQRT(c2 * c2 + ((real)1 - {s}) * ((real)1 + {s}) * s2 * s2); "
+            f"return {r} * L_SQRT((real)2 / ((real)1 + d));")
 
 
 def _squircle_ref(q, v, kids, dim, **_):
@@ -174,15 +175,15 @@ register(Primitive(
 # Gielis supershape
 
 def gielis_log_c(x: str, n1: str, n2: str, n3: str, a: str, b: str, out: str) -> str:
-    """C statements setting ``real out`` to the clamped Gielis radius at angle argument x (= m t/4),
+    """C statements setting ``lane_t out`` to the clamped Gielis radius at angle argument x (= m t/4),
     computed in the log domain: log S = log(|cos x/a|^n2 + |sin x/b|^n3) by log-sum-exp, then
     r = exp(-log S / n1) with the exponent clamped. log(0) = -inf is harmless: at most one of the two
     terms can vanish, so the larger one is always finite."""
-    return (f"real {out}_la = {n2} * log(fabs(cos({x})) / {a}); "
-            f"real {out}_lb = {n3} * log(fabs(sin({x})) / {b}); "
-            f"real {out}_hi = fmax({out}_la, {out}_lb); "
-            f"real {out}_ls = {out}_hi + log1p(exp(fmin({out}_la, {out}_lb) - {out}_hi)); "
-            f"real {out} = exp(clamp(-{out}_ls / {n1}, -{lit(LOG_SUPER_MAX)}, {lit(LOG_SUPER_MAX)}));")
+    return (f"lane_t {out}_la = {n2} * L_LOG(L_ABS(L_COS({x})) / {a}); "
+            f"lane_t {out}_lb = {n3} * L_LOG(L_ABS(L_SIN({x})) / {b}); "
+            f"lane_t {out}_hi = L_MAX({out}_la, {out}_lb); "
+            f"lane_t {out}_ls = {out}_hi + L_LOG1P(L_EXP(L_MIN({out}_la, {out}_lb) - {out}_hi)); "
+            f"lane_t {out} = L_EXP(L_CLAMP(-{out}_ls / {n1}, L(-{lit(LOG_SUPER_MAX)}), L({lit(LOG_SUPER_MAX)})));")
 
 
 def gielis_ref(x, n1, n2, n3, a=1.0, b=1.0):
@@ -196,7 +197,7 @@ def gielis_ref(x, n1, n2, n3, a=1.0, b=1.0):
 
 def _supershape_emit(c) -> str:
     m, n1, n2, n3, a, b = (c.slot(i) for i in range(6))
-    return (f"real x = {m} * atan2(q.y, q.x) * (real)0.25; "
+    return (f"lane_t x = {m} * L_ATAN2(q.y, q.x) * (real)0.25; "
             + gielis_log_c("x", n1, n2, n3, a, b, "r") + " return r;")
 
 

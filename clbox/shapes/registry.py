@@ -60,12 +60,18 @@ def _fmt(v: float) -> str:
 
 
 class EmitContext(Protocol):
-    """What an emitter may use: never user text, only slots, children and helper calls."""
+    """What an emitter may use: never user text, only slots, children and helper calls.
+
+    Emitted code is lane-wise (kernels/clbox_common.h): the point ``q`` is a ``vec_t`` (a struct of
+    ``lane_t`` components .x .y ...), results are ``lane_t``; slots are ``real`` scalars. Use the
+    ``v_*`` point helpers and ``L_*`` lane helpers (L_MAX, L_SQRT, L_SEL, ...), not OpenCL builtins,
+    so the same text builds the scalar and the packet kernels."""
 
     dim: int
-    vec: str  # the C vector type of a point, e.g. "real3"
+    vec: str  # the C type of a point: "vec_t"
 
-    def slot(self, i: int) -> str: ...  # C expression reading packed slot i of this node
+    def slot(self, i: int) -> str: ...  # C expression reading packed slot i of this node (a real)
+    def lane(self, expr: str) -> str: ...  # a real C expression widened to lane_t
     def child(self, j: int, q: str = "q") -> str: ...  # C expression: radius of child j at point q
     def children(self) -> int: ...
     def formula(self, q: str = "q") -> str: ...  # gauge: C expression of the formula at point q

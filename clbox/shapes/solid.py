@@ -42,14 +42,15 @@ C_NORMALS = {
 
 def _normals_emit(normals, paired: bool):
     def term(n):
-        d = f"dot(q, (vec_t)({', '.join(lit(x) for x in n)}))"
-        return f"fabs({d})" if paired else d
+        # q . n with the literal components; exact zeros contribute nothing and are left out
+        d = " + ".join(f"q.{axis} * {lit(x)}" for axis, x in zip("xyz", n) if x != 0.0)
+        return f"L_ABS({d})" if paired else f"({d})"
 
     def emit(c) -> str:
-        body = f"real d = {term(normals[0])}; "
+        body = f"lane_t d = {term(normals[0])}; "
         for n in normals[1:]:
-            body += f"d = fmax(d, {term(n)}); "
-        return body + f"return {c.slot(0)} * length(q) / d;"
+            body += f"d = L_MAX(d, {term(n)}); "
+        return body + f"return {c.slot(0)} * v_len(q) / d;"
     return emit
 
 
@@ -107,8 +108,8 @@ _ABC = [ParamSpec("a", default=1.0, **SIZE, doc="half-extent along x"),
 
 register(Primitive(
     name="box", dims=THREE_D, params=_ABC,
-    emit=lambda c: (f"vec_t d = fabs(q) / (vec_t)({c.slot(0)}, {c.slot(1)}, {c.slot(2)}); "
-                    f"return length(q) / CLBOX_HMAX(d);"),
+    emit=lambda c: (f"vec_t d = v_div(v_abs(q), v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
+                    f"return v_len(q) / v_hmax(d);"),
     reference=_box_ref,
     doc="axis-aligned box with half-extents a, b, c along x, y, z (box(h, h, h) is cube(h))",
 ))
@@ -125,8 +126,8 @@ register(Primitive(
     params=[ParamSpec("a", default=1.0, **SIZE, doc="semi-axis along x"),
             ParamSpec("b", default=1.0, **SIZE, doc="semi-axis along y"),
             ParamSpec("c", default=1.0, **SIZE, doc="semi-axis along z")],
-    emit=lambda c: (f"vec_t w = q / (vec_t)({c.slot(0)}, {c.slot(1)}, {c.slot(2)}); "
-                    f"return length(q) / length(w);"),
+    emit=lambda c: (f"vec_t w = v_div(q, v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
+                    f"return v_len(q) / v_len(w);"),
     reference=_ellipsoid_ref,
     doc="ellipsoid (x/a)^2 + (y/b)^2 + (z/c)^2 = 1 with semi-axes a, b, c along x, y, z",
 ))
@@ -140,7 +141,7 @@ _H = [ParamSpec("h", default=1.0, **SIZE, doc="inradius (centre to face)")]
 register(Primitive(
     name="octahedron", dims=THREE_D, params=_H,
     # max |q . (+-1, +-1, +-1)/sqrt3| = L1(q)/sqrt3: the reference's octahedron, L1 <= sqrt3 h.
-    emit=lambda c: f"return {lit(SQRT3)} * {c.slot(0)} * length(q) / clbox_l1(q);",
+    emit=lambda c: f"return {lit(SQRT3)} * {c.slot(0)} * v_len(q) / clbox_l1(q);",
     reference=_polytope_ref("octahedron"),
     doc="regular octahedron with inradius h (the reference's platonic octahedron): vertices on the axes "
         "at sqrt(3)*h, i.e. |x| + |y| + |z| <= sqrt(3)*h",
@@ -187,18 +188,18 @@ def _ss3_emit(c) -> str:
     return (
         # The direction, so the reference's atan2(qy, 1e-5) substitution for qx = 0 is scale-free;
         # -0 in y is read as +0 so the negative x axis always has phi0 = +pi.
-        "vec_t u = q / length(q); "
-        "real ux = (u.x == (real)0) ? (real)1e-5 : u.x; "
-        "real uy = (u.y == (real)0) ? (real)0 : u.y; "
+        "vec_t u = v_divs(q, v_len(q)); "
+        "lane_t ux = L_SEL(u.x == (real)0, L(1e-5), u.x); "
+        "lane_t uy = L_SEL(u.y == (real)0, L(0), u.y); "
         # theta0 - pi/2 with theta0 = arccos(uz): -atan2(uz, sqrt(ux^2 + uy^2)) is the same angle,
         # exact at and near the poles, with no arccos domain to clamp.
-        f"real mu = -atan2(u.z, sqrt(u.x * u.x + u.y * u.y)) + {th}; "
-        f"real lam = atan2(uy, ux) + {ph}; "
-        f"real x1 = {m1} * lam * (real)0.25; real x2 = {m2} * mu * (real)0.25; "
+        f"lane_t mu = -L_ATAN2(u.z, L_SQRT(u.x * u.x + u.y * u.y)) + {th}; "
+        f"lane_t lam = L_ATAN2(uy, ux) + {ph}; "
+        f"lane_t x1 = {m1} * lam * (real)0.25; lane_t x2 = {m2} * mu * (real)0.25; "
         + gielis_log_c("x1", n1, n2, n3, "(real)1", "(real)1", "r1") + " "
         + gielis_log_c("x2", n4, n5, n6, "(real)1", "(real)1", "r2") + " "
-        + "real cm = r1 * cos(mu); real sm = sin(mu); "
-        f"return {s} * r2 * sqrt(cm * cm + sm * sm);"
+        + "lane_t cm = r1 * L_COS(mu); lane_t sm = L_SIN(mu); "
+        f"return {s} * r2 * L_SQRT(cm * cm + sm * sm);"
     )
 
 

@@ -1,0 +1,440 @@
+"""The clbox benchmark: fixed scenes at fixed sizes, packet and scalar kernels side by side.
+
+    from clbox.bench import run_bench
+    result = run_bench()              # prints the table, returns a JSON-ready dict
+    run_bench(json=True)              # prints JSON instead
+    run_bench(quick=True)             # a quarter of the pixels, fewer repeats, no subprocess checks
+
+``scripts/bench.py`` and ``clbox bench`` call this. Every scene is one row; its packet and scalar
+renders are interleaved (packet, scalar, packet, ...) in one process and each is the MEDIAN of its
+repeats, so the ratio survives a noisy machine. Alongside wall-clock Mpix/s the table shows the
+Mpix/s the process would get from its CPU time on the device's cores (``cpu Mpix/s``): when another
+program is using the cores, wall-clock numbers fall and the CPU-time ones do not, and ``util`` (the
+CPU time over wall time times cores) says how much of the machine the render got.
+
+Per scene: Mpix/s (packet, scalar, ratio), fold iterations per second (from a counting build of the
+same kernel: every fold iteration of every live lane), the fraction of the machine's fp32 FMA peak
+that the fold loop's arithmetic reaches (flops per fold iteration counted by hand from the kernel,
+``FOLD_FLOPS``; the peak measured here by a vector FMA micro-kernel on the same device), host
+overhead per frame (render() wall time minus kernel time) and peak memory (the process's peak RSS
+while the scene rendered). Once per run: cold and warm build times (a fresh process with an empty,
+then the same, PoCL cache), a small `clbox render` from process start to file written, and a
+7680x4320 still's peak memory.
+"""
+from __future__ import annotations
+
+import json as _json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "animations" / "paper"
+
+# Fold-loop floating-point operations per lane-iteration, counted from kernels/mandelbox.h and the
+# shapes' generated code: an FMA counts 2, every add, multiply, divide, square root, min, max and compare
+# counts 1; loop-invariant work (a ball's constant radius, squared once) is hoisted and not counted.
+#  3D base (box fold 12, q and q_min 6, |q|^2 and |q_min|^2 10, region tests 2, max 1, divide 1,
+#  scale q and dr 4, add centre 3, S*q + C 6, dr*|S| + 1 2, |P|^2 5, bailout 1)      = 53
+#  4D base (the same over four axes)                                                   = 69
+#  ball: 0; cube/hypercube |I| with the unit scaling: linf 2D+1.. -> 3D 25, 4D 31; squircle ~20,
+#  hexagon (atan2, floor, cos: library calls, counted as 40 flops)                      ~55
+FOLD_FLOPS = {"fig3c": 53, "fig3d": 53 + 25, "fig5a": 69 + 31 + 31, "fig3b": 36 + 20 + 55}
+
+
+@dataclass(frozen=True)
+class BenchScene:
+    key: str
+    title: str
+    file: str
+    size: tuple[int, int]
+    full: bool = False          # the scene's full shading and 2x2 AA
+    peer_threshold: bool = True  # simple rows march to Mandelbulber2's default 2.22e-3 x distance
+    fold: str = ""              # FOLD_FLOPS key
+
+
+SCENES = (
+    BenchScene("3c", "3D Fig 3c sphere", "fig3c.toml", (640, 360), fold="fig3c"),
+    BenchScene("3d", "3D Fig 3d cube", "fig3d.toml", (640, 360), fold="fig3d"),
+    BenchScene("5a", "4D Fig 5a slice", "fig5a.toml", (640, 360), fold="fig5a"),
+    BenchScene("3b", "2D Fig 3b", "fig3b.toml", (1024, 1024), fold="fig3b"),
+    BenchScene("3c-fine", "3D Fig 3c, scene threshold", "fig3c.toml", (640, 360), peer_threshold=False, fold="fig3c"),
+    BenchScene("3c-full", "3D Fig 3c full, 2x2 AA", "fig3c.toml", (640, 360), full=True, fold="fig3c"),
+    BenchScene("3d-full", "3D Fig 3d full, 2x2 AA", "fig3d.toml", (640, 360), full=True, fold="fig3d"),
+    BenchScene("5a-full", "4D Fig 5a full, 2x2 AA", "fig5a.toml", (640, 360), full=True, fold="fig5a"),
+    BenchScene("3b-full", "2D Fig 3b, 2x2 AA", "fig3b.toml", (1024, 1024), full=True, fold="fig3b"),
+)
+
+PEER_DETAIL = 2.22e-3  # Mandelbulber2's default surface threshold (x distance), performance notes
+
+
+def bench_scene(b: BenchScene, scale: float = 1.0):
+    """The Scene a benchmark row renders."""
+    from .scene.loader import load_scene
+
+    path = PAPER / b.file
+    if not path.is_file():
+        raise FileNotFoundError(f"the benchmark scene {path} is missing")
+    scene = load_scene(path)
+    w, h = max(1, int(b.size[0] * scale)), max(1, int(b.size[1] * scale))
+    changes = {"render.width": w, "render.height": h, "render.aa": 2 if b.full else 1}
+    if scene.fractal.dim >= 3 and not b.full:
+        # simple diffuse shading: lambert + headlight, orbit colour; no AO, specular, shadows or fog
+        changes.update({"shading.ao": 0.0, "shading.specular": 0.0, "shading.shadows": 0.0, "shading.fog": 0.0})
+        if b.peer_threshold:
+            changes["render.detail"] = PEER_DETAIL
+    return scene.replace(**changes)
+
+
+# ---- measurements -------------------------------------------------------------------------------
+
+def _peak_rss_reset() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")  # resets VmHWM (the peak resident set) to the current RSS
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_mib() -> float:
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def measure_fma_peak(runtime, seconds: float = 0.4) -> dict:
+    """fp32 FMA GFLOP/s of the device: float16 lanes, 12 independent FMA chains per work-item."""
+    import numpy as np
+    import pyopencl as cl
+
+    src = """
+__kernel void fma_peak(__global float *out, const int n, const float a, const float b) {
+    float16 x0 = (float16)(get_global_id(0) * 1e-9f), x1 = x0 + 1e-9f, x2 = x0 + 2e-9f, x3 = x0 + 3e-9f;
+    float16 x4 = x0 + 4e-9f, x5 = x0 + 5e-9f, x6 = x0 + 6e-9f, x7 = x0 + 7e-9f;
+    float16 x8 = x0 + 8e-9f, x9 = x0 + 9e-9f, xa = x0 + 1e-8f, xb = x0 + 1.1e-8f;
+    for (int i = 0; i < n; i++) {
+        x0 = x0 * a + b; x1 = x1 * a + b; x2 = x2 * a + b; x3 = x3 * a + b;
+        x4 = x4 * a + b; x5 = x5 * a + b; x6 = x6 * a + b; x7 = x7 * a + b;
+        x8 = x8 * a + b; x9 = x9 * a + b; xa = xa * a + b; xb = xb * a + b;
+    }
+    float16 s = ((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7)) + ((x8 + x9) + (xa + xb));
+    out[get_global_id(0)] = s.s0 + s.s7 + s.sf;
+}
+"""
+    dev = runtime.device
+    prg = runtime.build(src, (), save_as="fma_peak")
+    k = runtime.kernel(prg, "fma_peak")
+    cores = int(dev.max_compute_units)
+    n_items = cores * 64
+    buf = cl.Buffer(runtime.context, cl.mem_flags.WRITE_ONLY, n_items * 4)
+    n = 20000
+    k(runtime.queue, (n_items,), (1,), buf, np.int32(10), np.float32(0.999999), np.float32(1e-7)).wait()
+    best = 0.0
+    t_end = time.perf_counter() + seconds
+    while True:
+        t0 = time.perf_counter()
+        k(runtime.queue, (n_items,), (1,), buf, np.int32(n), np.float32(0.999999), np.float32(1e-7)).wait()
+        dt = time.perf_counter() - t0
+        if dt < 0.05:
+            n *= 2
+            continue
+        best = max(best, n_items * n * 12 * 16 * 2 / dt / 1e9)
+        if time.perf_counter() > t_end:
+            break
+    return {"gflops": best, "cores": cores, "kernel": "float16 x 12 independent FMA chains, 1 work-item per group"}
+
+
+def _median(xs):
+    return statistics.median(xs) if xs else float("nan")
+
+
+def _timed_render(renderer, scene):
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    f = renderer.render(scene, passes=("RGBA",))
+    wall = time.perf_counter() - t0
+    return f, wall, time.process_time() - c0
+
+
+def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: float, peak: float,
+              cores: int) -> dict:
+    scene = bench_scene(b, scale)
+    W, H, aa = scene.render.width, scene.render.height, scene.render.aa
+    px = W * H
+    warm = scene.replace(**{"render.width": min(W, 32), "render.height": min(H, 18)})
+    for r in (packet, scalar):
+        r.render(warm, passes=("RGBA",))  # build + the work-group compile, outside the timing
+    _peak_rss_reset()
+    rss0 = _peak_rss_mib()
+    runs = {"packet": [], "scalar": []}
+    for i in range(repeats):
+        for name, r in (("packet", packet), ("scalar", scalar)):
+            if name == "scalar" and i >= 3 and _median([s for s, _, _ in runs["scalar"]]) > 4.0:
+                continue  # a slow scalar row stops at 3 repeats (the median of those)
+            f, wall, cpu = _timed_render(r, scene)
+            runs[name].append((f.seconds, wall, cpu))
+    peak_rss = _peak_rss_mib()
+    counted = counter.render(scene, passes=("RGBA",)).meta["counts"]
+    res = {"key": b.key, "title": b.title, "width": W, "height": H, "aa": aa, "scene": str(PAPER / b.file),
+           "detail": scene.render.detail if scene.fractal.dim >= 3 else None}
+    for name, rs in runs.items():
+        k = _median([s for s, _, _ in rs])
+        wall = _median([w for _, w, _ in rs])
+        cpu = _median([c for _, _, c in rs])
+        res[name] = {"seconds": k, "mpix_s": px / k / 1e6, "cpu_mpix_s": px * cores / cpu / 1e6 if cpu > 0 else None,
+                     "util": cpu / (k * cores) if k > 0 else None, "host_overhead_ms": (wall - k) * 1e3,
+                     "repeats": len(rs), "all_seconds": [s for s, _, _ in rs]}
+    res["ratio"] = res["scalar"]["seconds"] / res["packet"]["seconds"]
+    res["cpu_ratio"] = (res["packet"]["cpu_mpix_s"] / res["scalar"]["cpu_mpix_s"]
+                        if res["packet"]["cpu_mpix_s"] and res["scalar"]["cpu_mpix_s"] else None)
+    iters = counted["fold_iterations"]
+    res["counts"] = {**counted, "per_pixel": {k: v / px for k, v in counted.items()},
+                     "simd_efficiency": iters / (counted["fold_trips"] * counter.config().lanes)
+                     if counted["fold_trips"] else None}
+    res["fold_iterations_per_s"] = iters / res["packet"]["seconds"]
+    flops = FOLD_FLOPS.get(b.fold)
+    res["fold_flops_per_iteration"] = flops
+    res["fold_gflops"] = iters * flops / res["packet"]["seconds"] / 1e9 if flops else None
+    res["fma_peak_fraction"] = res["fold_gflops"] / peak if flops and peak else None
+    res["peak_rss_mib"] = peak_rss
+    res["rss_before_mib"] = rss0
+    return res
+
+
+def _subprocess_checks(device: str | None, quick: bool) -> dict:
+    """Cold/warm builds in fresh processes, a small `clbox render`, and (not quick) the 7680x4320 still."""
+    out: dict = {}
+    env = dict(os.environ)
+    if device:
+        env["CLBOX_DEVICE"] = device
+    probe = (
+        "import sys, time, json; t0 = time.perf_counter()\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "from clbox.bench import bench_scene, SCENES\n"
+        "from clbox.engine import Renderer\n"
+        "t1 = time.perf_counter()\n"
+        "r = Renderer(kernel=sys.argv[2]); s = bench_scene(SCENES[0], 0.05)\n"
+        "t2 = time.perf_counter(); ep, built = r.program(s); t3 = time.perf_counter()\n"
+        "r.render(s); t4 = time.perf_counter()\n"
+        "print(json.dumps({'import_s': t1 - t0, 'build_s': t3 - t2, 'first_launch_s': t4 - t3, 'builds': r.builds}))\n"
+    )
+    with tempfile.TemporaryDirectory(prefix="clbox-bench-pocl-") as cache:
+        env_c = {**env, "POCL_CACHE_DIR": cache}
+        for kernel in ("packet", "scalar"):
+            rows = []
+            for _ in range(2):  # cold (empty PoCL cache), then warm (the same cache, a new process)
+                t0 = time.perf_counter()
+                p = subprocess.run([sys.executable, "-c", probe, str(REPO), kernel], env=env_c, capture_output=True,
+                                   text=True, timeout=600)
+                if p.returncode != 0:
+                    rows.append({"error": p.stderr.strip().splitlines()[-1:]})
+                    continue
+                rows.append({**_json.loads(p.stdout.strip().splitlines()[-1]), "process_s": time.perf_counter() - t0})
+            out[f"build_{kernel}"] = {"cold": rows[0], "warm": rows[1] if len(rows) > 1 else None}
+    # a small frame through the CLI, from process start to file written (warm PoCL cache)
+    with tempfile.TemporaryDirectory(prefix="clbox-bench-") as tmp:
+        png = Path(tmp) / "small.png"
+        cmd = [sys.executable, "-m", "clbox", "render", str(PAPER / "fig3c.toml"), "--size", "160x90", "-o", str(png), "-q"]
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=str(REPO), timeout=600)
+            times.append(time.perf_counter() - t0 if p.returncode == 0 and png.exists() else None)
+        ok = [t for t in times if t is not None]
+        out["cli_small_render"] = {"command": "clbox render fig3c.toml --size 160x90 -o small.png -q",
+                                   "seconds": ok, "warm_s": min(ok) if ok else None,
+                                   "error": None if ok else (p.stderr.strip().splitlines() or [""])[-1]}
+        if not quick:
+            out["still_8k"] = _still_8k(env, Path(tmp))
+    return out
+
+
+def _still_8k(env, tmp: Path) -> dict:
+    """Peak memory of the 7680x4320 Fig 3c still: the engine alone, and `clbox render` to a PNG."""
+    engine = (
+        "import sys, time, json, resource; sys.path.insert(0, sys.argv[1])\n"
+        "from clbox.bench import bench_scene, SCENES\n"
+        "from clbox.engine import Renderer\n"
+        "s = bench_scene(SCENES[0]).replace(**{'render.width': 7680, 'render.height': 4320})\n"
+        "t0 = time.perf_counter(); f = Renderer().render(s, passes=('RGBA',)); t = time.perf_counter() - t0\n"
+        "print(json.dumps({'seconds': t, 'peak_rss_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))\n"
+    )
+    res: dict = {"size": "7680x4320", "scene": "Fig 3c simple (the 3c row)"}
+    p = subprocess.run([sys.executable, "-c", engine, str(REPO)], env=env, capture_output=True, text=True, timeout=1200)
+    res["engine"] = _json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else {"error": p.stderr[-400:]}
+    png = tmp / "still8k.png"
+    wrapper = ("import resource, subprocess, sys, time; t0 = time.perf_counter()\n"
+               "p = subprocess.run(sys.argv[1:], capture_output=True)\n"
+               "print(p.returncode, time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n")
+    cmd = [sys.executable, "-m", "clbox", "render", str(PAPER / "fig3c.toml"), "--size", "7680x4320",
+           "--set", "shading.ao=0", "--set", "shading.specular=0", "--set", "shading.fog=0",
+           "--set", f"render.detail={PEER_DETAIL}", "-o", str(png), "-q"]
+    p = subprocess.run([sys.executable, "-c", wrapper, *cmd], env=env, capture_output=True, text=True,
+                       cwd=str(REPO), timeout=1200)
+    try:
+        rc, secs, rss = p.stdout.split()
+        res["cli_png"] = {"returncode": int(rc), "seconds": float(secs), "peak_rss_mib": float(rss),
+                          "written": png.exists()}
+    except ValueError:
+        res["cli_png"] = {"error": p.stderr[-400:]}
+    return res
+
+
+def run_bench(json: bool = False, quick: bool = False, *, device: str | None = None, repeats: int | None = None,
+              rows: tuple[str, ...] | None = None, checks: bool = True, out=None) -> dict:
+    """Run the benchmark, print it (a table, or JSON with ``json=True``) and return the results.
+
+    quick: a quarter of the pixels, 3 repeats, no 7680x4320 still. rows: a subset of SCENES keys.
+    checks: the subprocess measurements (build times, CLI start-to-file, 8K memory)."""
+    from .engine import Renderer
+    from .engine.program import DEFAULT_PACKET
+
+    out = out or sys.stdout
+    scale = 0.5 if quick else 1.0
+    repeats = repeats or (3 if quick else 5)
+    # the default tiles, as `clbox render` uses them
+    packet = Renderer(device, kernel="packet")
+    scalar = Renderer(device, kernel="scalar")
+    counter = Renderer(device, kernel="packet", count=True)
+    rt = packet.runtime
+    peak = measure_fma_peak(rt)
+    cfg = packet.config()
+    result = {
+        "device": rt.describe(), "cores": peak["cores"], "fma_peak_gflops": peak["gflops"],
+        "fma_peak_kernel": peak["kernel"], "packet": {"lanes": cfg.lanes, "shape": [cfg.pw, cfg.ph],
+                                                      "default_shapes": {str(k): list(v) for k, v in DEFAULT_PACKET.items()}},
+        "repeats": repeats, "quick": quick, "python": sys.version.split()[0], "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None, "rows": [],
+    }
+    for b in SCENES:
+        if rows and b.key not in rows:
+            continue
+        row = bench_row(b, packet, scalar, counter, repeats=repeats, scale=scale, peak=peak["gflops"],
+                        cores=peak["cores"])
+        result["rows"].append(row)
+        if not json:
+            print(_format_row(row), file=out, flush=True) if len(result["rows"]) > 1 else \
+                print(_header(result) + "\n" + _format_row(row), file=out, flush=True)
+    if checks:
+        result["checks"] = _subprocess_checks(device, quick)
+    result["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    result["targets"] = targets(result)
+    if json:
+        print(_json.dumps(result, indent=2, default=str), file=out)
+    else:
+        print(_footer(result), file=out)
+    return result
+
+
+# ---- the table ----------------------------------------------------------------------------------
+
+_COLS = ("scene", "size", "packet", "scalar", "ratio", "cpu pkt", "cpu scl", "util", "Giter/s", "%FMA",
+         "simd", "host ms", "RSS MiB")
+
+
+def _header(result) -> str:
+    return (f"clbox bench on {result['device']} ({result['cores']} compute units), packet "
+            f"{result['packet']['lanes']} lanes {result['packet']['shape'][0]}x{result['packet']['shape'][1]}; "
+            f"fp32 FMA peak {result['fma_peak_gflops']:.0f} GFLOP/s; medians of {result['repeats']}; "
+            f"load {result['load_average'][0]:.2f}\n"
+            "Mpix/s: wall clock (packet, scalar, ratio) and from CPU time (cpu pkt, cpu scl); util = CPU time / "
+            "(wall x cores)\n"
+            f"{'scene':28s} {'size':>12s} {'packet':>7s} {'scalar':>7s} {'ratio':>6s} {'cpu pkt':>7s} "
+            f"{'cpu scl':>7s} {'util':>5s} {'Giter/s':>7s} {'%FMA':>5s} {'simd':>5s} {'host ms':>7s} {'RSS MiB':>7s}")
+
+
+def _format_row(r) -> str:
+    size = f"{r['width']}x{r['height']}" + (f"x{r['aa']}aa" if r["aa"] > 1 else "")
+    p, s = r["packet"], r["scalar"]
+    pct = f"{100 * r['fma_peak_fraction']:.1f}" if r["fma_peak_fraction"] else "-"
+    eff = r["counts"]["simd_efficiency"]
+    return (f"{r['title']:28s} {size:>12s} {p['mpix_s']:7.3f} {s['mpix_s']:7.3f} {r['ratio']:6.2f} "
+            f"{p['cpu_mpix_s'] or 0:7.3f} {s['cpu_mpix_s'] or 0:7.3f} {p['util'] or 0:5.2f} "
+            f"{r['fold_iterations_per_s'] / 1e9:7.3f} {pct:>5s} {eff or 0:5.2f} {p['host_overhead_ms']:7.1f} "
+            f"{r['peak_rss_mib']:7.0f}")
+
+
+def _footer(result) -> str:
+    lines = []
+    c = result.get("checks") or {}
+    for kernel in ("packet", "scalar"):
+        b = c.get(f"build_{kernel}")
+        if b and "build_s" in (b.get("cold") or {}):
+            cold, warm = b["cold"], b["warm"] or {}
+            lines.append(f"build ({kernel}): cold {cold['build_s']:.2f} s + first launch {cold['first_launch_s']:.2f} s; "
+                         f"warm (PoCL cache, new process) {warm.get('build_s', float('nan')):.3f} s + "
+                         f"{warm.get('first_launch_s', float('nan')):.3f} s; in-process: 0 (memoised)")
+    cli = c.get("cli_small_render")
+    if cli:
+        lines.append(f"clbox render 160x90, process start to file written: "
+                     + (f"{cli['warm_s']:.2f} s (warm; runs {', '.join(f'{t:.2f}' for t in cli['seconds'])})"
+                        if cli.get("warm_s") else f"failed: {cli.get('error')}"))
+    s8 = c.get("still_8k")
+    if s8:
+        e, p = s8.get("engine", {}), s8.get("cli_png", {})
+        lines.append(f"7680x4320 still: engine {e.get('seconds', float('nan')):.1f} s, peak RSS "
+                     f"{e.get('peak_rss_mib', float('nan')):.0f} MiB; clbox render to PNG peak RSS "
+                     f"{p.get('peak_rss_mib', float('nan')):.0f} MiB in {p.get('seconds', float('nan')):.1f} s")
+    for name, t in result["targets"].items():
+        lines.append(f"target {name}: {t['value']} (want {t['want']}): {'MET' if t['met'] else 'not met'}"
+                     if t.get("met") is not None else f"target {name}: not measured")
+    return "\n".join(lines)
+
+
+def targets(result) -> dict:
+    """The issue's targets against this run."""
+    rows = {r["key"]: r for r in result["rows"]}
+    t: dict = {}
+
+    def add(name, value, want, met, fmt="{:.2f}"):
+        t[name] = {"value": None if value is None else fmt.format(value), "want": want, "met": met}
+
+    ratios = [rows[k]["ratio"] for k in ("3c", "3d", "5a", "3c-full", "3d-full", "5a-full") if k in rows]
+    add("packet >= 4x scalar on 3D and 4D (min ratio)", min(ratios) if ratios else None, ">= 4",
+        min(ratios) >= 4 if ratios else None)
+    r3c = rows.get("3c")
+    add("Fig 3c 640x360 1 spp diffuse, Mpix/s", r3c["packet"]["mpix_s"] if r3c else None, ">= 2.5",
+        r3c["packet"]["mpix_s"] >= 2.5 if r3c else None, "{:.3f}")
+    fr = [rows[k]["fma_peak_fraction"] for k in ("3c", "3d", "5a") if k in rows and rows[k]["fma_peak_fraction"]]
+    add("fold loop fraction of FMA peak (best 3D/4D row)", max(fr) * 100 if fr else None, ">= 25 %",
+        max(fr) >= 0.25 if fr else None, "{:.1f} %")
+    cli = (result.get("checks") or {}).get("cli_small_render") or {}
+    add("warm clbox render small frame, start to file", cli.get("warm_s"), "< 1 s",
+        cli["warm_s"] < 1.0 if cli.get("warm_s") else None, "{:.2f} s")
+    s8 = (result.get("checks") or {}).get("still_8k") or {}
+    rss = (s8.get("cli_png") or {}).get("peak_rss_mib")
+    add("7680x4320 still peak memory (clbox render to PNG)", rss, "<= 1024 MiB", rss <= 1024 if rss else None,
+        "{:.0f} MiB")
+    return t
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="clbox benchmark: packet vs scalar kernels on fixed scenes")
+    ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    ap.add_argument("--quick", action="store_true", help="a quarter of the pixels, 3 repeats, no 8K still")
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--rows", default=None, help="comma-separated row keys (3c,3d,5a,3b,3c-fine,3c-full,...)")
+    ap.add_argument("--no-checks", action="store_true", help="skip the subprocess checks (builds, CLI, 8K)")
+    a = ap.parse_args(argv)
+    run_bench(json=a.json, quick=a.quick, device=a.device, repeats=a.repeats,
+              rows=tuple(a.rows.split(",")) if a.rows else None, checks=not a.no_checks)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
