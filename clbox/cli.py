@@ -217,6 +217,43 @@ _SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
                           help="Override any scene key (fractal.scale=2.1, camera.eye=[1,2,3]) or $param (spin=30).")
 
 
+def _farm_options(f):
+    """--executor, --workers, --scheduler, --chunk, --retries, --max-worker-failures (docs/farm.md)."""
+    opts = [
+        click.option("--executor", type=click.Choice(["serial", "local", "dask"]), default=None,
+                     help="Where tasks run: this process (serial, the default), a Dask cluster on this machine "
+                          "(local) or an existing Dask cluster (dask). [default: serial; local with --workers; "
+                          "dask with --scheduler]", show_default=False),
+        click.option("--workers", type=click.IntRange(1, 4096), default=None, metavar="N",
+                     help="Worker processes of --executor local (default: one per core; each gets cores/N "
+                          "PoCL threads)."),
+        click.option("--scheduler", envvar="CLBOX_SCHEDULER", default=None, metavar="ADDR",
+                     help="Dask scheduler of an existing cluster, tcp://HOST:8786 (implies --executor dask). "
+                          "Env: CLBOX_SCHEDULER."),
+        click.option("--chunk", type=click.IntRange(1, 100000), default=1, metavar="K",
+                     help="Frames (or tiles) per task."),
+        click.option("--retries", type=click.IntRange(0, 100), default=3, metavar="N",
+                     help="Retries of a failed frame or tile (every failure's message is kept)."),
+        click.option("--max-worker-failures", type=click.IntRange(1, 100000), default=3, metavar="K",
+                     help="A worker that fails K tasks of a job gets no more of them."),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
+
+
+def _make_executor(ctx, executor, workers, scheduler):
+    """The executor the options ask for; CLBOX_SCHEDULER is ignored when another executor is named."""
+    from click.core import ParameterSource
+
+    from .farm import make_executor
+
+    if scheduler and executor in ("serial", "local") and \
+            ctx.get_parameter_source("scheduler") == ParameterSource.ENVIRONMENT:
+        scheduler = None
+    return make_executor(executor, workers=workers, scheduler=scheduler, device=ctx.obj["device"])
+
+
 @cli.command()
 @click.argument("scene", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -227,17 +264,32 @@ _SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
 @click.option("--from", "from_file", type=click.Path(exists=False, dir_okay=False, path_type=Path), default=None,
               help="Re-render from the provenance stored in a clbox image instead of a scene file.")
 @click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None, help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
+@click.option("--tiles", default=None, metavar="WxH",
+              help="Split the image into W columns x H rows of tiles rendered as tasks and stitched (seam-free).")
+@_farm_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def render(ctx, scene, output, size, aa, sets, from_file, bits, quiet):
-    """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance."""
+def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor, workers, scheduler, chunk, retries,
+           max_worker_failures, quiet):
+    """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
+
+    With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
+    from .farm.tiles import parse_tiles
     from .render_still import render_still
 
     if (scene is None) == (from_file is None):
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
+    grid = parse_tiles(tiles)
     overrides = _as_sets(_size_overrides(size, aa)) + list(sets)
-    result = render_still(scene, output, overrides=overrides, from_file=from_file, device=ctx.obj["device"],
-                          bits=int(bits) if bits else None, progress=not quiet)
+    ex = _make_executor(ctx, executor, workers, scheduler)
+    farm = ex.name != "serial"
+    try:
+        result = render_still(scene, output, overrides=overrides, from_file=from_file, device=ctx.obj["device"],
+                              bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
+                              executor=ex if farm else None, chunk=chunk, retries=retries,
+                              max_worker_failures=max_worker_failures)
+    finally:
+        ex.close()
     click.echo(str(result["path"]))
     click.echo(f"{result['width']}x{result['height']} in {result['seconds']:.2f} s on {result['device']}", err=True)
 
@@ -257,10 +309,11 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, quiet):
               help="Also encode the sequence to this video file.")
 @click.option("--fps", type=float, default=None, help="Video frame rate (default: the animation's fps).")
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
+@_farm_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, as_json, video, fps, order,
-            quiet):
+            executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -273,19 +326,25 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
         _dry_run(anim, frames, extra, as_json)
         return
     job = plan(anim, output, frames, extra)
-    if preview:
-        every = max(1, anim.preview_every)
-        small = {"render.width": max(16, job.tasks[0].scene.render.width // 4),
-                 "render.height": max(16, job.tasks[0].scene.render.height // 4), **{k: v for k, v in extra.items()
-                                                                                   if k == "render.aa"}}
-        pframes = [t.index for t in job.tasks][::every]
-        pjob = plan(anim, str(job.folder / "preview" / Path(job.pattern).name), pframes, small)
-        ps = run(pjob, device=ctx.obj["device"], progress=not quiet)
-        click.echo(f"preview: {ps.line()} -> {pjob.folder}", err=True)
-    summary = run(job, device=ctx.obj["device"], progress=not quiet, order=order)
-    click.echo(f"{anim.name}: {summary.line()}", err=True)
-    for index, message in sorted(summary.failed.items()):
-        click.echo(f"  frame {index} failed: {message}", err=True)
+    from .anim.sequence import order_tasks
+
+    order_tasks([], order)  # a bad --order fails before a cluster starts
+    policy = {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures}
+    with _make_executor(ctx, executor, workers, scheduler) as ex:  # started by the first run that needs it
+        if preview:
+            every = max(1, anim.preview_every)
+            small = {"render.width": max(16, job.tasks[0].scene.render.width // 4),
+                     "render.height": max(16, job.tasks[0].scene.render.height // 4),
+                     **{k: v for k, v in extra.items() if k == "render.aa"}}
+            pframes = [t.index for t in job.tasks][::every]
+            pjob = plan(anim, str(job.folder / "preview" / Path(job.pattern).name), pframes, small)
+            ps = run(pjob, device=ctx.obj["device"], progress=not quiet, executor=ex, **policy)
+            click.echo(f"preview: {ps.line()} -> {pjob.folder}", err=True)
+        summary = run(job, device=ctx.obj["device"], progress=not quiet, order=order, executor=ex, **policy)
+    where = f" on {summary.where}" if summary.where and summary.executor != "serial" else ""
+    click.echo(f"{anim.name}: {summary.line()}{where}", err=True)
+    for line in summary.details():
+        click.echo(f"  {line}", err=True)
     click.echo(str(job.folder))
     if summary.failed:
         from .errors import FramesFailed

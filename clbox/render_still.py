@@ -57,26 +57,43 @@ class _LateProgress:
 
 
 def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), from_file: Path | None = None,
-                 device: str | None = None, bits: int | None = None, progress: bool = True, renderer=None) -> dict:
-    """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary."""
+                 device: str | None = None, bits: int | None = None, progress: bool = True, renderer=None,
+                 tiles: tuple[int, int] | str | None = None, executor=None, chunk: int = 1,
+                 retries: int | None = None, max_worker_failures: int | None = None) -> dict:
+    """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary.
+
+    With ``tiles`` (columns, rows) or an ``executor``, the image is split into tiles rendered as tasks
+    (on the executor; default: this process) and stitched: the result is the untiled render's bytes."""
     from .engine import Renderer
     from .output import write_image
     from .scene.loader import load_scene
 
+    if isinstance(tiles, str):
+        from .farm.tiles import parse_tiles
+
+        tiles = parse_tiles(tiles)
     scene = scene_from_image(from_file, overrides) if from_file else load_scene(scene_path, list(overrides))
     if output is None:
         output = Path("renders") / f"{scene.name or 'render'}.png"
     output = Path(output)
+    if tiles is not None:
+        from .farm.tiles import tile_grid
+
+        tile_grid(int(scene.render.width), int(scene.render.height), *tiles)  # a bad grid fails first
     if not output.parent.exists():
         try:
             output.parent.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise ClboxError(f"cannot create the folder {output.parent}: {err.strerror}") from None
+    passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
+    if tiles is not None or executor is not None:
+        return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, device=device, bits=bits,
+                             progress=progress, renderer=renderer, chunk=chunk, retries=retries,
+                             max_worker_failures=max_worker_failures)
     renderer = renderer or Renderer(device)
     bar = _LateProgress(progress)
     t0 = time.perf_counter()
     try:
-        passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
         frame = renderer.render(scene, passes=passes, progress=bar)
     finally:
         bar.close()
@@ -84,3 +101,61 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash), bits=bits)
     return {"path": output, "seconds": seconds, "width": scene.render.width, "height": scene.render.height,
             "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": frame.kernel_hash}
+
+
+def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, device, bits, progress,
+                  renderer, chunk, retries, max_worker_failures) -> dict:
+    """The still as tile tasks on an executor, stitched here and written once."""
+    from .errors import RenderError
+    from .farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
+    from .farm.executors import SerialExecutor
+    from .farm.tasks import run_tiles
+    from .farm.tiles import stitch, tile_grid
+    from .output import write_image
+
+    W, H = int(scene.render.width), int(scene.render.height)
+    grid = tile_grid(W, H, *tiles)
+    policy = Policy(retries=DEFAULT_RETRIES if retries is None else retries,
+                    max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
+                    else max_worker_failures, chunk=chunk)
+    own = executor is None
+    executor = executor or SerialExecutor(device=device, renderer=renderer)
+    t0 = time.perf_counter()
+    results: dict[int, dict] = {}
+    bar = _LateProgress(progress)
+    try:
+        executor.start()
+        pocl_per_host = executor.pocl_per_host()
+        where = executor.describe()
+
+        def payload(ids, attempts):
+            return {"scene": scene, "passes": passes, "device": getattr(executor, "device", device),
+                    "pocl_per_host": pocl_per_host, "grid_tile": grid[0][2:],
+                    "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
+
+        def on_done(tid, result, outcome):
+            results[tid] = result
+            bar(len(results), len(grid))
+
+        report = Dispatcher(executor, run_tiles, list(range(len(grid))), payload, policy=policy,
+                            on_done=on_done, label="tile").run()
+    finally:
+        bar.close()
+        if own:
+            executor.close()
+    if report.failed:
+        lines = []
+        for tid, message in sorted(report.failed.items()):
+            x0, y0, w, h = grid[tid]
+            n = report.attempts.get(tid, 1)
+            lines.append(f"tile {tid} ({w}x{h} at {x0},{y0}) failed{f' after {n} attempts' if n > 1 else ''}: "
+                         f"{message}")
+        raise RenderError(f"{len(report.failed)} of {len(grid)} tiles failed; nothing was written\n  "
+                          + "\n  ".join(lines))
+    seconds = time.perf_counter() - t0
+    kernel_hash = results[0]["kernel_hash"]
+    image = stitch(W, H, [(grid[i], results[i]["passes"]) for i in range(len(grid))])
+    write_image(output, image, still_metadata(scene, kernel_hash), bits=bits)
+    return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,
+            "device": f"{where}, {len(grid)} tiles", "tiles": len(grid),
+            "attempts": {i: n for i, n in report.attempts.items() if n > 1}}

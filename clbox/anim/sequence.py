@@ -6,12 +6,14 @@ records each finished frame in the manifest. Ctrl-C or a kill leaves only comple
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import re
+import signal
 import sys
+import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -92,6 +94,11 @@ class Summary:
     failed: dict[int, str] = field(default_factory=dict)
     seconds: float = 0.0
     render_seconds: list[float] = field(default_factory=list)
+    attempts: dict[int, int] = field(default_factory=dict)          # frames that needed more than one
+    errors: dict[int, list[str]] = field(default_factory=dict)      # every failure's message, per frame
+    blocked_workers: dict[str, int] = field(default_factory=dict)   # worker -> tasks it failed
+    executor: str = "serial"
+    where: str = ""                                                 # the executor, described
 
     @property
     def per_frame(self) -> float:
@@ -103,11 +110,37 @@ class Summary:
             s += f"; {self.per_frame:.2f} s per frame, {self.seconds:.1f} s in all"
         return s
 
+    def details(self) -> list[str]:
+        """Lines for the end of a job: each failed frame with its reasons, retried frames, workers
+        taken out of the job."""
+        out = []
+        for index, message in sorted(self.failed.items()):
+            n = self.attempts.get(index, 1)
+            out.append(f"frame {index} failed{f' after {n} attempts' if n > 1 else ''}: {message}")
+            earlier = [e for e in self.errors.get(index, [])[:-1]]
+            out += [f"    {e}" for e in _distinct(earlier)]
+        retried = sorted(i for i, n in self.attempts.items() if n > 1 and i not in self.failed)
+        if retried:
+            out.append(f"retried and then rendered: frame{'s' if len(retried) > 1 else ''} "
+                       f"{', '.join(map(str, retried))}")
+            for i in retried:
+                out += [f"    frame {i} {e}" for e in _distinct(self.errors.get(i, []))]
+        for worker, n in sorted(self.blocked_workers.items()):
+            out.append(f"worker {worker} failed {n} tasks and got no more tasks of this job")
+        return out
+
+
+def _distinct(lines: list[str], limit: int = 6) -> list[str]:
+    out = lines[:limit]
+    if len(lines) > limit:
+        out.append(f"... {len(lines) - limit} more")
+    return out
+
 
 def _metadata(task: FrameTask, job: Job, kernel_hash: str) -> dict:
-    return {"scene": task.scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash,
-            "frame": task.index, "animation": job.animation.name, "frame_hash": task.hash,
-            "fps": job.animation.fps}
+    from ..farm.tasks import frame_metadata
+
+    return frame_metadata(task.scene, task.index, job.animation.name, task.hash, job.animation.fps, kernel_hash)
 
 
 def _clean_stale_temporaries(folder: Path) -> None:
@@ -128,12 +161,22 @@ def pending(job: Job, manifest: Manifest) -> tuple[list[FrameTask], list[FrameTa
 
 
 def run(job: Job, *, device: str | None = None, progress: bool = True, renderer=None,
-        order: str = "linear") -> Summary:
-    """Render the job's missing or stale frames in this process (the serial executor)."""
-    from ..engine import Renderer
-    from ..output import file_checksum, write_image
+        order: str = "linear", executor=None, chunk: int = 1, retries: int | None = None,
+        max_worker_failures: int | None = None) -> Summary:
+    """Render the job's missing or stale frames on an executor (default: this process, serially).
+
+    Workers write frames atomically into the output folder; this process alone writes the manifest,
+    after every frame (serial) or at most every half second (farm) and at the end. Failed frames are
+    retried (``retries``, default 3); a farm worker that fails ``max_worker_failures`` tasks (default
+    3) gets no more of this job's tasks. Ctrl-C leaves only complete files."""
+    from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
+    from ..farm.executors import SerialExecutor
+    from ..farm.tasks import run_frames
 
     t_start = time.perf_counter()
+    policy = Policy(retries=DEFAULT_RETRIES if retries is None else retries,
+                    max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
+                    else max_worker_failures, chunk=chunk)
     try:
         job.folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -145,57 +188,149 @@ def run(job: Job, *, device: str | None = None, progress: bool = True, renderer=
     todo, done = pending(job, manifest)
     todo = order_tasks(todo, order)
     summary = Summary(skipped=len(done))
-    renderer = renderer or Renderer(device)
-    bar = _Progress(len(job.tasks), len(done), enabled=progress)
-    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="clbox-writer")
-    in_flight: list[tuple[FrameTask, Future, float, str]] = []
-
-    def settle(block: bool) -> None:
-        while in_flight and (block or in_flight[0][1].done()):
-            task, fut, seconds, khash = in_flight.pop(0)
-            try:
-                fut.result()
-            except ClboxError as err:
-                summary.failed[task.index] = str(err)
-                raise
-            manifest.record(task.index, {"file": task.path.name, "hash": task.hash,
-                                         "sha256": file_checksum(task.path), "seconds": round(seconds, 4),
-                                         "kernel_hash": khash})
-            manifest.save()
-            summary.rendered += 1
-            summary.render_seconds.append(seconds)
-            bar.advance(task.index, seconds)
-
+    own = executor is None
+    executor = executor or SerialExecutor(device=device, renderer=renderer)
+    summary.executor = executor.name
+    if not todo and executor.name != "serial":  # nothing to do: no cluster to start
+        summary.seconds = time.perf_counter() - t_start
+        return summary
     try:
-        for task in todo:
-            bar.current(task.index)
-            t0 = time.perf_counter()
-            try:
-                frame = renderer.render(task.scene, passes=task.passes)
-            except ClboxError as err:
-                summary.failed[task.index] = str(err)
-                bar.fail(task.index)
-                continue
-            seconds = time.perf_counter() - t0
-            settle(block=True)  # at most one write in flight: frame N writes while N+1 renders
-            fut = writer.submit(write_image, task.path, frame.passes, _metadata(task, job, frame.kernel_hash))
-            in_flight.append((task, fut, seconds, frame.kernel_hash))
-        settle(block=True)
+        executor.start()
+        summary.where = executor.describe()
+    except BaseException:
+        if own:
+            executor.close()
+        raise
+    by_index = {t.index: t for t in todo}
+    bar = _Progress(len(job.tasks), len(done), enabled=progress)
+    last_save = [0.0]
+    dirty = [False]
+
+    def save(force: bool = False) -> None:
+        if dirty[0] and (force or time.monotonic() - last_save[0] >= executor.save_interval):
+            with _sigint_deferred():  # a Ctrl-C mid-save would leave the manifest's temporary behind
+                manifest.save()
+            last_save[0], dirty[0] = time.monotonic(), False
+
+    def payload(indices: list[int], attempts: dict) -> dict:
+        frames = []
+        for i in indices:
+            t = by_index[i]
+            frames.append({"index": i, "scene": t.scene, "path": str(t.path.resolve()), "hash": t.hash,
+                           "passes": t.passes, "attempt": attempts[i]})
+        return {"frames": frames, "animation": job.animation.name, "fps": job.animation.fps,
+                "device": getattr(executor, "device", device), "pocl_per_host": pocl_per_host}
+
+    def on_done(index: int, result: dict, outcome: dict) -> None:
+        t = by_index[index]
+        if executor.verifies_files:
+            _check_visible(t.path, result, outcome.get("worker"))
+        entry = {"file": t.path.name, "hash": t.hash, "sha256": result["sha256"],
+                 "seconds": round(result["seconds"], 4), "kernel_hash": result["kernel_hash"]}
+        n = disp.report.attempts.get(index, 1)
+        if n > 1:
+            entry["attempts"] = n
+            entry["errors"] = disp.report.errors.get(index, [])
+        if executor.name != "serial":
+            entry["worker"] = outcome.get("worker")
+        manifest.record(index, entry)
+        dirty[0] = True
+        save()
+        summary.rendered += 1
+        summary.render_seconds.append(result["seconds"])
+        bar.advance(index, result["seconds"])
+
+    def on_failed(index: int, message: str) -> None:
+        summary.failed[index] = message
+        bar.fail(index)
+
+    def on_tick(d) -> None:
+        save()
+        if executor.name == "serial":
+            nxt = [i for items in d.in_flight.values() for i in items]
+            if nxt:
+                bar.current(nxt[-1])
+        else:
+            bar.status(f"{d.running()} running on {len(executor.workers())} workers")
+
+    pocl_per_host = executor.pocl_per_host() if todo else None
+    disp = Dispatcher(executor, run_frames, [t.index for t in todo], payload, policy=policy, on_done=on_done,
+                      on_failed=on_failed, on_tick=on_tick, label="frame")
+    try:
+        report = disp.run()
     finally:
         # On Ctrl-C the frame being written completes (or its temporary file is removed); the
         # manifest records what finished. Nothing partial is ever left under a final name.
         try:
-            settle(block=True)
-        except BaseException:
-            pass
-        writer.shutdown(wait=True)
-        bar.close()
+            save(force=True)
+        finally:
+            if own:
+                executor.close()
+            bar.close()
+            if executor.name != "serial":
+                _clean_stale_temporaries(job.folder)  # of workers killed mid-write
+    summary.attempts = {i: n for i, n in report.attempts.items() if n > 1}
+    summary.errors = report.errors
+    summary.blocked_workers = dict(report.blocked)
     summary.seconds = time.perf_counter() - t_start
     return summary
 
 
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Ctrl-C during the block takes effect when it ends (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit = []
+    try:
+        old = signal.signal(signal.SIGINT, lambda *a: hit.append(1))
+    except (ValueError, OSError):  # pragma: no cover - no signals here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if hit:
+            signal.raise_signal(signal.SIGINT)
+
+
+def _check_visible(path: Path, result: dict, worker: str | None, wait: float = 3.0) -> None:
+    """The frame a worker wrote must be visible here, as written: else the output folder is not
+    shared (or not at the same path), and recording it would make a manifest that lies. A network
+    file system may show a new file with a delay, so a missing one is looked for a little while."""
+    from ..farm.driver import Rejected
+
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            size = path.stat().st_size
+        except OSError:
+            size = None
+        if size == result.get("size", size) and size is not None:
+            return
+        if time.monotonic() >= deadline:
+            break
+        time.sleep(0.1)
+    if size is None:
+        raise Rejected(f"{worker} wrote {path}, but this machine cannot see it: is the output folder shared, "
+                       f"at the same path, by every machine?")
+    raise Rejected(f"{path} here has {size} bytes, {worker} wrote {result.get('size')} (another writer?)")
+
+
 def order_tasks(tasks: list[FrameTask], order: str) -> list[FrameTask]:
     """linear; bisect (ends, middle, quarters...: the whole motion early); every:N (each Nth first)."""
+    k = 0
+    if order.startswith("every:"):
+        try:
+            k = int(order.split(":", 1)[1])
+        except ValueError:
+            k = 0
+        if k < 1:
+            raise ClboxError(f"--order {order!r}: every:N needs a whole number N >= 1")
+    elif order not in ("linear", "bisect"):
+        raise ClboxError(f"--order {order!r}: use linear, bisect or every:N")
     if order == "linear" or len(tasks) < 3:
         return list(tasks)
     if order == "bisect":
@@ -210,17 +345,9 @@ def order_tasks(tasks: list[FrameTask], order: str) -> list[FrameTask]:
             step //= 2
         out += [t for i, t in enumerate(tasks) if i not in seen]
         return out
-    if order.startswith("every:"):
-        try:
-            k = int(order.split(":", 1)[1])
-        except ValueError:
-            k = 0
-        if k < 1:
-            raise ClboxError(f"--order {order!r}: every:N needs a whole number N >= 1")
-        first = tasks[::k]
-        rest = [t for i, t in enumerate(tasks) if i % k]
-        return first + rest
-    raise ClboxError(f"--order {order!r}: use linear, bisect or every:N")
+    first = tasks[::k]
+    rest = [t for i, t in enumerate(tasks) if i % k]
+    return first + rest
 
 
 class _Progress:
@@ -258,6 +385,10 @@ class _Progress:
         self.rendered_seconds.append(seconds)
         if self._p:
             self._p.update(self._task, completed=self.done, eta=self._eta())
+
+    def status(self, text: str) -> None:
+        if self._p:
+            self._p.update(self._task, status=text)
 
     def fail(self, index: int) -> None:
         if self._p:
