@@ -38,8 +38,17 @@ typedef float4 real4;
 #define L_SQRT1(x) __builtin_sqrtf(x)
 #endif
 
-/* Functions that must be inlined (PoCL defines `inline` away). */
+/* Functions that must be inlined (PoCL defines `inline` away). CLBOX_OCLGRIND (set by the Oclgrind
+ * tests): Oclgrind's interpreter knows neither the noalias scope markers that forced inlining of
+ * functions with restrict pointers leaves even at -O0, nor the LLVM min/max/abs/floor/sqrt
+ * intrinsics, so there functions stay ordinary and the lane helpers use the OpenCL builtins. */
+#ifdef CLBOX_OCLGRIND
+#define CLBOX_FN static
+#undef L_SQRT1
+#define L_SQRT1(x) sqrt(x)
+#else
 #define CLBOX_FN static __attribute__((always_inline))
+#endif
 
 #ifndef CLBOX_W
 #define CLBOX_W 1
@@ -185,6 +194,20 @@ CLBOX_FN lane_t L_POW(lane_t x, lane_t y) {
 #define L_FMAX(a, b) ((a) > (b) ? (a) : (b))
 #define L_FMIN(a, b) ((a) < (b) ? (a) : (b))
 #define L_FLOOR(x) __builtin_elementwise_floor(x)
+#ifdef CLBOX_OCLGRIND /* the same semantics through OpenCL builtins Oclgrind can interpret */
+#undef L_ABS
+#undef L_MAX
+#undef L_MIN
+#undef L_FLOOR
+#if CLBOX_W > 1
+#undef L_ANY
+#define L_ANY(m) any(m) /* masks are all-ones or zero, so the sign bit is the lane */
+#endif
+#define L_ABS(x) fabs(x)
+#define L_MAX(a, b) fmax((a), (b))
+#define L_MIN(a, b) fmin((a), (b))
+#define L_FLOOR(x) floor(x)
+#endif
 #define L_MIX(a, b, t) ((a) + ((b) - (a)) * (t))
 #define L_ISFINITE(x) (L_ABS(x) <= (lane_t)(REAL_MAX))
 #if CLBOX_W > 1

@@ -250,7 +250,10 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
     const real aspect = (real)W / (real)H;
     col_t acc = c_make(L(0), L(0), L(0));
     clbox_sample3d_t best, s;
+    /* every field set: the first sample always replaces it, but a select still reads it */
     best.z = L(-1);
+    best.nx = best.ny = best.nz = best.steps = L(0);
+    best.trap.x = best.trap.y = best.trap.z = best.trap.w = L(0);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
             lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;

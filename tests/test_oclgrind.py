@@ -46,7 +46,7 @@ PAPER = ROOT / "animations" / "paper"
 OCLGRIND_ENV = {
     "OCLGRIND_CHECK_API": "1",
     "OCLGRIND_UNINITIALIZED": "1",
-    "OCLGRIND_BUILD_OPTIONS": "-cl-opt-disable",
+    "OCLGRIND_BUILD_OPTIONS": "-cl-opt-disable -DCLBOX_OCLGRIND",
     "PYOPENCL_NO_CACHE": "1",
 }
 
@@ -114,6 +114,9 @@ TINY = ["render.width=5", "render.height=4", "render.max_steps=10", "fractal.ite
 def render_checks() -> list[dict]:
     out = [{"kind": "render", "id": f"render-{rid}", "scene": str(PAPER / f"{stem}.toml"), "sets": TINY + sets,
             "passes": passes, "tile": tile} for rid, stem, sets, passes, tile in RENDERS]
+    # the default (packet) kernel above; the one-pixel scalar kernel too, in every dimension
+    out += [{"kind": "render", "id": f"render-{stem}-scalar", "scene": str(PAPER / f"{stem}.toml"), "sets": TINY,
+             "passes": None, "tile": None, "kernel": "scalar"} for stem in ("fig2b", "fig3d", "fig5c")]
     out.append({"kind": "de_points", "id": "de_points-3d", "scene": str(PAPER / "fig3d.toml"), "sets": TINY})
     out.append({"kind": "de_points", "id": "de_points-4d", "scene": str(PAPER / "fig5c.toml"), "sets": TINY})
     return out
@@ -159,14 +162,14 @@ def run_check(spec: dict) -> dict:
 
     scene = load_scene(spec["scene"], spec["sets"])
     tile = tuple(spec["tile"]) if spec.get("tile") else 256
-    r = Renderer("oclgrind", tile_size=tile)
+    r = Renderer("oclgrind", tile_size=tile, kernel=spec.get("kernel"))
     if spec["kind"] == "de_points":
         pts = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [0.1, -0.2, 0.3], [50.0, 0.0, 0.0]])
         de = r.de_points(scene, pts)
         return {"shape": list(de.shape), "finite": bool(np.all(np.isfinite(de[:, :2]))), "device": r.describe()}
     frame = r.render(scene, passes=tuple(spec["passes"]) if spec.get("passes") else None)
     return {"passes": sorted(frame.passes), "nan": int(sum(np.isnan(v).sum() for v in frame.passes.values())),
-            "device": r.describe()}
+            "kernel": frame.meta["kernel"], "device": r.describe()}
 
 
 def worker(spec_path: str) -> int:
@@ -292,6 +295,8 @@ def test_render_kernels_under_oclgrind(tmp_path):
     checks = run_under_oclgrind(tmp_path, specs)
     assert_clean(checks)
     for cid, (_, r) in checks.items():
+        if "kernel" in r:
+            assert r["kernel"] == ("scalar" if cid.endswith("-scalar") else "packet"), (cid, r)
         if "nan" in r:
             assert r["nan"] == 0, f"{cid}: NaN in the passes"
         if "finite" in r:
