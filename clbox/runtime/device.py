@@ -51,6 +51,14 @@ def _platforms():
         return []
 
 
+def _device_type(bits: int) -> str:
+    """CPU, GPU, ACCELERATOR... from the type bitfield (pyopencl's to_string also prints pseudo-flags
+    such as ALL for a device that sets every bit, as Oclgrind does)."""
+    t = _cl().device_type
+    names = [n for n in ("CPU", "GPU", "ACCELERATOR", "CUSTOM") if bits & getattr(t, n, 0)]
+    return " | ".join(names) or "DEFAULT"
+
+
 def list_devices() -> list[dict]:
     """Every platform and device, for `clbox devices`."""
     rows = []
@@ -58,7 +66,7 @@ def list_devices() -> list[dict]:
         for di, d in enumerate(p.get_devices()):
             rows.append({
                 "id": f"{pi}:{di}", "platform": p.name, "device": d.name,
-                "type": _cl().device_type.to_string(d.type), "compute_units": d.max_compute_units,
+                "type": _device_type(d.type), "compute_units": d.max_compute_units,
                 "opencl": d.version, "fp64": "cl_khr_fp64" in d.extensions,
                 "vector_width_float": d.preferred_vector_width_float,
             })
