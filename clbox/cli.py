@@ -31,9 +31,16 @@ _SETTINGS = {"help_option_names": ["-h", "--help"], "show_default": True}
 @click.version_option(__version__, "--version", prog_name="clbox")
 @click.option("--device", envvar="CLBOX_DEVICE", default=None, metavar="PLATFORM[:DEVICE]",
               help="OpenCL device by index or name piece (default: the PoCL CPU device). Env: CLBOX_DEVICE.")
+@click.option("--kernel", envvar="CLBOX_KERNEL", type=click.Choice(["packet", "scalar"]), default=None,
+              help="Render kernel: SIMD packets of pixels (the default on CPUs) or one pixel per work-item; "
+                   "both give the same pixels. Env: CLBOX_KERNEL.")
 @click.pass_context
-def cli(ctx, device):
+def cli(ctx, device, kernel):
     """Render and animate shape-inversion Mandelboxes with OpenCL on the CPU."""
+    if kernel:  # read by every Renderer, farm workers started from here included
+        import os
+
+        os.environ["CLBOX_KERNEL"] = kernel
     ctx.obj = {"device": device}
 
 
@@ -307,7 +314,8 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @click.option("--json", "as_json", is_flag=True, help="With --dry-run: JSON lines.")
 @click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also encode the sequence to this video file.")
-@click.option("--fps", type=float, default=None, help="Video frame rate (default: the animation's fps).")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Video frame rate (default: the animation's fps).")
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
 @_farm_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
@@ -424,3 +432,37 @@ def sheet(frames, output, columns, thumb_width, every, label):
     seq = find_sequence(frames)[::every]
     contact_sheet(seq, output, columns=columns, thumb_width=thumb_width, label=label)
     click.echo(str(output))
+
+
+@cli.command()
+@click.argument("folder", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--sample", type=click.IntRange(1, None), default=3,
+              help="How many frames to re-render: the first, the last and a seeded random choice.")
+@click.option("--all", "every", is_flag=True, help="Re-render every frame of the manifest.")
+@click.option("--seed", type=int, default=0, help="Seed of the random choice of frames.")
+@click.pass_context
+def verify(ctx, folder, sample, every, seed):
+    """Re-render frames of FOLDER (a sequence written by `clbox animate`) and compare them, byte for
+    byte, with its manifest. Exit 1 if any differs."""
+    from .verify import verify as run_verify
+
+    report = run_verify(folder, None if every else sample, seed=seed, device=ctx.obj["device"])
+    for line in report.lines():
+        click.echo(line)
+    if not report.ok:
+        raise ClboxError(f"{sum(not c.ok for c in report.checks)} frame(s) of {folder} are not reproduced")
+
+
+@cli.command()
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (to compare across commits) instead of the table.")
+@click.option("--quick", is_flag=True, help="A quarter of the pixels, 3 repeats, no 7680x4320 still.")
+@click.option("--repeats", type=click.IntRange(1, 100), default=None, help="Repeats per measurement (median).")
+@click.option("--rows", default=None, metavar="KEYS", help="Only these rows, comma-separated (3c,3d,5a,3b,...).")
+@click.option("--no-checks", is_flag=True, help="Skip the subprocess checks (build times, CLI start, 8K memory).")
+@click.pass_context
+def bench(ctx, as_json, quick, repeats, rows, no_checks):
+    """The benchmark: fixed scenes, packet and scalar kernels side by side (also scripts/bench.py)."""
+    from .bench import run_bench
+
+    run_bench(json=as_json, quick=quick, device=ctx.obj["device"], repeats=repeats,
+              rows=tuple(rows.split(",")) if rows else None, checks=not no_checks)

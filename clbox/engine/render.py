@@ -12,6 +12,7 @@ tiles are kept between frames of the same size; programs are built once per stru
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -122,7 +123,7 @@ class Renderer:
         if min(self.tile_size) < 1:
             raise RenderError(f"tile size must be positive, got {tile_size}")
         if kernel is None:
-            kernel = "packet" if _is_cpu(self.runtime.device) else "scalar"
+            kernel = os.environ.get("CLBOX_KERNEL") or ("packet" if _is_cpu(self.runtime.device) else "scalar")
         if kernel not in prog_mod.KERNELS:
             raise RenderError(f"kernel must be one of {', '.join(prog_mod.KERNELS)}, got {kernel!r}")
         self.kernel = kernel

@@ -97,13 +97,14 @@ def _host_ip() -> str:
 
 
 def renderer_for(device: str | None):
-    """This process's Renderer for a device spec, created on first use and kept warm."""
+    """This process's Renderer for a device spec (and CLBOX_KERNEL), created on first use and kept warm."""
+    key = (device, os.environ.get("CLBOX_KERNEL"))
     with _RENDERERS_LOCK:
-        r = _RENDERERS.get(device)
+        r = _RENDERERS.get(key)
         if r is None:
             from ..engine import Renderer
 
-            r = _RENDERERS[device] = Renderer(device)
+            r = _RENDERERS[key] = Renderer(device)
         return r
 
 

@@ -1,0 +1,132 @@
+"""`clbox verify`: re-render a sample of a finished sequence's frames and compare them with the manifest.
+
+A frame sequence is reproducible when the same frame, rendered again from the provenance stored in
+its file (scene, frame number, animation, frame hash), gives the same bytes. For each sampled frame
+this checks, in order: the file is there; its checksum is the manifest's (nothing changed it since);
+its frame hash is the manifest's; and a fresh render written the same way has the manifest's
+checksum. A mismatch reports how far the pixels differ, so a real numerical difference (another
+device or build) can be told from a changed file.
+"""
+from __future__ import annotations
+
+import random
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ClboxError
+
+
+@dataclass
+class FrameCheck:
+    index: int
+    file: str
+    ok: bool
+    message: str = ""
+    max_difference: float | None = None
+
+
+@dataclass
+class VerifyReport:
+    folder: Path
+    frames: int
+    checks: list[FrameCheck] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+    def lines(self) -> list[str]:
+        out = [f"frame {c.index:>5}  {c.file}: "
+               + (("identical" + (f" ({c.message})" if c.message else "")) if c.ok else "DIFFERS: " + c.message)
+               for c in self.checks]
+        bad = sum(not c.ok for c in self.checks)
+        out.append(f"{len(self.checks)} of {self.frames} frames re-rendered: "
+                   + ("all reproduce the manifest" if not bad else f"{bad} differ"))
+        return out
+
+
+def sample_indices(indices: list[int], n: int | None, seed: int = 0) -> list[int]:
+    """The first and last frames and a seeded random choice between them (all when n is None)."""
+    indices = sorted(indices)
+    if n is None or n >= len(indices):
+        return indices
+    if n <= 0:
+        raise ClboxError(f"--sample must be at least 1, got {n}")
+    ends = [indices[0], indices[-1]][:n]
+    middle = indices[1:-1]
+    rest = random.Random(seed).sample(middle, max(0, min(n - len(ends), len(middle))))
+    return sorted(set(ends + rest))
+
+
+def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, device: str | None = None,
+           renderer=None, progress=None) -> VerifyReport:
+    """Re-render ``sample`` frames of ``folder`` (None: every frame) and compare with its manifest."""
+    from .anim.manifest import NAME, Manifest
+    from .output import file_checksum
+
+    folder = Path(folder)
+    if not (folder / NAME).is_file():
+        raise ClboxError(f"{folder} has no {NAME}: verify checks a sequence written by `clbox animate`")
+    manifest = Manifest.load(folder)
+    if not manifest.frames:
+        raise ClboxError(f"{folder / NAME} lists no frames")
+    report = VerifyReport(folder, len(manifest.frames))
+    chosen = sample_indices(list(manifest.frames), sample, seed)
+    for k, index in enumerate(chosen):
+        entry = manifest.frames[index]
+        report.checks.append(_check_frame(folder, index, entry, device, renderer, file_checksum))
+        if progress is not None:
+            progress(k + 1, len(chosen))
+    return report
+
+
+def _check_frame(folder: Path, index: int, entry: dict, device, renderer, file_checksum) -> FrameCheck:
+    from .farm.tasks import frame_metadata, renderer_for
+    from .output import read_image, read_metadata, write_image
+    from .render_still import scene_from_image
+
+    name = entry.get("file", "?")
+    path = folder / name
+
+    def fail(message, diff=None):
+        return FrameCheck(index, name, False, message, diff)
+
+    if not path.is_file():
+        return fail("the file is missing")
+    if file_checksum(path) != entry.get("sha256"):
+        return fail("the file's checksum is not the manifest's (changed or damaged since it was written)")
+    try:
+        meta = read_metadata(path)
+        scene = scene_from_image(path)
+    except ClboxError as err:
+        return fail(f"its metadata cannot be read: {err}")
+    if meta.get("frame_hash") != entry.get("hash"):
+        return fail("its frame hash is not the manifest's")
+    r = renderer or renderer_for(device)
+    passes = None if path.suffix.lower() == ".exr" else ("RGBA",)
+    out = r.render(scene, passes=passes)
+    fresh_meta = frame_metadata(scene, int(meta.get("frame", index)), meta.get("animation", ""),
+                                meta["frame_hash"], meta.get("fps"), out.kernel_hash)
+    with tempfile.TemporaryDirectory(prefix="clbox-verify-") as tmp:
+        again = Path(tmp) / path.name
+        write_image(again, out.passes, fresh_meta)
+        if file_checksum(again) == entry.get("sha256"):
+            return FrameCheck(index, name, True)
+        old, new = read_image(path), read_image(again)
+    diffs = [float(np.max(np.abs(old[p].astype(np.float64) - new[p].astype(np.float64))))
+             for p in old if p in new and old[p].shape == new[p].shape]
+    diff = max(diffs) if diffs else None
+    other_kernel = out.kernel_hash != entry.get("kernel_hash")
+    if other_kernel and diff == 0.0 and set(old) == set(new):
+        # the kernel's hash is part of the file's metadata: another build (the scalar kernel, say)
+        # that gives the same pixels writes other bytes, and that is still a reproduction
+        return FrameCheck(index, name, True, "same pixels from another kernel build", 0.0)
+    why = "a fresh render has other bytes"
+    if other_kernel:
+        why += f" (kernel {out.kernel_hash[:12]} here, {str(entry.get('kernel_hash'))[:12]} in the manifest)"
+    if diff is not None:
+        why += f"; largest pixel difference {diff:.3g}"
+    return fail(why, diff)

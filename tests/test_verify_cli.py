@@ -1,0 +1,83 @@
+"""`clbox verify` (re-render frames and compare with the manifest), `--kernel` / CLBOX_KERNEL, and
+`clbox bench` through the CLI."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from clbox.cli import cli
+from clbox.verify import sample_indices
+
+ROOT = Path(__file__).resolve().parents[1]
+CUBE = ROOT / "animations" / "cube_rotation.toml"
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq")
+    r = CliRunner().invoke(cli, ["animate", str(CUBE), "-o", str(out / "f.%04d.png"), "--size", "40x24",
+                                 "--frames", "0-4", "-q"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_verify_reproduces_every_frame(sequence):
+    r = CliRunner().invoke(cli, ["verify", str(sequence), "--all"])
+    assert r.exit_code == 0, r.output
+    assert r.output.count(": identical") == 5 and "all reproduce the manifest" in r.output
+
+
+def test_verify_with_the_other_kernel_reports_same_pixels(sequence, monkeypatch):
+    monkeypatch.delenv("CLBOX_KERNEL", raising=False)
+    r = CliRunner().invoke(cli, ["--kernel", "scalar", "verify", str(sequence), "--sample", "2"])
+    assert r.exit_code == 0, r.output
+    assert "same pixels from another kernel build" in r.output
+
+
+def test_verify_detects_a_changed_frame(sequence, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(sequence, copy)
+    frame = copy / "f.0002.png"
+    data = bytearray(frame.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    frame.write_bytes(bytes(data))
+    (copy / "f.0004.png").unlink()
+    r = CliRunner().invoke(cli, ["verify", str(copy), "--all"])
+    assert r.exit_code == 1
+    assert "f.0002.png: DIFFERS: the file's checksum is not the manifest's" in r.output
+    assert "f.0004.png: DIFFERS: the file is missing" in r.output
+    assert "2 frame(s)" in r.output and "Traceback" not in r.output
+
+
+def test_verify_needs_a_manifest(tmp_path):
+    r = CliRunner().invoke(cli, ["verify", str(tmp_path)])
+    assert r.exit_code == 1 and "has no manifest.json" in r.output
+
+
+def test_sample_keeps_the_ends_and_is_seeded():
+    idx = list(range(100))
+    a, b = sample_indices(idx, 5, seed=1), sample_indices(idx, 5, seed=1)
+    assert a == b and len(a) == 5 and a[0] == 0 and a[-1] == 99
+    assert sample_indices(idx, 5, seed=2) != a
+    assert sample_indices([3, 4], 10) == [3, 4] and sample_indices(idx, 1) == [0]
+
+
+def test_kernel_option_is_checked():
+    r = CliRunner().invoke(cli, ["--kernel", "simd", "devices"])
+    assert r.exit_code == 2 and "simd" in r.output
+
+
+def test_bench_json_row(tmp_path):
+    r = CliRunner().invoke(cli, ["bench", "--quick", "--rows", "3b", "--repeats", "1", "--no-checks", "--json"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.output)
+    (row,) = data["rows"]
+    assert row["key"] == "3b"
+    for mode in ("packet", "scalar"):
+        assert row[mode]["mpix_s"] > 0 and row[mode]["seconds"] > 0
+    assert data["fma_peak_gflops"] > 0
