@@ -10,9 +10,8 @@ frame). Cases marked with a reason are bugs (strict xfail). The scene table (SCE
 loader table does not reach: undecodable bytes, NUL, dates, nested tables, arrays of tables, an
 empty file, a folder, and `render --from` images that are not clbox frames.
 
-Everything runs in-process with click.testing.CliRunner; almost every case fails before anything
-renders (the exceptions are the control case and the known bug cli-video-fps-negative), so the whole
-table takes a few seconds.
+Everything runs in-process with click.testing.CliRunner; every case but the control fails before
+anything renders, so the whole table takes a few seconds.
 """
 from __future__ import annotations
 
@@ -59,7 +58,6 @@ def _h(**replace) -> str:
     return text
 
 
-TRACEBACK = "a Python exception escapes the CLI (traceback) instead of a located SceneError"
 ANIMATIONS = [
     # unknown keys
     Case("unknown-top-key", HEAD + "fsp = 3\n", ("unknown key 'fsp'", "did you mean fps?")),
@@ -102,9 +100,7 @@ ANIMATIONS = [
     Case("key-frame-nan", HEAD + TRACK + "keys = [[nan, 1.0]]\n", ("track 1 ($r)", "key frame nan")),
     Case("key-time-inf", HEAD + TRACK + "keys = [{time = inf, value = 1.0}]\n", ("track 1 ($r)", "inf")),
     Case("vector-nan", HEAD + '[[track]]\nkey = "view.center"\nkeys = [[0, [nan, 0.0]]]\n', ("view.center", "nan")),
-    Case("set-nan", HEAD + '[set]\n"view.width" = nan\n', ("view.width", "nan", "[set]"),
-         bug="[set] entries are reported as '--set view.width=nan' overrides: the message names neither the "
-             "animation file nor its [set] table (clbox/anim/animation.py passes them to load_scene as --set strings)"),
+    Case("set-nan", HEAD + '[set]\n"view.width" = nan\n', ("view.width", "nan", "[set]")),
     # zero and negative
     Case("fps-zero", _h(fps="0"), ("fps", "got 0")),
     Case("fps-negative", _h(fps="-24"), ("fps", "-24")),
@@ -115,9 +111,7 @@ ANIMATIONS = [
     Case("duration-negative", _h(frames=None, duration="-1.5"), ("duration", "-1.5")),
     Case("frames-and-duration", _h(duration="2"), ("frames or duration",)),
     Case("no-frames", _h(frames=None), ("frames = N or duration",)),
-    Case("preview-every-zero", HEAD + "preview_every = 0\n", ("preview_every",),
-         bug="preview_every = 0 (or -5, or 2.5) is accepted silently (the CLI uses max(1, int(...))); "
-             "it is not validated at all in clbox/anim/animation.py"),
+    Case("preview-every-zero", HEAD + "preview_every = 0\n", ("preview_every",)),
     # key frames out of range
     Case("key-frame-past-end", HEAD + TRACK + "keys = [[0, 1.0], [10, 2.0]]\n",
          ("track 1 ($r)", "key frame 10", "0-9")),
@@ -143,13 +137,8 @@ ANIMATIONS = [
          ("shading.cycle_colors", "not numeric")),
     Case("track-on-name", HEAD + '[[track]]\nkey = "name"\nkeys = [[0, 1.0]]\n', ("name",)),
     # scene files
-    Case("missing-scene", _h(scene='"nope.toml"'), ("scene", "nope.toml"),
-         bug="a missing scene file is reported as 'scene file not found: DIR/nope.toml', without the animation "
-             "file, line or key: load_animation calls load_scene directly instead of going through the "
-             "located `scene =` check the scene loader uses"),
-    Case("scene-is-folder", _h(scene='"sub"'), ("scene", "sub"), files={"sub/": ""},
-         bug="as missing-scene: 'cannot read scene file DIR/sub: Is a directory' names neither the animation "
-             "file nor its `scene` key"),
+    Case("missing-scene", _h(scene='"nope.toml"'), ("scene", "nope.toml")),
+    Case("scene-is-folder", _h(scene='"sub"'), ("scene", "sub"), files={"sub/": ""}),
     Case("circular-scenes", _h(scene='"c1.toml"'), ("circular scene reference", "c1.toml", "c2.toml"),
          file="c2.toml", files={"c1.toml": 'scene = "c2.toml"\n', "c2.toml": 'scene = "c1.toml"\n'}),
     Case("circular-through-animation", _h(scene='"back.toml"'), ("circular scene reference", "back.toml"),
@@ -157,53 +146,36 @@ ANIMATIONS = [
     Case("scene-self-reference", _h(scene='"anim.toml"'), ("circular scene reference", "anim.toml")),
     Case("scene-error-inline", HEAD.replace('scene = "scene.toml"\n', "") + "[scene.fractal]\ndim = 5\n",
          ("fractal.dim", "5")),
-    Case("set-unknown-key", HEAD + '[set]\n"fractal.scael" = 2\n', ("fractal.scael", "[set]"),
-         bug="[set] entries are reported as '--set fractal.scael=2' overrides: the message names neither the "
-             "animation file nor its [set] table"),
+    Case("set-unknown-key", HEAD + '[set]\n"fractal.scael" = 2\n', ("fractal.scael", "[set]")),
     # tracks that make a frame invalid
-    Case("track-invalid-last-frame", HEAD + TRACK + "keys = [[0, 1.0], [9, -1.0]]\n",
-         ("frame 9", "$r", "r must be > 0"),
-         bug="a track that breaks a frame is reported as 'frame 9: ... a frame 9:1:8: fractal.shape: ...': it "
-             "names the frame, key and value, but not the animation file (only its name, 'a')"),
+    Case("track-invalid-last-frame", HEAD + TRACK + "keys = [[0, 1.0], [8, 1.0], [9, -1.0]]\n",
+         ("frame 9", "$r", "r must be > 0")),
     Case("track-invalid-middle-frame", HEAD + TRACK + "keys = [[0, 1.0], [4, -1.0], [9, 1.0]]\n",
-         ("frame 2", "$r", "r must be > 0"),
-         bug="as track-invalid-last-frame: the animation file is not named"),
+         ("frame 2", "$r", "r must be > 0")),
     Case("track-invalid-scene-key", HEAD + '[[track]]\nkey = "view.width"\ninterpolation = "linear"\n'
-                                         "keys = [[0, 1.0], [4, -1.0], [9, 1.0]]\n", ("frame 2", "view.width"),
-         bug="as track-invalid-last-frame: the animation file is not named"),
+                                         "keys = [[0, 1.0], [4, -1.0], [9, 1.0]]\n", ("frame 2", "view.width")),
     Case("track-invalid-width", HEAD + '[[track]]\nkey = "render.width"\ninterpolation = "linear"\n'
-                                     "keys = [[0, 8], [4, 0], [9, 8]]\n", ("frame 4", "render.width"),
-         bug="as track-invalid-last-frame: the animation file is not named"),
+                                     "keys = [[0, 8], [4, 0], [9, 8]]\n", ("frame 4", "render.width")),
     # TOML and file problems
     Case("toml-syntax", HEAD + "fps = = 3\n", ("not valid TOML", "line 5")),
-    Case("toml-duplicate", HEAD + "fps = 3\n", ("fps",),
-         bug="a key set twice is reported as 'not valid TOML: Cannot overwrite a value (at line 5, column 8)', "
-             "without naming fps (the scene loader says 'fps is set twice (first on line 3)')"),
+    Case("toml-duplicate", HEAD + "fps = 3\n", ("fps",)),
     Case("empty-file", "", ("frames = N or duration",)),
     Case("missing-animation", None, ("cannot read animation file", "No such file")),
-    # bugs: a Python exception escapes
-    Case("track-not-a-table", HEAD + "track = 3\n", ("track",), bug=TRACEBACK + " (TypeError: 'int' object is not iterable)"),
-    Case("track-list-of-numbers", HEAD + "track = [1, 2]\n", ("track",),
-         bug=TRACEBACK + " (TypeError: 'int' object is not iterable)"),
-    Case("set-not-a-table", HEAD + "set = 3\n", ("set",), bug=TRACEBACK + " (AttributeError: 'int' object has no attribute 'items')"),
-    Case("preview-every-string", HEAD + 'preview_every = "x"\n', ("preview_every",),
-         bug=TRACEBACK + " (ValueError: invalid literal for int())"),
-    Case("output-int", HEAD + "output = 3\n", ("output",), output=False,
-         bug=TRACEBACK + " (TypeError in frame_path: the output key is never type-checked)"),
-    Case("output-without-frame-number", HEAD + 'output = "out/frame.png"\n', ("output", "%04d"), output=False,
-         bug="an `output` without a frame number is reported only when planning, as \"output pattern "
-             "'DIR/out/frame.png' needs a frame number\", without the animation file or key"),
-    Case("not-utf8", b'name = "\xff"\nframes = 2\n', ("UTF-8",), bug=TRACEBACK + " (UnicodeDecodeError: read_text "
-                                                                     "catches OSError only)"),
-    Case("angle-string", HEAD + TRACK + 'angle = "false"\nkeys = [[0, 1.0]]\n', ("angle",),
-         bug="`angle = \"false\"` is accepted and means true (bool(\"false\")): wrong types are not rejected"),
+    # wrong shapes and types that once escaped as a Python exception (traceback)
+    Case("track-not-a-table", HEAD + "track = 3\n", ("track",)),
+    Case("track-list-of-numbers", HEAD + "track = [1, 2]\n", ("track",)),
+    Case("set-not-a-table", HEAD + "set = 3\n", ("set",)),
+    Case("preview-every-string", HEAD + 'preview_every = "x"\n', ("preview_every",)),
+    Case("output-int", HEAD + "output = 3\n", ("output",), output=False),
+    Case("output-without-frame-number", HEAD + 'output = "out/frame.png"\n', ("output", "%04d"), output=False),
+    Case("not-utf8", b'name = "\xff"\nframes = 2\n', ("UTF-8",)),
+    Case("angle-string", HEAD + TRACK + 'angle = "false"\nkeys = [[0, 1.0]]\n', ("angle",)),
     # bad command-line values: also nothing written
     Case("cli-frames-outside", HEAD, ("5-20", "0-9"), args=("--frames", "5-20"), file=""),
     Case("cli-order-unknown", HEAD, ("--order", "bogus"), args=("--order", "bogus"), file=""),
     Case("cli-set-nan", HEAD, ("--set", "view.width", "nan"), args=("--set", "view.width=nan"), file=""),
     Case("cli-set-param-invalid", HEAD, ("r must be > 0", "-1"), args=("--set", "r=-1"), file="scene.toml"),
-    Case("cli-video-fps-negative", HEAD, ("fps", "-1"), args=("--video", "v.mp4", "--fps", "-1"), file="",
-         bug="--fps -1 (for --video) is rejected only after the whole sequence has rendered and been written"),
+    Case("cli-video-fps-negative", HEAD, ("fps", "-1"), args=("--video", "v.mp4", "--fps", "-1"), file=""),
 ]
 
 

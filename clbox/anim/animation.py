@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import ClboxError, SceneError, did_you_mean
+from ..errors import ClboxError, SceneError, SourceError, did_you_mean
 from ..span import Source, Span
 from .camera import CameraPath
 from .interpolate import DEFAULT_SHAPE_INTERPOLATION, EXTEND_MODES, Track
@@ -55,7 +55,8 @@ class Animation:
         return out
 
     def scene_at(self, frame: int, extra: dict[str, Any] | None = None):
-        """The validated scene of one frame (track values applied, then `extra` overrides)."""
+        """The validated scene of one frame (track values applied, then `extra` overrides). Its errors
+        name the animation file and the frame: the values came from its tracks, not from a scene file."""
         from ..scene.loader import scene_from_dict
 
         changes = {**self.values_at(frame), **(extra or {})}
@@ -67,9 +68,11 @@ class Animation:
                 section, _, name = key.partition(".")
                 data[section][name] = list(value) if isinstance(value, tuple) else value
         try:
-            return scene_from_dict(data, Source("", f"{self.name} frame {frame}"))
+            return scene_from_dict(data)
         except ClboxError as err:
-            raise SceneError(f"frame {frame}: the animated values make an invalid scene: {err}") from None
+            why = err.message if isinstance(err, SourceError) else str(err)
+            raise SceneError(f"frame {frame}: the animated values make an invalid scene: {why}",
+                             Source("", str(self.path or self.name))) from None
 
 
 def _key_span(text: str, key: str) -> Span:
@@ -92,12 +95,15 @@ def _track_span(text: str, index: int) -> Span:
 
 
 def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Animation:
-    """Read and validate an animation file; `sets` are --set overrides of the scene."""
-    from ..scene.loader import load_scene, scene_from_dict
+    """Read and validate an animation file, every frame's scene included, so that a bad file fails
+    here with its name, line and key, before anything renders; `sets` are --set overrides of the scene."""
+    from ..scene.loader import _parse_toml, scene_for_animation
 
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise SceneError(f"cannot read animation file {path}: not UTF-8 text ({err.reason})") from None
     except OSError as err:
         raise SceneError(f"cannot read animation file {path}: {err.strerror}") from None
     src = Source(text, str(path))
@@ -108,6 +114,8 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
+        if str(err).startswith(("Cannot overwrite", "Cannot declare")):
+            _parse_toml(text, src)  # the scene loader's "KEY is set twice (first on line N)"
         raise SceneError(f"{path}: not valid TOML: {err}") from None
     for k in data:
         if k not in TOP_KEYS:
@@ -132,42 +140,52 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
     else:
         fail("an animation needs frames = N or duration = SECONDS")
 
+    output = data.get("output")
+    if output is not None and not (isinstance(output, str) and _numbered(output)):
+        fail(f"output must be a file pattern with a frame number (%04d or ####), such as \"out/frame.%04d.png\", "
+             f"got {output!r}", _key_span(text, "output"))
+    every = data.get("preview_every", 8)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        fail(f"preview_every must be a whole number >= 1, got {every!r}", _key_span(text, "preview_every"))
+    table = data.get("set", {})
+    if not isinstance(table, dict):
+        fail('set must be a table: [set] with "fractal.scale" = 2.1 (or "spin" = 30) on the lines below',
+             _key_span(text, "set"))
+    tracks = data.get("track", [])
+    if not isinstance(tracks, list) or not all(isinstance(t, dict) for t in tracks):
+        fail("track must be [[track]] tables, each with key = \"..\" and keys = [..]", _key_span(text, "track"))
+
     # the scene: a file (relative to this one) or an inline table, then [set], then --set
     scene_spec = data.get("scene")
-    overrides = [f"{k}={_toml_value(v)}" for k, v in data.get("set", {}).items()] + list(sets)
-    if isinstance(scene_spec, str):
-        base = load_scene(path.parent / scene_spec, overrides)
-    elif isinstance(scene_spec, dict):
-        base = scene_from_dict(scene_spec, src)
-        if overrides:
-            from ..scene.loader import scene_from_text, dump_scene_toml
-
-            base = scene_from_text(dump_scene_toml(base), f"{path} [scene]", overrides)
-    else:
+    if not isinstance(scene_spec, (str, dict)):
         fail("scene must be a file name (scene = \"paper/fig3d.toml\") or a [scene] table", _key_span(text, "scene"))
+    base = scene_for_animation(src, scene_spec, table, sets)
 
     anim = Animation(name=name, path=path, base=base, fps=float(fps), frames=int(frames),
-                     output=data.get("output"), preview_every=int(data.get("preview_every", 8)))
+                     output=output, preview_every=every)
     scalar_keys = _numeric_keys(base)
-    for i, t in enumerate(data.get("track", [])):
-        span = _track_span(text, i)
-        anim.tracks.append(_track(t, i, span, fail, anim, scalar_keys))
+    for i, t in enumerate(tracks):
+        anim.tracks.append(_track(t, i, _track_span(text, i), fail, anim, scalar_keys))
     if "camera_path" in data:
         anim.camera = _camera(data["camera_path"], fail, anim, _key_span(text, "camera_path"))
-    # evaluate the first and last frames now, so a track that breaks the scene fails before rendering
-    for f in sorted({0, anim.frames - 1}):
+    for f in range(anim.frames):  # cheap (no kernels), and a track may break any frame
         anim.scene_at(f)
     return anim
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return v
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_toml_value(x) for x in v) + "]"
-    return repr(v)
+def _numbered(pattern: str) -> bool:
+    """Whether an output pattern has a frame number (the rule frame_path applies when planning)."""
+    from .sequence import frame_path
+
+    try:
+        frame_path(pattern, 0)
+    except ClboxError:
+        return False
+    return True
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _numeric_keys(scene) -> dict[str, int]:
@@ -215,11 +233,12 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
         if isinstance(k, list) and len(k) == 2:
             frame, value = k
         elif isinstance(k, dict) and "value" in k and (("frame" in k) ^ ("time" in k)):
-            frame = k["frame"] if "frame" in k else k["time"] * anim.fps
-            value = k["value"]
+            frame, value = k.get("frame", k.get("time")), k["value"]
+            if "time" in k and _is_number(frame):
+                frame *= anim.fps
         else:
             fail(f"{where} ({key}): bad key {k!r}: write [frame, value] or {{ time = 1.5, value = 2 }}", span)
-        if isinstance(frame, bool) or not isinstance(frame, (int, float)) or not (0 <= frame <= anim.frames - 1):
+        if not _is_number(frame) or not (0 <= frame <= anim.frames - 1):
             fail(f"{where} ({key}): key frame {frame!r} is outside the animation's frames 0-{anim.frames - 1}", span)
         value = _check_value(value, width, f"{where} ({key})", fail, span)
         pairs.append((float(frame), value))
@@ -227,8 +246,11 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
     extend = t.get("extend", "hold")
     if extend not in EXTEND_MODES:
         fail(f"{where} ({key}): extend must be one of {', '.join(EXTEND_MODES)}{did_you_mean(str(extend), EXTEND_MODES)}", span)
+    angle = t.get("angle", False)
+    if not isinstance(angle, bool):
+        fail(f"{where} ({key}): angle must be true or false, got {angle!r}", span)
     try:
-        track = Track(pairs, interp, angle=bool(t.get("angle", False)), extend=extend)
+        track = Track(pairs, interp, angle=angle, extend=extend)
     except ClboxError as err:
         fail(f"{where} ({key}): {err}", span)
     if key in ("render.width", "render.height", "render.aa", "render.max_steps", "fractal.iterations",
@@ -275,8 +297,10 @@ def _camera(spec, fail, anim: Animation, span: Span) -> CameraPath:
     for k in keys:
         if not isinstance(k, dict) or not {"eye", "target"} <= set(k) or not (("frame" in k) ^ ("time" in k)):
             fail(f"camera_path: bad key {k!r}: each needs frame (or time), eye and target (up optional)", span)
-        frame = k["frame"] if "frame" in k else k["time"] * anim.fps
-        if not (0 <= frame <= anim.frames - 1):
+        frame = k.get("frame", k.get("time"))
+        if "time" in k and _is_number(frame):
+            frame *= anim.fps
+        if not _is_number(frame) or not (0 <= frame <= anim.frames - 1):
             fail(f"camera_path: key frame {frame} is outside the animation's frames 0-{anim.frames - 1}", span)
         vecs = [_check_value(k.get(n, list(anim.base.camera.up)), 3, f"camera_path {n}", fail, span)
                 for n in ("eye", "target", "up")]

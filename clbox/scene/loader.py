@@ -11,7 +11,8 @@ or ``"dim"``, ``required``, ``number_ok``).
 Every problem is a ``SceneError`` that names the file, the line and column of the offending key, and
 the dotted key (``fractal.scale``); shape expressions are compiled with a ``Source`` offset to the
 string's position inside the file, so DSL errors point into the scene file itself. Overrides
-(``--set KEY=VALUE``) are validated the same way and reported as ``--set KEY=VALUE: message``.
+(``--set KEY=VALUE``) are validated the same way and reported as ``--set KEY=VALUE: message``; an
+animation file's ``[set]`` entries as ``FILE:LINE:COL: [set] KEY: message`` (``scene_for_animation``).
 
 Layering, lowest first: ``base`` (a raw nested dict from the caller), the files named by
 ``scene = "other.toml"`` (recursively, each relative to the file that names it), the file itself,
@@ -44,7 +45,8 @@ try:
 except ImportError:  # pragma: no cover
     np_bool = bool
 
-__all__ = ["load_scene", "scene_from_text", "scene_from_dict", "dump_scene_toml", "parse_override"]
+__all__ = ["load_scene", "scene_from_text", "scene_from_dict", "scene_for_animation", "dump_scene_toml",
+           "parse_override"]
 
 # Keys whose string values are shape expressions / a scalar expression (compiled with the DSL).
 SHAPE_KEYS = (("fractal", "shape"), ("fractal", "min_shape"))
@@ -148,17 +150,20 @@ def _layout() -> _Layout:
 
 @dataclass(frozen=True)
 class _Loc:
-    """Where a value came from: a file (source + span), an override ("--set k=v"), or a caller's dict."""
+    """Where a value came from: a file (source + span), an override, or a caller's dict. An override is
+    labelled ("--set k=v" on the command line, "[set] k" in an animation file, which also has a source)."""
 
     source: Source | None = None
     span: Span | None = None
-    override: str | None = None
+    override: str | None = None  # the override's label
     content: tuple[int, int] | None = None  # (line, col) where a string value's characters start
 
     def error(self, message: str) -> SceneError:
-        if self.override is not None:
-            return SceneError(message, Source("", f"--set {self.override}"), None)
-        return SceneError(message, self.source, self.span)
+        if self.override is None:
+            return SceneError(message, self.source, self.span)
+        if self.source is None:
+            return SceneError(message, Source("", self.override), None)
+        return SceneError(f"{self.override}: {message}", self.source, self.span)
 
 
 @dataclass
@@ -342,17 +347,17 @@ class _Scanner:
 
 
 class _Locator:
-    """Makes _Locs for paths in one file (or one override, or one caller's dict)."""
+    """Makes _Locs for paths in one file (or one caller's dict); ``fixed`` is the one _Loc of an override."""
 
     def __init__(self, source: Source | None, positions: Mapping[tuple[str, ...], _Pos] | None = None,
-                 override: str | None = None):
+                 fixed: _Loc | None = None):
         self.source = source
         self.positions = positions or {}
-        self.override = override
+        self.fixed = fixed
 
     def __call__(self, path: tuple[str, ...]) -> _Loc:
-        if self.override is not None:
-            return _Loc(override=self.override)
+        if self.fixed is not None:
+            return self.fixed
         if self.source is None:
             return _Loc()
         if not self.source.text:
@@ -503,24 +508,27 @@ def _text_layer(lay: _Layout, data: dict, source: Source | None, positions, path
     out = _Layer()
     ref = data.get(INHERIT_KEY)
     if ref is not None:
-        loc = where((INHERIT_KEY,))
-        if not isinstance(ref, str):
-            raise loc.error(f'{INHERIT_KEY} must be a file name in quotes (scene = "other.toml"), got '
-                            f"{_describe(ref)}")
-        here_dir = path.parent if path is not None else Path.cwd()
-        display = source.name if source is not None else "<scene>"
-        ref_display = _display_join(display if path is not None else "", ref)
-        ref_path = here_dir / ref
-        names = [d for _, d in chain]
-        if ref_path.resolve() in [p for p, _ in chain]:
-            cycle = " -> ".join([*names, ref_display])
-            raise loc.error(f"circular scene reference: {cycle}")
-        if not ref_path.is_file():
-            raise loc.error(f'scene = "{ref}": no such scene file {ref_display}')
-        out.update(_file_layer(lay, ref_path, ref_display, chain))
+        out.update(_ref_layer(lay, ref, where((INHERIT_KEY,)), path, source, chain))
         out.entries.pop(("name",), None)  # a name is never inherited
     out.update(_flatten(lay, data, where, skip=(INHERIT_KEY,)))
     return out
+
+
+def _ref_layer(lay: _Layout, ref: Any, loc: _Loc, path: Path | None, source: Source | None,
+               chain: tuple[tuple[Path, str], ...]) -> _Layer:
+    """The layer of the file a ``scene = "other.toml"`` (at ``loc``) names, relative to the naming file
+    ``path``; a missing file, a folder or a cycle is reported at ``loc``."""
+    if not isinstance(ref, str):
+        raise loc.error(f'{INHERIT_KEY} must be a file name in quotes (scene = "other.toml"), got {_describe(ref)}')
+    here_dir = path.parent if path is not None else Path.cwd()
+    ref_display = _display_join(source.name if path is not None and source is not None else "", ref)
+    ref_path = here_dir / ref
+    if ref_path.resolve() in [p for p, _ in chain]:
+        cycle = " -> ".join([*(d for _, d in chain), ref_display])
+        raise loc.error(f"circular scene reference: {cycle}")
+    if not ref_path.is_file():
+        raise loc.error(f'scene = "{ref}": no such scene file {ref_display}')
+    return _file_layer(lay, ref_path, ref_display, chain)
 
 
 def _read(path: Path, display: str, loc: _Loc | None = None) -> str:
@@ -556,32 +564,40 @@ def _field_at(lay: _Layout, parts: tuple[str, ...]) -> _Field | None:
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     """'fractal.scale=2.1' -> (("fractal", "scale"), 2.1); the value is read as a TOML value, else a
     bare string ('render.precision=double'). A bare name is a [params] entry ('spin=30')."""
-    loc = _Loc(override=text)
     key, eq, raw = text.partition("=")
     key, raw = key.strip(), raw.strip()
     if not eq or not key:
-        raise loc.error("expected KEY=VALUE, e.g. --set fractal.scale=2.1 or --set spin=30")
+        raise _Loc(override=f"--set {text}").error("expected KEY=VALUE, e.g. --set fractal.scale=2.1 or --set spin=30")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    return _key_parts(key), value
+
+
+def _key_parts(key: str) -> tuple[str, ...]:
+    """'fractal.scale' -> ("fractal", "scale"); a bare name that is no top-level key is a [params] entry."""
     parts = tuple(p.strip() for p in key.split("."))
     lay = _layout()
     if len(parts) == 1 and parts[0] not in lay.top and parts[0] not in lay.sections:
         parts = ("params", parts[0]) if "params" in lay.tables else parts
-    return parts, value
+    return parts
 
 
 def _override_layer(lay: _Layout, text: str) -> _Layer:
     parts, value = parse_override(text)
-    loc = _Loc(override=text)
-    if parts == ("params", INHERIT_KEY) and "." not in text.partition("=")[0]:
-        raise loc.error(f"{INHERIT_KEY} (the file a scene inherits from) cannot be set with --set; "
-                        f"use params.{INHERIT_KEY}=VALUE for a parameter of that name")
     if not isinstance(value, str):  # a string key given a bare word that TOML reads otherwise: name=2021
         f = _field_at(lay, parts)
         if f is not None and f.kind == ("str",):
             value = text.partition("=")[2].strip()
+    return _set_layer(lay, text.partition("=")[0], parts, value, _Loc(override=f"--set {text}"))
+
+
+def _set_layer(lay: _Layout, key: str, parts: tuple[str, ...], value: Any, loc: _Loc) -> _Layer:
+    """One override (a --set, or an animation's [set] entry) as a layer; every error is reported at loc."""
+    if parts == ("params", INHERIT_KEY) and "." not in key:
+        raise loc.error(f"{INHERIT_KEY} (the file a scene inherits from) cannot be set with --set; "
+                        f"use params.{INHERIT_KEY}=VALUE for a parameter of that name")
     if len(parts) > 2 or any(not p for p in parts):
         raise loc.error("unknown key")
     if len(parts) == 1 and parts[0] in lay.sections:
@@ -591,7 +607,7 @@ def _override_layer(lay: _Layout, text: str) -> _Layer:
         if parts[0] in lay.top:
             raise loc.error(f"{parts[0]} is a top-level key: write --set {parts[0]}=VALUE")
         raise _unknown_section(lay, parts[0], loc)
-    return _flatten(lay, data, _Locator(None, override=text))
+    return _flatten(lay, data, _Locator(None, fixed=loc))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -829,7 +845,7 @@ def _expr_source(path: tuple[str, ...], text: str, layer: _Layer) -> Source:
     if e is None:
         return Source(text, f"<default {key}>")
     loc = e.loc
-    if loc.override is not None:
+    if loc.override is not None and loc.source is None:
         return Source(text, f"--set {key}")
     if loc.source is None:
         return Source(text, f"<{key}>")
@@ -1024,6 +1040,32 @@ def scene_from_text(text: str, name: str = "<scene>", overrides: Iterable[str] =
     for o in overrides:
         layer.update(_override_layer(lay, o))
     return _finish(lay, layer, _Loc(source, Span(1, 1, 1, 1)), _stem(name))
+
+
+def scene_for_animation(source: Source, spec: str | Mapping[str, Any], sets: Mapping[str, Any] | None = None,
+                        overrides: Iterable[str] = ()):
+    """The scene an animation file (``source``, named by its path) starts from: its ``scene`` (a file name
+    relative to it, or an inline table), then its [set] table, then ``--set`` strings. Errors in the
+    first two point into the animation file, like a scene file's own, so a bad animation names itself."""
+    lay = _layout()
+    path = Path(source.name)
+    positions = _positions(source.text)
+    where = _Locator(source, positions)
+    top_loc = where((INHERIT_KEY,))
+    chain = ((path.resolve(), source.name),)
+    if isinstance(spec, str):
+        layer = _ref_layer(lay, spec, top_loc, path, source, chain)
+        name = Path(spec).stem
+    else:
+        inner = {p[1:]: v for p, v in positions.items() if p[0] == INHERIT_KEY and len(p) > 1}
+        layer = _text_layer(lay, dict(spec), source, inner, path, chain)
+        name = path.stem
+    for key, value in (sets or {}).items():
+        loc = dataclasses.replace(where(("set", key)), override=f"[set] {key}")
+        layer.update(_set_layer(lay, key, _key_parts(key), value, loc))
+    for o in overrides:
+        layer.update(_override_layer(lay, o))
+    return _finish(lay, layer, top_loc, name)
 
 
 def scene_from_dict(data: Mapping[str, Any], source: Source | None = None):
