@@ -17,6 +17,7 @@ from ..errors import RenderError
 
 NAME = "manifest.json"
 VERSION = 1
+TEMPORARY = (".manifest.", ".tmp")  # save()'s temporary names: prefix, suffix (a resume removes stale ones)
 
 
 @dataclass
@@ -63,7 +64,7 @@ class Manifest:
         text = json.dumps(data, indent=1, sort_keys=True)
         folder = self.path.parent
         try:
-            fd, tmp = tempfile.mkstemp(prefix=".manifest.", suffix=".tmp", dir=folder)
+            fd, tmp = tempfile.mkstemp(prefix=TEMPORARY[0], suffix=TEMPORARY[1], dir=folder)
             with os.fdopen(fd, "w") as fh:
                 fh.write(text)
                 fh.flush()

@@ -20,7 +20,7 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ClboxError, FramesFailed, RenderError
 from .animation import Animation
-from .manifest import Manifest
+from .manifest import TEMPORARY as MANIFEST_TEMPORARY, Manifest
 
 _PRINTF = re.compile(r"%0?(\d*)d")
 
@@ -144,8 +144,10 @@ def _metadata(task: FrameTask, job: Job, kernel_hash: str) -> dict:
 
 
 def _clean_stale_temporaries(folder: Path) -> None:
-    """Temporary files of an earlier run that was killed mid-write are never valid frames."""
-    for p in folder.glob(".*.tmp-*"):
+    """Temporary files of an earlier run killed mid-write are never valid frames or manifests:
+    frame temporaries (.frame.0003.tmp-XXXX.png) and Manifest.save's (.manifest.XXXX.tmp)."""
+    prefix, suffix = MANIFEST_TEMPORARY
+    for p in [*folder.glob(".*.tmp-*"), *folder.glob(f"{prefix}*{suffix}")]:
         try:
             p.unlink()
         except OSError:

@@ -11,10 +11,12 @@ Formats: ``.exr`` holds the beauty (half RGBA) plus every data pass as float cha
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Mapping
@@ -235,15 +237,16 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
     return spec, pixels
 
 
-def _write_pixels(tmp: Path, spec, pixels: np.ndarray) -> None:
-    """Write one complete file with OIIO, checking every step (OIIO reports failure by return value).
+def _encode(tmp: Path, target: str, spec, pixels: np.ndarray) -> None:
+    """Encode one complete file to ``target`` with OIIO (the plugin chosen by ``tmp``'s extension),
+    checking every step (OIIO reports failure by return value).
 
     Messages name no path: the caller prefixes the final one, which is what the user asked for."""
     io = _require_oiio()
     out = io.ImageOutput.create(str(tmp))
     if out is None:
         raise RenderError(f"OpenImageIO has no writer for this file: {_oiio_error()}")
-    if not out.open(str(tmp), spec):
+    if not out.open(target, spec):
         raise RenderError(f"could not open for writing: {_oiio_error(out)}")
     try:
         if not out.write_image(pixels):
@@ -252,6 +255,35 @@ def _write_pixels(tmp: Path, spec, pixels: np.ndarray) -> None:
         closed = out.close()
     if not closed:
         raise RenderError(f"could not finish writing: {_oiio_error(out)}")
+
+
+@contextlib.contextmanager
+def _memory_file():
+    """The path of an anonymous in-memory file (a Linux memfd), or None where there is none."""
+    try:
+        fd = os.memfd_create("clbox-image")
+    except (AttributeError, OSError):
+        yield None
+        return
+    try:
+        path = f"/proc/self/fd/{fd}"
+        yield path if os.path.exists(path) else None
+    finally:
+        os.close(fd)
+
+
+def _write_pixels(tmp: Path, spec, pixels: np.ndarray) -> None:
+    """Write one complete file to ``tmp``.
+
+    OIIO's buffered writes ignore a full disk (write and close still succeed and leave a truncated
+    file), so where possible it encodes in memory and Python, whose writes raise on ENOSPC, copies
+    the bytes to ``tmp``. Without a memfd OIIO writes ``tmp`` directly."""
+    with _memory_file() as memory:
+        if memory is None:
+            _encode(tmp, str(tmp), spec, pixels)
+        else:
+            _encode(tmp, memory, spec, pixels)
+            shutil.copyfile(memory, tmp)
 
 
 # ------------------------------------------------------------------------------------------- write
