@@ -17,7 +17,8 @@ job gives the same bytes as an uninterrupted one.
   checksum and re-rendered.
 * An OpenCL build failure (generated source made invalid through Runtime.build) gives a clear
   message and the source saved to a file whose path is printed.
-* Bugs (strict xfail): stale manifest temporaries are never cleaned.
+* Stale temporaries of a killed run (frames' and the manifest's) are removed on resume.
+* A disk that fills while a frame is encoded never leaves a truncated file under a final name.
 """
 from __future__ import annotations
 
@@ -89,9 +90,8 @@ def check_consistent(folder: Path, size: tuple[int, int]) -> int:
     return len(found)
 
 
-def stale_temporaries(folder: Path, manifest_too: bool = True) -> list[str]:
-    out = [p.name for p in folder.glob(".*") if ".tmp" in p.name]
-    return out if manifest_too else [n for n in out if not n.startswith(".manifest.")]
+def stale_temporaries(folder: Path) -> list[str]:
+    return [p.name for p in folder.glob(".*") if ".tmp" in p.name]
 
 
 def animate_cmd(out: Path, frames: str, size: str) -> list[str]:
@@ -156,7 +156,7 @@ def test_kill_9_at_random_moments_then_resume(tmp_path, reference):
     for i in want:
         assert got[i].read_bytes() == want[i].read_bytes(), f"frame {i} differs from the uninterrupted render"
     assert manifest_without_timing(out) == manifest_without_timing(ref)
-    assert stale_temporaries(out, manifest_too=False) == []  # (stale manifest temporaries: see the xfail below)
+    assert stale_temporaries(out) == []
     print(f"\nkill -9: {killed_running} of {KILL_CYCLES} runs killed while running; frames complete after "
           f"each: {progress}; {polls} consistency polls")
 
@@ -334,10 +334,6 @@ def test_stale_frame_temporaries_are_removed(tmp_path, small_reference):
     assert stale_temporaries(out) == []
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (clbox/anim/sequence.py _clean_stale_temporaries): it removes "
-                   "'.*.tmp-*' (frame temporaries) but Manifest.save's temporaries are named "
-                   "'.manifest.XXXX.tmp' (tempfile.mkstemp(prefix='.manifest.', suffix='.tmp')), so a kill "
-                   "during a manifest save leaves one in the output folder for good")
 def test_stale_manifest_temporaries_are_removed(tmp_path, small_reference):
     out = tmp_path / "seq"
     shutil.copytree(small_reference, out)
@@ -470,14 +466,6 @@ def test_full_filesystem_gives_a_clear_error_and_growing_it_completes_the_job(na
         assert _frames_of(run["after_grown"]) == ref, where
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (clbox/output/images.py write_image/_write_pixels): when the disk "
-                   "fills up while OpenImageIO writes a PNG, OIIO's buffered writes fail silently (write_image "
-                   "and close() still return True), so the truncated temporary (4096 bytes: the one page that "
-                   "fitted) is fsynced and renamed to its final name: frame.0003.png exists but does not decode "
-                   "('hit end of file in png reader'). The error only surfaces later, as 'cannot write the "
-                   "manifest'. Reproduced on tmpfs of 16, 24, 32 and 40 KiB (frames 1, 2, 3, 4). A fix: check the temporary before the "
-                   "rename (size from ftell/stat against what was encoded, or read it back), or encode to memory "
-                   "(an OIIO IOProxy) and write the bytes with checked os.write + fsync")
 def test_full_filesystem_never_publishes_a_corrupt_frame(namespace_report, small_reference):
     ref = _ref_hashes(small_reference)
     corrupt = []

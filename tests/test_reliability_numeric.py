@@ -13,7 +13,8 @@ same job.
 * Reproducibility: the same frame rendered twice (and with another tile size) is bit-identical in
   every pass; frame_hash separates builds that change numerics (float vs double, kernel sources,
   output format) so a resumed sequence never mixes frames of two builds.
-* Values a float build cannot hold (bugs, xfail): see test_float_overflowing_values_*.
+* Values a float build cannot hold (beyond FLT_MAX, in the scene or in shape arguments) are
+  rejected with a clbox error, never passed to the kernel as inf.
 """
 from __future__ import annotations
 
@@ -146,13 +147,8 @@ def test_every_name_is_covered():
 
 
 # ---------------------------------------------------------------------------------------------
-# values a float build cannot represent (bugs: see the reasons)
+# values a float build cannot represent
 
-@pytest.mark.xfail(strict=True, reason="BUG (clbox/engine/program.py fill_values): the finiteness check runs "
-                   "on the float64 buffer before the cast to float32, so a finite value beyond FLT_MAX "
-                   "(fractal.scale = 1e39, camera.eye = [1e39, 0, 0], ...) reaches the float kernel as inf "
-                   "(a RuntimeWarning 'overflow encountered in cast', then a frame of ray misses) instead of "
-                   "being rejected with a message naming the key")
 def test_float_overflowing_scene_values_are_rejected_or_stay_finite(renderer):
     from clbox.scene.loader import load_scene
 
@@ -167,10 +163,6 @@ def test_float_overflowing_scene_values_are_rejected_or_stay_finite(renderer):
         assert np.isfinite(values).all(), f"{override}: the float parameter buffer holds inf"
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (clbox/codegen/shapes.py SlotLayout.values / the registry's "
-                   "ParamSpec bounds): shape arguments in (0, inf) accept values beyond FLT_MAX, which become "
-                   "inf in a float build; the root guard then silently turns the radius into 1: ball(1e39) "
-                   "samples as radius 1.0 in float, 1e39 in double, with no error")
 def test_float_overflowing_shape_values_are_rejected_or_exact():
     for text in ("ball(1e39)", "cube(1e39)", "scale(ball, 1e39)", "ball($r)"):
         try:

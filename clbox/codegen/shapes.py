@@ -13,6 +13,7 @@ builtins (inline instructions on PoCL, where builtins are calls).
 """
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -66,8 +67,11 @@ class SlotLayout:
             names |= ir.shape_params(e.node)
         return names
 
-    def fill(self, buffer: np.ndarray, params: Mapping[str, float]) -> None:
-        """Write every shape slot for these $param values, checking each value against its range."""
+    def fill(self, buffer: np.ndarray, params: Mapping[str, float], limit: float = math.inf) -> None:
+        """Write every shape slot for these $param values, checking each value against its range.
+
+        limit: the largest magnitude the build's real holds (FLT_MAX in a float build): a larger
+        value would reach the kernel as inf, so it is an error naming the argument."""
         for e in self.entries:
             for name in sorted(ir.shape_params(e.node)):
                 if name not in params:
@@ -77,23 +81,32 @@ class SlotLayout:
             if e.prim.name == "gauge":
                 _check_gauge(e, params, self.dim)
                 for i, leaf in enumerate(e.leaves):
-                    buffer[e.offset + i] = evaluate(leaf, params)
+                    v = float(evaluate(leaf, params))
+                    if abs(v) > limit:
+                        problem = registry.overflow_problem("a number in the formula", v, limit)
+                        raise DslError(f"gauge: {problem}", e.source, leaf.span or e.node.span)
+                    buffer[e.offset + i] = v
                 continue
             specs = e.prim.scalar_params(self.dim)
             values = []
             for spec, arg in zip(specs, e.node.args):
                 v = float(evaluate(arg, params))
-                problem = spec.problem(v)
+                problem = spec.problem(v, limit)
                 if problem:
                     shown = "" if isinstance(arg, ir.Const) else f" (from {_describe(arg, params)})"
                     raise DslError(f"{e.prim.name}: {problem}{shown}", e.source, arg.span or e.node.span)
                 values.append(v)
             packed = e.prim.packed(self.dim, tuple(values))
+            big = max(packed, key=abs, default=0.0)
+            if abs(big) > limit:  # a slot computed from the arguments
+                problem = registry.overflow_problem("a value derived from its arguments", big, limit)
+                raise DslError(f"{e.prim.name}: {problem}", e.source, e.node.span)
             buffer[e.offset:e.offset + len(packed)] = packed
 
     def values(self, params: Mapping[str, float], dtype=np.float64) -> np.ndarray:
+        """The shape slots as dtype, every value checked against its range and dtype's."""
         buf = np.zeros(max(self.size, 1), dtype=np.float64)
-        self.fill(buf, params)
+        self.fill(buf, params, float(np.finfo(dtype).max))
         return buf.astype(dtype)
 
 

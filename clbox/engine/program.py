@@ -288,9 +288,32 @@ def spot_direction(spot_dir) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def _check_range(scene: Scene, min_scale: float | None, limit: float) -> None:
+    """Reject a scene value beyond the build's largest real (FLT_MAX in float): the cast would make
+    it inf in the kernel. Names the key; $params are checked where shapes use them."""
+    def walk(value, key: str) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(v, f"{key}.{k}" if key else k)
+        elif isinstance(value, (list, tuple)):
+            for v in value:
+                walk(v, key)
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            if math.isfinite(value) and abs(value) > limit:  # inf and nan: fill_values' own check
+                raise SceneError(f"{key} = {value:g} is too large for a {scene.render.precision} render "
+                                 f"(at most {limit:g} in magnitude); set render.precision = \"double\" "
+                                 f"or use a smaller value")
+
+    data = scene.to_dict()
+    del data["params"]
+    data["fractal"]["min_scale"] = min_scale  # the value of its expression
+    walk(data, "")
+
+
 def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
     """The parameter buffer P for this scene's values (engine slots + shape slots)."""
     layout = prog.layout
+    limit = float(np.finfo(dtype).max)
     buf = np.zeros(max(layout.size, 1), dtype=np.float64)
 
     def put(name: str, value) -> None:
@@ -303,6 +326,7 @@ def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
     f, dim = scene.fractal, scene.fractal.dim
     S = float(f.scale)
     ms = min_scale_value(scene)
+    _check_range(scene, ms, limit)
     put("FOLD", f.fold)
     put("SCALE", S)
     put("BAILOUT", f.bailout)
@@ -386,7 +410,7 @@ def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
     put("BRIGHTNESS", sh.brightness)
     put("CONTRAST", sh.contrast)
     put("SATURATION", sh.saturation)
-    layout.fill(buf, scene.params)
+    layout.fill(buf, scene.params, limit)
     if not np.all(np.isfinite(buf)):
         raise RenderError("a scene value is not finite (check the fractal, camera and shading numbers)")
     return buf.astype(dtype)

@@ -33,10 +33,13 @@ class ParamSpec:
     integer: bool = False
     doc: str = ""
 
-    def problem(self, value: float) -> str | None:
-        """Why value is not allowed, or None."""
+    def problem(self, value: float, limit: float = math.inf) -> str | None:
+        """Why value is not allowed, or None. limit: the largest magnitude the build's real holds
+        (FLT_MAX in a float build), beyond which the value would reach the kernel as inf."""
         if not math.isfinite(value):
             return f"{self.name} must be a finite number, got {value}"
+        if abs(value) > limit:
+            return overflow_problem(self.name, value, limit)
         if self.integer and value != math.floor(value):
             return f"{self.name} must be a whole number, got {_fmt(value)}"
         if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
@@ -57,6 +60,14 @@ class ParamSpec:
 
 def _fmt(v: float) -> str:
     return f"{v:g}"
+
+
+def overflow_problem(name: str, value: float, limit: float) -> str:
+    """Why value cannot go into a build whose largest real is limit (it would become inf there)."""
+    if limit < np.finfo(np.float64).max:
+        return (f"{name} is {_fmt(value)}, too large for a float build (at most {_fmt(limit)} in "
+                f"magnitude); render in double precision for larger values")
+    return f"{name} is {_fmt(value)}, too large for a double build"
 
 
 class EmitContext(Protocol):
