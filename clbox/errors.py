@@ -6,6 +6,7 @@ its traceback. Errors tied to user text render as ``file:line:col: message`` wit
 from __future__ import annotations
 
 import difflib
+import unicodedata
 from typing import Iterable
 
 from .span import Source, Span
@@ -38,7 +39,14 @@ class SourceError(ClboxError):
         else:
             shown = " " * (src.col_offset if span.line == 1 else 0) + src.line_text(span.line)
         caret = " " * max(col - 1, 0) + "^" + "~" * max(width - 1, 0)
-        return f"{src.name}:{line}:{col}: {self.message}\n  {shown}\n  {caret}"
+        return f"{src.name}:{line}:{col}: {self.message}\n  {_printable(shown)}\n  {caret}"
+
+
+def _printable(line: str) -> str:
+    """The echoed line, safe for a terminal and one cell per column (as the caret counts): a tab
+    becomes a space, any other control character (ESC, CR, NUL, ...) U+FFFD; a CRLF's CR is dropped."""
+    line = line[:-1] if line.endswith("\r") else line
+    return "".join(" " if c == "\t" else "\ufffd" if unicodedata.category(c) == "Cc" else c for c in line)
 
 
 class DslError(SourceError, ValueError):

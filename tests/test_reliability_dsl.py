@@ -10,7 +10,8 @@
 * Grammar-aware random expressions (Hypothesis, small budget here; tests/fuzz/fuzz_dsl.py and
   tests/fuzz/atheris_dsl.py are the long-budget targets): well-formed ones from the registry, and
   the same damaged by deleting / duplicating / swapping / inserting tokens.
-* Bugs found (xfail, strict): deep nesting, control characters echoed by error rendering.
+* Bugs found and fixed (regression tests): deep nesting (now a DslError past MAX_DEPTH levels),
+  the canonical text of a negative base of ^, control characters echoed by error rendering.
 """
 from __future__ import annotations
 
@@ -35,23 +36,8 @@ from fuzz import dslfuzz  # noqa: E402
 
 CORPUS = sorted((HERE / "fuzz" / "corpus").glob("*.txt"))
 
-_DEPTH = ("BUG (clbox/dsl/parser.py + resolve.py, codegen): an expression nested a few hundred levels "
-          "deep raises RecursionError (or lark's VisitError wrapping it) instead of a DslError; the "
-          "CLI shows a traceback. Limits found: max(...) 198 levels, rotate(...) 245, unary minus 330, "
-          "a + chain 331 terms, a | chain 491 shapes")
-KNOWN_BUGS = {
-    "deep-sum": _DEPTH,
-    "deep-negation": _DEPTH,
-    "deep-union-operator": _DEPTH,
-    "deep-rotate": _DEPTH,
-    "deep-max": _DEPTH,
-    "wide-union-call": _DEPTH + "; here union(600 shapes) compiles, but its canonical text "
-                                "(shape_to_text: '(a | b | ...)', what `clbox shape check` prints) does not",
-    "canonical-negative-base": "BUG (clbox/dsl/__init__.py scalar_to_text): a negative constant is written "
-                               "without parentheses, so the canonical text `clbox shape check` prints can "
-                               "mean something else: ball(2 ^ ((-1) ^ $a)) prints as ball(r=(2 ^ (-1 ^ $a))), "
-                               "which is 2^(-(1^$a)) = 0.5, not 2^((-1)^$a) = 2, at $a = 2",
-}
+# Corpus files for bugs not fixed yet: stem -> reason (strict xfail). None at present.
+KNOWN_BUGS: dict[str, str] = {}
 
 
 def _read(path: Path) -> str:
@@ -79,7 +65,7 @@ def test_corpus_replay(path):
 # grammar-aware random expressions (a small budget; the fuzz targets run long ones)
 
 # Derandomised: the suite is deterministic, the long-budget targets explore. A bug already reported
-# (dslfuzz.KnownBug) is tested by its own xfail test below, so it does not fail these.
+# (dslfuzz.KnownBug) gets its own xfail test, so it does not fail these.
 _FUZZ = dict(deadline=None, suppress_health_check=list(HealthCheck), database=None, derandomize=True)
 
 
@@ -129,10 +115,10 @@ def test_mutations_damage_the_text():
 
 
 # ---------------------------------------------------------------------------------------------
-# bugs found
+# bugs found (fixed)
 
-@pytest.mark.xfail(strict=True, reason=KNOWN_BUGS["canonical-negative-base"])
-@pytest.mark.parametrize("text", ["ball(2 ^ ((-1) ^ $a))", "ball(3 + (-2) ^ $a)", "ball(pow(2, (-1) ^ $a))"])
+@pytest.mark.parametrize("text", ["ball(2 ^ ((-1) ^ $a))", "ball(3 + (-2) ^ $a)", "ball(pow(2, (-1) ^ $a))",
+                                  "ball(3 + 1 / ((-0) * $a))"])  # -0: 1 / (-0 * 2) is -inf, not inf
 def test_canonical_text_keeps_the_meaning(text):
     from clbox.dsl import shape_to_text
     from clbox.dsl.evaluate import evaluate
@@ -152,16 +138,43 @@ DEEP = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason=_DEPTH)
 @pytest.mark.parametrize("form", sorted(DEEP))
 def test_deep_nesting_is_a_dsl_error_or_accepted(form):
-    try:
-        compile_shape(DEEP[form], 3)
-    except DslError:
-        pass
+    # the oracle: a located DslError, or accepted with working canonical text and codegen
+    assert dslfuzz.check(DEEP[form], (3,), device=False)[3] == ("accepted" if form == "union" else "rejected")
 
 
-@pytest.mark.xfail(strict=True, reason=_DEPTH + " (here: `clbox shape check` exits with a traceback)")
+def _nested(form: str, levels: int) -> str:
+    """An expression exactly `levels` deep, as the resolver counts (a call, an operator, a leaf: one each)."""
+    k = levels
+    return {
+        "rotate": "rotate(" * (k - 2) + "cube($a)" + ")" * (k - 2),
+        "negation": "ball(" + "-" * (k - 2) + "$a)",
+        "sum": "ball(" + " + ".join(["$a"] * (k - 1)) + ")",
+        "max": "ball(" + "max(1, " * (k - 2) + "$a" + ")" * (k - 2) + ")",
+        "gauge": "gauge(" + "abs(" * (k - 6) + "sqrt(x^2 + y^2 + z^2)" + ")" * (k - 6) + ")",
+        "lets": "let a0 = $a\n" + "".join(f"let a{i} = -a{i - 1}\n" for i in range(1, k - 1)) + f"ball(a{k - 2})",
+    }[form]
+
+
+def _on_a_deep_stack(frames: int, fn):
+    """fn() called `frames` frames deeper than here, as from inside click or atheris."""
+    return fn() if frames == 0 else _on_a_deep_stack(frames - 1, fn)
+
+
+@pytest.mark.parametrize("form", ["rotate", "negation", "sum", "max", "gauge", "lets"])
+def test_the_nesting_limit_leaves_room_on_the_stack(form):
+    from clbox.dsl.resolve import MAX_DEPTH
+
+    at, past = _nested(form, MAX_DEPTH), _nested(form, MAX_DEPTH + 1)
+    assert _on_a_deep_stack(300, lambda: dslfuzz.check(at, (3,), device=False)) == {3: "accepted"}
+    assert _on_a_deep_stack(300, lambda: dslfuzz.check(past, (3,), device=False)) == {3: "rejected"}
+    with pytest.raises(DslError, match=f"nested deeper than {MAX_DEPTH} levels") as info:
+        compile_shape(past, 3)
+    if form == "negation":  # the error points at level MAX_DEPTH + 1: the $a after ball( and 99 minus signs
+        assert info.value.span.col == len("ball(") + MAX_DEPTH
+
+
 def test_cli_answers_a_deep_expression_without_a_traceback():
     from click.testing import CliRunner
 
@@ -172,12 +185,6 @@ def test_cli_answers_a_deep_expression_without_a_traceback():
     assert "Traceback" not in result.output
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (clbox/errors.py SourceError.render): the offending source line "
-                   "is echoed raw, so control characters from the input reach the terminal: ESC starts "
-                   "escape sequences (cube(1)\\x1b[2J@ clears the screen when the message is printed), CR "
-                   "moves the cursor back so the caret line no longer sits under the text, NUL/VT/FF "
-                   "and TAB (which the terminal widens) misplace the caret. The message part already "
-                   "escapes them ('\\x1b'); the echoed line should too (or show them as spaces/U+FFFD)")
 @pytest.mark.parametrize("text", ["\r\x1b", "cube(1)\r\x1b[2J@", "\tcube(1) @", "cube(\x00)", "ball(1)\x0b@"])
 def test_rendered_errors_carry_no_control_characters(text):
     with pytest.raises(DslError) as info:

@@ -1,14 +1,15 @@
 """The shape-expression language: parse -> resolve -> IR (then clbox.codegen emits OpenCL C)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from .. import ir
 from ..errors import DslError
-from ..span import Source
+from ..span import Source, Span
 from .parser import parse
-from .resolve import Resolver
+from .resolve import MAX_DEPTH, Resolver
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,17 @@ def compile_shape(text, dim: int) -> CheckedShape:
     if hasattr(text, "dsl"):  # built with the Python API (clbox.shapes): it renders canonical DSL text
         text = Source(text.dsl, "<python>")
     source = text if isinstance(text, Source) else Source(text)
-    prog = parse(source)
-    return CheckedShape(Resolver(source, dim).program(prog), source, dim)
+    try:
+        prog = parse(source)
+        return CheckedShape(Resolver(source, dim).program(prog), source, dim)
+    except RecursionError:  # a backstop: the resolver's MAX_DEPTH should stop deep input first
+        raise _too_deep(source) from None
+
+
+def _too_deep(source: Source | None = None) -> DslError:
+    """The message for a RecursionError that got past MAX_DEPTH: no traceback, whatever recursed."""
+    return DslError(f"expression nested too deeply (the limit is {MAX_DEPTH} levels)", source,
+                    Span(1, 1, 1, 1) if source is not None else None)
 
 
 def load_shape_file(path: str | Path, dim: int) -> CheckedShape:
@@ -46,25 +56,36 @@ def load_shape_file(path: str | Path, dim: int) -> CheckedShape:
 
 def shape_to_text(shape: ir.Shape, dim: int) -> str:
     """Canonical DSL text of an IR shape (the parsed form `clbox shape check` prints)."""
+    try:
+        return _shape_text(shape, dim)
+    except RecursionError:  # only an IR built deeper than MAX_DEPTH by hand (the Python API) gets here
+        raise _too_deep() from None
+
+
+def _shape_text(shape: ir.Shape, dim: int) -> str:
     from ..shapes import registry
 
     prim = registry.REGISTRY[shape.kind]
     if shape.kind in ("union", "intersect") and not shape.args:
         op = " | " if shape.kind == "union" else " & "
-        return "(" + op.join(shape_to_text(c, dim) for c in shape.children) + ")"
-    parts = [shape_to_text(c, dim) for c in shape.children]
+        return "(" + op.join(_shape_text(c, dim) for c in shape.children) + ")"
+    parts = [_shape_text(c, dim) for c in shape.children]
     scalars = [p for p in prim.params_for(dim) if p.kind in ("scalar", "formula")]
     for spec, arg in zip(scalars, shape.args):
         parts.append(f"{spec.name}={scalar_to_text(arg)}")
     return f"{shape.kind}({', '.join(parts)})"
 
 
-
 def scalar_to_text(e: ir.Scalar) -> str:
+    """DSL text that parses back to the same value: every operation parenthesised, and a negative
+    number too where a bare '-' would bind looser than the operator (-1 ^ $a reads as -(1 ^ $a))."""
     from .mathfuncs import COORDS
 
     if isinstance(e, ir.Const):
-        return f"{e.value:.17g}" if e.value != int(e.value) or abs(e.value) > 1e15 else f"{int(e.value)}"
+        v = e.value
+        if v == 0:
+            return "-0" if math.copysign(1.0, v) < 0 else "0"
+        return f"{v:.17g}" if v != int(v) or abs(v) > 1e15 else f"{int(v)}"
     if isinstance(e, ir.Param):
         return f"${e.name}"
     if isinstance(e, ir.Coord):
@@ -72,7 +93,10 @@ def scalar_to_text(e: ir.Scalar) -> str:
     if isinstance(e, ir.Unary):
         return f"(-{scalar_to_text(e.arg)})"
     if isinstance(e, ir.Binary):
-        return f"({scalar_to_text(e.left)} {e.op} {scalar_to_text(e.right)})"
+        left = scalar_to_text(e.left)
+        if e.op == "^" and left.startswith("-"):  # the base of ^ is an atom in the grammar
+            left = f"({left})"
+        return f"({left} {e.op} {scalar_to_text(e.right)})"
     return f"{e.name}({', '.join(scalar_to_text(a) for a in e.args)})"
 
 

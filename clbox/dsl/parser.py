@@ -5,7 +5,7 @@ import math
 from functools import lru_cache
 from importlib import resources
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer_NonRecursive, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from ..errors import DslError
@@ -41,7 +41,9 @@ def _number(token: Token) -> float:
 
 
 @v_args(meta=True)
-class _ToAst(Transformer):
+class _ToAst(Transformer_NonRecursive):
+    """Lark tree -> AST without recursion, so deep input reaches the resolver's nesting limit."""
+
     def start(self, meta, children):
         *lets, body = children
         return ast.Program(tuple(lets), body)

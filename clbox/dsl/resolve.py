@@ -2,6 +2,10 @@
 
 Everything a user can get wrong about an expression's *form* is caught here with a located message;
 values that depend on $params are checked again when each frame binds them (codegen.slots).
+
+Nesting is limited to MAX_DEPTH levels (a call, an operator or a unary minus is one level; a chain
+a | b | c is one; a let name counts the levels of its value): this pass, the canonical printer and
+codegen all recurse, and the limit keeps them well inside Python's default recursion limit.
 """
 from __future__ import annotations
 
@@ -15,6 +19,10 @@ from ..span import Source, Span
 from . import ast
 from .evaluate import evaluate
 from .mathfuncs import CONSTANTS, COORDS, FUNCS
+
+# A level costs the recursive passes (resolver, printer, codegen) about 5 Python frames: 100 levels
+# take about half of the default recursion limit, the rest is left to the caller (pytest, click).
+MAX_DEPTH = 100
 
 
 @dataclass(frozen=True)
@@ -31,7 +39,10 @@ class Resolver:
         self.source = source
         self.dim = dim
         self.lets: dict[str, _Val] = {}
+        self.heights: dict[str, int] = {}  # levels a let's value spans (it nests wherever it is used)
         self.in_formula = 0
+        self.level = 0  # nesting level of the node being resolved
+        self.deepest = 0  # the deepest level reached, lets included (to measure a let's height)
 
     def error(self, message: str, span: Span) -> DslError:
         return DslError(message, self.source, span)
@@ -41,7 +52,9 @@ class Resolver:
         for let in prog.lets:
             if let.name in FUNCS or let.name in CONSTANTS or registry.lookup(let.name) or let.name in COORDS:
                 raise self.error(f"'{let.name}' is a built-in name and cannot be rebound with let", let.span)
+            self.deepest = 0
             self.lets[let.name] = self.node(let.value)
+            self.heights[let.name] = self.deepest
         body = self.node(prog.body)
         if body.shape is None:
             raise self.error("a shape expression must end in a shape, not a number (e.g. cube(1))", body.span)
@@ -49,8 +62,19 @@ class Resolver:
 
     # -- nodes -----------------------------------------------------------------------------------
     def node(self, n: ast.Node) -> _Val:
-        method = getattr(self, "map_" + type(n).__name__)
-        return method(n)
+        self.level += 1
+        try:
+            self.nest(0, n.span)
+            return getattr(self, "map_" + type(n).__name__)(n)
+        finally:
+            self.level -= 1
+
+    def nest(self, extra: int, span: Span) -> None:
+        """Note `extra` levels below the current one; a DslError past MAX_DEPTH, before any pass recurses
+        deeper (RecursionError is no message for a user)."""
+        if self.level + extra > MAX_DEPTH:
+            raise self.error(f"expression nested deeper than {MAX_DEPTH} levels", span)
+        self.deepest = max(self.deepest, self.level + extra)
 
     def map_Num(self, n: ast.Num) -> _Val:
         return _Val(ir.Const(n.value, n.span), None, n.span)
@@ -61,6 +85,7 @@ class Resolver:
     def map_Name(self, n: ast.Name) -> _Val:
         if n.name in self.lets:
             v = self.lets[n.name]
+            self.nest(self.heights[n.name] - 1, n.span)
             return _Val(v.scalar, v.shape, n.span)
         if n.name in CONSTANTS:
             return _Val(ir.Const(CONSTANTS[n.name], n.span), None, n.span)
@@ -90,14 +115,20 @@ class Resolver:
         if n.op in "|&":
             kind = "union" if n.op == "|" else "intersect"
             word = "union" if n.op == "|" else "intersection"
-            left, right = self.node(n.left), self.node(n.right)
-            for side in (left, right):
+            # a | b | c parses as ((a | b) | c): walk that left spine in a loop, one level however long
+            operands, chain = [], n
+            while isinstance(chain, ast.BinOp) and chain.op == n.op:
+                operands.append(chain.right)
+                chain = chain.left
+            operands.append(chain)
+            kids = []
+            for operand in reversed(operands):
+                side = self.node(operand)
                 if side.shape is None:
                     raise self.error(f"'{n.op}' ({word}) combines shapes, but this is a number", side.span)
-            # flatten a | b | c into one union(a, b, c)
-            kids = []
-            for side in (left.shape, right.shape):
-                kids.extend(side.children if side.kind == kind and not side.args and side.span is None else (side,))
+                # flatten a | (b | c) into one union(a, b, c)
+                s = side.shape
+                kids.extend(s.children if s.kind == kind and not s.args and s.span is None else (s,))
             return _Val(None, ir.Shape(kind, (), tuple(kids), None), n.span)
         left = self.scalar(n.left, f"'{n.op}'")
         right = self.scalar(n.right, f"'{n.op}'")

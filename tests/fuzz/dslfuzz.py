@@ -279,23 +279,9 @@ class KnownBug(OracleFailure):
     tests/test_reliability_dsl.py): the fuzz targets count these and go on looking for new ones."""
 
 
-def _is_recursion(exc: BaseException) -> bool:
-    while exc is not None:
-        if isinstance(exc, RecursionError):
-            return True
-        exc = getattr(exc, "orig_exc", None) or exc.__cause__ or exc.__context__
-    return False
-
-
-# canonical text that writes a negative constant as the base of ^: (-1 ^ $a) reads as -(1 ^ $a)
-_NEG_BASE = re.compile(r"(^|[(,= ])-[0-9.]+(e[+-]?[0-9]+)? \^")
-
-
 def _failure(message: str, exc: BaseException | None = None, canonical: str | None = None) -> OracleFailure:
-    if exc is not None and _is_recursion(exc):
-        return KnownBug("[known: deep nesting -> RecursionError] " + message)
-    if canonical is not None and _NEG_BASE.search(canonical):
-        return KnownBug("[known: canonical text drops the parentheses of a negative base] " + message)
+    """The failure to raise; a KnownBug where it has the signature of a bug reported but not fixed yet
+    (none at present: deep nesting and the canonical text of a negative base are fixed)."""
     return OracleFailure(message)
 
 
@@ -452,6 +438,9 @@ def check_device(c, params, where: str) -> None:
             with warnings.catch_warnings():  # a value past FLT_MAX: 'overflow encountered in cast' (a known bug)
                 warnings.simplefilter("ignore", RuntimeWarning)
                 rho = device_rho(c, u, params, double=double)
+        except DslError as err:  # a value past FLT_MAX is refused, located, in a float build
+            check_error(err, c.source.text, where + f" ({'double' if double else 'float'} build)")
+            continue
         except BaseException as exc:  # noqa: BLE001 - a KernelBuildError here is a clbox bug too
             if isinstance(exc, KeyboardInterrupt):
                 raise

@@ -12,8 +12,8 @@ oracle (tests/fuzz/dslfuzz.py) runs it in 2D, 3D and 4D: only DslError with a sp
 accepted expressions bind, round-trip through their canonical text and (unless --no-device) build on
 PoCL and give finite radii > 0 in every direction, float and double.
 
-Inputs that hit a bug already reported (dslfuzz.KnownBug: deep nesting, the canonical text of a
-negative base) are counted and listed at the end; --stop-on-known treats them as failures. On a
+Inputs that hit a bug already reported (dslfuzz.KnownBug, the signatures in dslfuzz._failure; none
+at present) are counted and listed at the end; --stop-on-known treats them as failures. On a
 failure Hypothesis shrinks the input; the script prints it and, with --save DIR, writes it to
 DIR/found-<sha1>.txt. Once the bug is fixed, keep that file in tests/fuzz/corpus/: the pytest replay
 (tests/test_reliability_dsl.py) runs every corpus file on every test run. Exit status: 0 clean, 1 a
