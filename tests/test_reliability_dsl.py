@@ -214,3 +214,18 @@ def test_atheris_target_runs(tmp_path):
                         str(tmp_path)], capture_output=True, text=True, timeout=300, env=_env(), cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "Done 300 in" in r.stderr or "Done 300 runs" in r.stderr, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("depth", [11, 12, 40, 95])
+def test_deep_gauge_formulas_build(depth):
+    """A gauge formula near the nesting limit builds (clang allows 256 nested brackets; the
+    generated C hoists deep subtrees into temporaries) and gives the formula's value."""
+    import numpy as np
+
+    from clbox.sampling import device_rho
+
+    text = "gauge(" + "max(0.5, " * depth + "abs(x) + abs(y)" + ")" * depth + ")"
+    u = np.array([[1.0, 0.0], [0.6, 0.8], [-0.28, 0.96]])
+    rho = device_rho(compile_shape(text, 2), u, double=True)
+    want = 1.0 / np.maximum(0.5, np.abs(u[:, 0]) + np.abs(u[:, 1]))
+    np.testing.assert_allclose(rho, want, rtol=1e-12)

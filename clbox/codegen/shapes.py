@@ -237,6 +237,9 @@ def _leaves(expr: ir.Scalar) -> list[ir.Scalar]:
     return [leaf for a in expr.args for leaf in _leaves(a)]
 
 
+_HOIST = 12  # formula levels per temporary (a level can add ~3 brackets, a max() of many arguments more)
+
+
 @dataclass
 class _Ctx:
     dim: int
@@ -260,25 +263,42 @@ class _Ctx:
         return len(self.kids)
 
     def formula(self, q: str = "q") -> str:
+        """The gauge formula as one lane expression. Subtrees more than ``_HOIST`` levels high become
+        temporaries of a statement expression: clang refuses more than 256 nested brackets, which a
+        formula near the DSL's nesting limit would otherwise reach. Shallower formulas are emitted as
+        one expression, exactly as before (splitting changes where clang may contract into FMAs)."""
         counter = iter(range(len(self.leaves)))
         comps = "xyzw"
+        temps: list[str] = []
 
-        def c(e: ir.Scalar) -> str:
+        def c(e: ir.Scalar) -> tuple[str, int]:
             if isinstance(e, (ir.Const, ir.Param)):
-                return self.lane(self.slot(next(counter)))
+                return self.lane(self.slot(next(counter))), 0
             if isinstance(e, ir.Coord):
-                return f"({q}).{comps[e.index]}"
+                return f"({q}).{comps[e.index]}", 0
             if isinstance(e, ir.Unary):
-                return f"(-{c(e.arg)})"
+                a, h = c(e.arg)
+                return hoist(f"(-{a})", h + 1)
             if isinstance(e, ir.Binary):
-                if e.op == "^":
-                    return f"L_POW({c(e.left)}, {c(e.right)})"
-                return f"({c(e.left)} {e.op} {c(e.right)})"
-            args = [c(a) for a in e.args]
+                (a, ha), (b, hb) = c(e.left), c(e.right)
+                text = f"L_POW({a}, {b})" if e.op == "^" else f"({a} {e.op} {b})"
+                return hoist(text, max(ha, hb) + 1)
+            parts = [c(a) for a in e.args]
+            args = [t for t, _ in parts]
             lane_fn = _LANE_FUNCS.get(e.name)
-            return "(" + (lane_fn(*args) if lane_fn else FUNCS[e.name].c(*args)) + ")"
+            text = "(" + (lane_fn(*args) if lane_fn else FUNCS[e.name].c(*args)) + ")"
+            return hoist(text, max((h for _, h in parts), default=0) + 1)
 
-        return c(self.node.args[0])
+        def hoist(text: str, height: int) -> tuple[str, int]:
+            if height < _HOIST:
+                return text, height
+            temps.append(f"const lane_t g{len(temps)}_ = {text};")
+            return f"g{len(temps) - 1}_", 0
+
+        text, _ = c(self.node.args[0])
+        if not temps:
+            return text
+        return "({ " + " ".join(temps) + f" {text}; }})"
 
 
 def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout | None = None) -> ShapeProgram:
