@@ -310,7 +310,9 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @_AA
 @_SCENE_SET
 @click.option("--preview", is_flag=True, help="First render every Nth frame at quarter size into <out>/preview/.")
-@click.option("--dry-run", is_flag=True, help="Print every track's value at every frame; render nothing.")
+@click.option("--dry-run", is_flag=True, help="Print every track's value at every frame and an estimate of the "
+              "job's render time (from a few small probe renders); write nothing.")
+@click.option("--estimate/--no-estimate", default=True, help="With --dry-run: measure and print the time estimate.")
 @click.option("--json", "as_json", is_flag=True, help="With --dry-run: JSON lines.")
 @click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also encode the sequence to this video file.")
@@ -320,8 +322,8 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @_farm_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, as_json, video, fps, order,
-            executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
+def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video, fps,
+            order, executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -332,6 +334,13 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
     extra = _size_overrides(size, aa)
     if dry_run:
         _dry_run(anim, frames, extra, as_json)
+        if estimate:
+            from .anim.estimate import estimate_job
+
+            suffix = Path(output or anim.output or "x.png").suffix or ".png"
+            indices = frames if frames is not None else list(range(anim.frames))
+            est = estimate_job(anim, indices, extra, device=ctx.obj["device"], suffix=suffix)
+            click.echo(est.line(), err=True)
         return
     job = plan(anim, output, frames, extra)
     from .anim.sequence import order_tasks

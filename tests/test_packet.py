@@ -163,3 +163,24 @@ def test_options_are_checked():
         Renderer(kernel="packet", lanes=12)
     with pytest.raises(RenderError, match="cannot be"):
         Renderer(kernel="packet", lanes=16, packet=(4, 2))
+
+
+@pytest.mark.parametrize("kernel", ["packet", "scalar"])
+@pytest.mark.parametrize("key", ["2d", "3d-cube", "4d"])
+def test_a_region_is_exactly_that_part_of_the_frame(kernel, key):
+    """render(region=...) (the farm's tiles): the same pixels as the whole frame there, for regions
+    that start inside a packet and cross the renderer's own tiles."""
+    r = Renderer(kernel=kernel, tile_size=(4, 3))
+    whole = r.render(SCENES[key])
+    W, H = SCENES[key].render.width, SCENES[key].render.height
+    for x0, y0, w, h in [(0, 0, W, H), (3, 2, 5, 4), (W - 2, H - 3, 2, 3), (1, 0, 1, 1)]:
+        part = r.render(SCENES[key], region=(x0, y0, w, h))
+        for name, arr in part.passes.items():
+            assert arr.shape[:2] == (h, w)
+            ref = whole.passes[name][y0:y0 + h, x0:x0 + w]
+            assert np.array_equal(arr.view(np.uint32), ref.view(np.uint32)), (kernel, key, name, (x0, y0, w, h))
+
+
+def test_a_region_outside_the_image_is_an_error():
+    with pytest.raises(RenderError, match="not inside"):
+        Renderer().render(S3, region=(10, 0, 5, 5))

@@ -195,7 +195,11 @@ class Renderer:
         return got
 
     def render(self, scene: Scene, passes: tuple[str, ...] | None = None,
-               progress: Callable[[int, int], None] | None = None) -> Frame:
+               progress: Callable[[int, int], None] | None = None,
+               region: tuple[int, int, int, int] | None = None) -> Frame:
+        """The scene's passes (float32, linear RGBA). ``region`` = (x0, y0, w, h): only that rectangle of
+        the image, computed by the same kernel at the same image coordinates, so tiles rendered apart
+        stitch into exactly the whole frame (the farm's tiled stills)."""
         import pyopencl as cl
 
         t_start = time.perf_counter()
@@ -212,13 +216,16 @@ class Renderer:
         for p in wanted:
             mask |= bits[p]
         W, H = int(scene.render.width), int(scene.render.height)
+        rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
+        if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
+            raise RenderError(f"region {tuple(region)} is not inside the {W}x{H} image")
         dtype = self._dtype(scene)
         values = prog_mod.fill_values(ep, scene, dtype)
         rt = self.runtime
         kernel = rt.kernel(built, ep.kernel_name)
         queue = rt.queue
         cfg = ep.structure.config
-        tw_max, th_max = min(self.tile_size[0], W), min(self.tile_size[1], H)
+        tw_max, th_max = min(self.tile_size[0], rw), min(self.tile_size[1], rh)
         tile_px = tw_max * th_max
         order = PASSES_2D if dim == 2 else PASSES_3D
         lsize = self.local_size
@@ -226,13 +233,14 @@ class Renderer:
         p_buf, dummy, dev_bufs, host_tiles, counts = self._buffers(
             dtype, len(values), tile_px, wanted, order, 5 * n_packets if cfg.count else 0)
         cl.enqueue_copy(queue, p_buf, values)
-        out = {p: np.empty((H, W, _PASS_CHANNELS[p]) if _PASS_CHANNELS[p] > 1 else (H, W), dtype=np.float32)
+        out = {p: np.empty((rh, rw, _PASS_CHANNELS[p]) if _PASS_CHANNELS[p] > 1 else (rh, rw), dtype=np.float32)
                for p in order if p in wanted}
         count_total = np.zeros(5, dtype=np.float64)
-        tiles = [(x0, y0) for y0 in range(0, H, th_max) for x0 in range(0, W, tw_max)]
+        tiles = [(x0, y0) for y0 in range(ry, ry + rh, th_max) for x0 in range(rx, rx + rw, tw_max)]
         seconds = 0.0
         for k, (x0, y0) in enumerate(tiles):
-            tw, th = min(tw_max, W - x0), min(th_max, H - y0)
+            tw, th = min(tw_max, rx + rw - x0), min(th_max, ry + rh - y0)
+            ox, oy = x0 - rx, y0 - ry  # where the tile goes in the output
             gsize = (-(-tw // cfg.pw), -(-th // cfg.ph))
             lsize = self.local_size
             gpad = (-(-gsize[0] // lsize[0]) * lsize[0], -(-gsize[1] // lsize[1]) * lsize[1])
@@ -249,10 +257,10 @@ class Renderer:
                 cl.enqueue_copy(queue, host, buf, wait_for=None, is_blocking=True)
                 block = host.reshape((th, tw, ch) if ch > 1 else (th, tw))
                 if p == "RGBA":
-                    out[p][y0:y0 + th, x0:x0 + tw, :3] = _srgb_decode(block[..., :3])
-                    out[p][y0:y0 + th, x0:x0 + tw, 3] = block[..., 3]
+                    out[p][oy:oy + th, ox:ox + tw, :3] = _srgb_decode(block[..., :3])
+                    out[p][oy:oy + th, ox:ox + tw, 3] = block[..., 3]
                 else:
-                    out[p][y0:y0 + th, x0:x0 + tw] = block
+                    out[p][oy:oy + th, ox:ox + tw] = block
             if counts:
                 n = gpad[0] * gpad[1] * 5
                 cl.enqueue_copy(queue, counts[1][:n], counts[0], is_blocking=True)
