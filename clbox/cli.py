@@ -315,15 +315,17 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @click.option("--estimate/--no-estimate", default=True, help="With --dry-run: measure and print the time estimate.")
 @click.option("--json", "as_json", is_flag=True, help="With --dry-run: JSON lines.")
 @click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Also encode the sequence to this video file.")
+              help="Also encode the sequence to this video file. Default with no -o and no --frames: "
+                   "renders/<name>/<name>.mp4 beside the frames.")
+@click.option("--no-video", is_flag=True, help="Do not encode the default video.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Video frame rate (default: the animation's fps).")
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
 @_farm_options
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video, fps,
-            order, executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
+def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video,
+            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -343,6 +345,8 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
             click.echo(est.line(), err=True)
         return
     job = plan(anim, output, frames, extra)
+    if video is None and not no_video and output is None and frames is None:
+        video = job.folder / f"{job.folder.name}.mp4"  # the whole animation in its default folder
     from .anim.sequence import order_tasks
 
     order_tasks([], order)  # a bad --order fails before a cluster starts

@@ -183,3 +183,21 @@ def test_ctrl_c_leaves_only_complete_frames(tmp_path):
     for k, entry in manifest["frames"].items():
         img = read_image(out / entry["file"])["RGBA"]
         assert img.shape == (48, 64, 4) and np.isfinite(img).all()
+
+
+def test_no_output_given_writes_the_default_folder_and_video(tmp_path, monkeypatch):
+    """The README's main job: `clbox animate animations/cube_rotation.toml` with no -o gives
+    renders/<name>/frame.%04d.png and the video beside them."""
+    from clbox.output.video import _count_frames as probe_frame_count
+
+    monkeypatch.chdir(tmp_path)
+    anim = Path(__file__).resolve().parents[1] / "animations" / "cube_rotation.toml"
+    res = CliRunner().invoke(cli, ["animate", str(anim), "--size", "32x18", "-q"])
+    assert res.exit_code == 0, res.output
+    folder = tmp_path / "renders" / "cube_rotation"
+    frames = sorted(folder.glob("frame.*.png"))
+    assert len(frames) == 48 and (folder / "manifest.json").is_file()
+    video = folder / "cube_rotation.mp4"
+    assert video.is_file() and probe_frame_count(video) == 48
+    res = CliRunner().invoke(cli, ["animate", str(anim), "--size", "32x18", "-q", "--no-video", "--frames", "0-1"])
+    assert res.exit_code == 0, res.output
