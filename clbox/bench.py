@@ -430,9 +430,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--rows", default=None, help="comma-separated row keys (3c,3d,5a,3b,3c-fine,3c-full,...)")
     ap.add_argument("--no-checks", action="store_true", help="skip the subprocess checks (builds, CLI, 8K)")
+    ap.add_argument("--save", default=None, metavar="FILE", help="also write the results as JSON to FILE")
     a = ap.parse_args(argv)
-    run_bench(json=a.json, quick=a.quick, device=a.device, repeats=a.repeats,
-              rows=tuple(a.rows.split(",")) if a.rows else None, checks=not a.no_checks)
+    result = run_bench(json=a.json, quick=a.quick, device=a.device, repeats=a.repeats,
+                       rows=tuple(a.rows.split(",")) if a.rows else None, checks=not a.no_checks)
+    if a.save:
+        Path(a.save).write_text(_json.dumps(result, indent=2, default=str))
     return 0
 
 

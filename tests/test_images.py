@@ -351,3 +351,18 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     mask = os.umask(0o022)
     os.umask(mask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
+
+
+def test_integer_encoding_in_strips_is_the_one_piece_encoding(monkeypatch):
+    """PNG/TIFF conversion runs in row strips (bounded memory for 8K stills): same values as the
+    whole-frame formula, including strips that do not divide the height."""
+    from clbox.output import images
+    from clbox.output.colour import quantise, srgb_encode
+
+    rng = np.random.default_rng(3)
+    rgba = rng.uniform(-0.1, 1.2, size=(37, 11, 4)).astype(np.float32)
+    monkeypatch.setattr(images, "_STRIP_PIXELS", 11 * 5)  # 5-row strips, the last one of 2 rows
+    for dtype in (np.uint8, np.uint16):
+        want = np.concatenate([quantise(srgb_encode(rgba[..., :3]), dtype), quantise(rgba[..., 3:4], dtype)], axis=2)
+        got = images._encode_integer(rgba, dtype)
+        assert got.dtype == dtype and np.array_equal(got, want)

@@ -178,6 +178,23 @@ def _metadata_json(metadata: Mapping | None, path: Path) -> tuple[str, str]:
     return text, f"clbox {version}"
 
 
+_STRIP_PIXELS = 1 << 20  # pixels converted at a time: float64 temporaries stay ~50 MB at any size
+
+
+def _encode_integer(rgba: np.ndarray, dtype) -> np.ndarray:
+    """Linear float RGBA -> sRGB-encoded integer RGBA (alpha is coverage, never gamma-encoded), in
+    row strips, so a 7680x4320 still needs the integer image and one strip's temporaries, not four
+    float64 copies of the whole frame. Element-wise, so the result is the same as in one piece."""
+    height, width = rgba.shape[:2]
+    out = np.empty((height, width, 4), dtype=dtype)
+    rows = max(1, _STRIP_PIXELS // max(width, 1))
+    for y0 in range(0, height, rows):
+        strip = rgba[y0:y0 + rows]
+        out[y0:y0 + rows, :, :3] = quantise(srgb_encode(strip[..., :3]), dtype)
+        out[y0:y0 + rows, :, 3:] = quantise(strip[..., 3:4], dtype)
+    return out
+
+
 def _build(path: Path, fmt: str, passes, metadata, bits, compression):
     """(ImageSpec, C-contiguous (H, W, C) pixels) for one file; all validation happens here."""
     io = _require_oiio()
@@ -216,9 +233,7 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
             pixels = to_display(rgba, dtype=dtype)
             names = ("R", "G", "B")
         else:
-            rgb = quantise(srgb_encode(rgba[..., :3]), dtype)
-            alpha = quantise(rgba[..., 3:4], dtype)  # alpha is coverage, never gamma-encoded
-            pixels = np.concatenate([rgb, alpha], axis=2)
+            pixels = _encode_integer(rgba, dtype)
             names = _BEAUTY
         pixels = np.ascontiguousarray(pixels)
         spec = io.ImageSpec(width, height, len(names), "uint8" if bits == 8 else "uint16")
