@@ -101,7 +101,8 @@ def plot(data: dict, path: Path) -> None:
     ax = axes.flat[5]
     shp = c["shape"]
     ax.barh([p["label"] for p in shp], [p["ns_per_sample"] for p in shp])
-    ax.set_xlabel("ns per sample at 320x180 (Fig. 3c camera)")
+    ax.set_xscale("log")
+    ax.set_xlabel("ns per sample at 320x180, log scale (Fig. 3c camera)")
     ax.invert_yaxis()
     fig.suptitle(f"clbox render time (packet kernel, kernel time, median of {data['repeats']}) on "
                  f"{data['device'].split('/')[-1].strip()}")
@@ -113,7 +114,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--plot-only", action="store_true", help="re-plot the saved JSON, measure nothing")
     a = ap.parse_args(argv)
+    if a.plot_only:
+        plot(json.loads((OUT / "cost_model.json").read_text()), OUT / "cost_model.png")
+        return 0
     data = curves(a.repeats)
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "cost_model.json").write_text(json.dumps(data, indent=1))

@@ -34,8 +34,8 @@ def test_estimate_scales_to_the_job():
     assert est.frames == 10 and len(est.per_frame) == 10 and est.aa == 2
     assert est.probe_frames == [0, 4, 9] or est.probe_frames == [0, 5, 9]
     assert all(ns > 0 for ns in est.ns_per_sample)
-    # per-frame time = cost per sample x pixels x aa^2 + writing
-    f0 = est.ns_per_sample[0] * 1e-9 * 48 * 27 * 4 + est.write_seconds
+    # per-frame time = cost per sample x pixels x aa^2 + host time, or the write if slower
+    f0 = max(est.ns_per_sample[0] * 1e-9 * 48 * 27 * 4 + est.host_seconds, est.write_seconds)
     assert abs(est.per_frame[0] - f0) < 1e-9
     assert abs(est.total_seconds - est.build_seconds - sum(est.per_frame)) < 1e-9
 

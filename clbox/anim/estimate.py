@@ -8,8 +8,10 @@ each only in a quarter of the image (the diagonal cells of a 4x4 grid, at full
 resolution: lower resolutions make neighbouring rays less alike, which slows the SIMD packets and
 would overestimate), with one sample per pixel, after one warm-up render that builds the kernel,
 and scales each probe's kernel time per sample to the whole frame; frames between probes take the
-linear interpolation of their neighbours' costs. Writing a frame is measured the same way (a small
-image written in the job's format) and scaled by pixels.
+linear interpolation of their neighbours' costs, plus the renderer's host time (a fixed part per
+call, the probes' median, and the decode of the read-back, timed at the frame's size). Writing a frame (a frame-sized image in the job's format) is measured once; as the
+serial executor writes frame N while N+1 renders, a frame costs the larger of the two. Measured
+against real renders of the shipped animations: within about 10% (docs/performance.md).
 """
 from __future__ import annotations
 
@@ -30,10 +32,11 @@ class Estimate:
     probe_pixels: tuple[int, int]       # pixels rendered per probe, pixels of a frame
     probe_frames: list[int]
     ns_per_sample: list[float]          # kernel nanoseconds per pixel sample at each probe frame
-    write_seconds: float                # per full-size frame
+    write_seconds: float                # per full-size frame (overlapped with the next frame's render)
     build_seconds: float
     total_seconds: float
     per_frame: list[float] = field(default_factory=list)
+    host_seconds: float = 0.0           # render() time outside the kernel per full frame (launch, decode)
 
     def line(self) -> str:
         probes = ", ".join(f"{i}: {ns:.0f}" for i, ns in zip(self.probe_frames, self.ns_per_sample))
@@ -90,9 +93,13 @@ def estimate_job(anim, indices: list[int], extra: dict | None = None, *, rendere
     cells = _probe_cells(W, H)
     probe_px = sum(w * h for _, _, w, h in cells)
 
+    host = []
+
     def probe_seconds(i) -> float:
         scene = anim.scene_at(i, {**(extra or {}), "render.aa": 1})
-        return sum(r.render(scene, passes=passes, region=c).seconds for c in cells)
+        frames = [r.render(scene, passes=passes, region=c) for c in cells]
+        host.extend(f.meta["wall_seconds"] - f.seconds for f in frames)
+        return sum(f.seconds for f in frames)
 
     t0 = time.perf_counter()
     warm = r.render(anim.scene_at(indices[0], {**(extra or {}), "render.aa": 1}), passes=passes,
@@ -102,13 +109,26 @@ def estimate_job(anim, indices: list[int], extra: dict | None = None, *, rendere
     costs = [probe_seconds(i) / probe_px for i in chosen]
     with tempfile.TemporaryDirectory(prefix="clbox-estimate-") as tmp:
         frame = {p: np.resize(a, (H, W) + a.shape[2:]) for p, a in warm.passes.items()}  # frame-sized
-        t0 = time.perf_counter()
-        write_image(Path(tmp) / f"probe{suffix}", frame, {"estimate": True})
-        write = time.perf_counter() - t0
+        times = []
+        for k in range(2):  # the first write also loads the format's plugin
+            t0 = time.perf_counter()
+            write_image(Path(tmp) / f"probe{k}{suffix}", frame, {"estimate": True})
+            times.append(time.perf_counter() - t0)
+        write = times[-1]
+    # host time of a frame: a fixed part per render() call (parameters, launches; the probes' median)
+    # and the read-back's decode to linear light, timed here at the frame's size
+    from ..engine.render import _srgb_decode
+
+    t0 = time.perf_counter()
+    _srgb_decode(np.full((H, W, 3), 0.5, np.float32))
+    decode = time.perf_counter() - t0
+    fixed = float(np.median(host))
     per_frame = []
     for i in indices:
         s = anim.scene_at(i, extra).render  # sizes may be animated
-        cost = float(np.interp(i, chosen, costs))
-        per_frame.append(cost * s.width * s.height * s.aa * s.aa + write * (s.width * s.height) / (W * H))
+        px = s.width * s.height
+        compute = float(np.interp(i, chosen, costs)) * px * s.aa * s.aa + fixed + decode * px / (W * H)
+        # the serial executor writes frame N while frame N+1 renders: the slower of the two sets the pace
+        per_frame.append(max(compute, write * px / (W * H)))
     return Estimate(len(indices), W, H, aa, (probe_px, W * H), chosen, [c * 1e9 for c in costs], write, build,
-                    build + sum(per_frame), per_frame)
+                    build + sum(per_frame), host_seconds=fixed + decode, per_frame=per_frame)
