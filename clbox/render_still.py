@@ -76,6 +76,9 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     if output is None:
         output = Path("renders") / f"{scene.name or 'render'}.png"
     output = Path(output)
+    from .output import check_output
+
+    check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
     if tiles is not None:
         from .farm.tiles import tile_grid
 

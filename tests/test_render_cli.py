@@ -88,3 +88,17 @@ def test_bad_input_is_a_message_and_leaves_nothing(tmp_path, args, needle):
     assert needle in res.output
     assert "Traceback" not in res.output
     assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("cmd", [
+    ["render", "animations/paper/fig3c.toml", "--size", "16x9", "-o", "{out}/a/b.gif"],
+    ["render", "animations/paper/fig3c.toml", "--size", "16x9", "-o", "{out}/a/b.jpg", "--bits", "16"],
+    ["animate", "animations/cube_rotation.toml", "--size", "16x9", "-o", "{out}/a/f.%04d.gif", "-q"],
+])
+def test_an_unwritable_format_fails_before_any_folder_or_render(tmp_path, cmd):
+    root = Path(__file__).resolve().parents[1]
+    args = [a.format(out=tmp_path / "o") if "{out}" in a else (str(root / a) if a.startswith("animations/") else a)
+            for a in cmd]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 1 and "error:" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "o").exists()

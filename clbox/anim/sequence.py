@@ -76,7 +76,9 @@ def plan(anim: Animation, output: str | None = None, frames: list[int] | None = 
     pattern = output or anim.output or default_output(anim)
     if anim.path is not None and not Path(pattern).is_absolute() and output is None and anim.output:
         pattern = str(anim.path.parent / pattern)
-    frame_path(pattern, 0)  # validates the pattern
+    from ..output import check_output
+
+    check_output(frame_path(pattern, 0))  # the pattern and its image format, before any folder exists
     indices = list(range(anim.frames)) if frames is None else frames
     tasks = []
     for i in indices:

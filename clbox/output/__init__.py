@@ -5,6 +5,7 @@ sRGB files), provenance metadata and atomic writes are the same for every comman
 """
 from .colour import srgb_decode, srgb_encode, to_display, to_display_uint8
 from .images import (
+    check_output,
     SUPPORTED_EXTENSIONS,
     file_checksum,
     image_info,
@@ -18,6 +19,7 @@ from .video import encode_video, find_sequence
 
 __all__ = [
     "SUPPORTED_EXTENSIONS",
+    "check_output",
     "contact_sheet",
     "encode_video",
     "file_checksum",

@@ -74,6 +74,18 @@ def _format_of(path: Path) -> str:
     return fmt
 
 
+def check_output(path, bits: int | None = None) -> str:
+    """The format of an output path, or the error its write would give (extension, bit depth), so a
+    caller can refuse it before rendering or creating any folder."""
+    path = Path(path)
+    fmt = _format_of(path)
+    if bits is not None and bits not in _BITS[fmt]:
+        raise RenderError(
+            f"{path}: {fmt.upper()} supports {' or '.join(str(b) for b in sorted(_BITS[fmt]))}-bit output, not {bits}"
+        )
+    return fmt
+
+
 def _oiio_error(obj=None) -> str:
     """The pending OIIO error text (object first, then global), or a placeholder."""
     text = ""
