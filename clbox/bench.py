@@ -258,7 +258,51 @@ def _subprocess_checks(device: str | None, quick: bool) -> dict:
                                    "error": None if ok else (p.stderr.strip().splitlines() or [""])[-1]}
         if not quick:
             out["still_8k"] = _still_8k(env, Path(tmp))
+    out["animation"] = animation_overhead(device, frames=24 if quick else 240)
     return out
+
+
+class _KernelClock:
+    """A Renderer that adds up its frames' kernel time (everything else is host overhead)."""
+
+    def __init__(self, renderer):
+        self.renderer, self.kernel_seconds = renderer, 0.0
+
+    def render(self, *args, **kw):
+        frame = self.renderer.render(*args, **kw)
+        self.kernel_seconds += frame.seconds
+        return frame
+
+    def __getattr__(self, name):
+        return getattr(self.renderer, name)
+
+
+def animation_overhead(device: str | None = None, frames: int = 240, size: tuple[int, int] = (640, 360)) -> dict:
+    """A `frames`-frame animation of the Fig. 3d cube turning, 640x360 PNG, serial executor, warm kernel:
+    the job's wall time and its host overhead (the job's wall time minus the kernels' time: parameters,
+    read-back, decode, PNG encoding and writing where not overlapped, the manifest)."""
+    from .anim.animation import load_animation
+    from .anim.sequence import plan, run
+    from .engine import Renderer
+
+    with tempfile.TemporaryDirectory(prefix="clbox-bench-anim-") as tmp:
+        anim_file = Path(tmp) / "turn.toml"
+        anim_file.write_text(
+            f'name = "turn"\nscene = "{(PAPER / "fig3d.toml").as_posix()}"\nfps = 24\nframes = {frames}\n'
+            '[set]\n"fractal.shape" = "rotate(cube(2.528), z = $spin)"\nspin = 0.0\n'
+            f'[[track]]\nkey = "$spin"\ninterpolation = "linear"\nkeys = [[0, 0.0], [{frames - 1}, 89.0]]\n')
+        anim = load_animation(anim_file)
+        extra = {"render.width": size[0], "render.height": size[1]}
+        clock = _KernelClock(Renderer(device))
+        clock.renderer.render(anim.scene_at(0, extra), passes=("RGBA",))  # build outside the job
+        job = plan(anim, str(Path(tmp) / "out" / "f.%04d.png"), None, extra)
+        t0 = time.perf_counter()
+        summary = run(job, renderer=clock, progress=False)
+        wall = time.perf_counter() - t0
+    host = wall - clock.kernel_seconds
+    return {"frames": frames, "size": f"{size[0]}x{size[1]}", "rendered": summary.rendered,
+            "wall_s": wall, "kernel_s": clock.kernel_seconds, "host_s": host,
+            "host_fraction": host / wall if wall > 0 else None}
 
 
 def _still_8k(env, tmp: Path) -> dict:
@@ -381,6 +425,11 @@ def _footer(result) -> str:
         lines.append(f"clbox render 160x90, process start to file written: "
                      + (f"{cli['warm_s']:.2f} s (warm; runs {', '.join(f'{t:.2f}' for t in cli['seconds'])})"
                         if cli.get("warm_s") else f"failed: {cli.get('error')}"))
+    an = c.get("animation")
+    if an:
+        lines.append(f"{an['frames']}-frame {an['size']} animation (Fig. 3d cube turning, PNG, serial): "
+                     f"{an['wall_s']:.1f} s, kernels {an['kernel_s']:.1f} s, host overhead {an['host_s']:.1f} s "
+                     f"= {100 * an['host_fraction']:.1f} %")
     s8 = c.get("still_8k")
     if s8:
         e, p = s8.get("engine", {}), s8.get("cli_png", {})
@@ -413,6 +462,10 @@ def targets(result) -> dict:
     cli = (result.get("checks") or {}).get("cli_small_render") or {}
     add("warm clbox render small frame, start to file", cli.get("warm_s"), "< 1 s",
         cli["warm_s"] < 1.0 if cli.get("warm_s") else None, "{:.2f} s")
+    an = (result.get("checks") or {}).get("animation") or {}
+    frac = an.get("host_fraction")
+    add(f"{an.get('frames', 240)}-frame 640x360 animation, host overhead", None if frac is None else 100 * frac,
+        "< 5 %", frac < 0.05 if frac is not None else None, "{:.1f} %")
     s8 = (result.get("checks") or {}).get("still_8k") or {}
     rss = (s8.get("cli_png") or {}).get("peak_rss_mib")
     add("7680x4320 still peak memory (clbox render to PNG)", rss, "<= 1024 MiB", rss <= 1024 if rss else None,

@@ -81,3 +81,11 @@ def test_bench_json_row(tmp_path):
     for mode in ("packet", "scalar"):
         assert row[mode]["mpix_s"] > 0 and row[mode]["seconds"] > 0
     assert data["fma_peak_gflops"] > 0
+
+
+def test_bench_animation_overhead_splits_kernel_and_host_time():
+    from clbox.bench import animation_overhead
+
+    r = animation_overhead(frames=3, size=(32, 18))
+    assert r["rendered"] == 3 and r["kernel_s"] > 0 and r["host_s"] > 0
+    assert abs(r["kernel_s"] + r["host_s"] - r["wall_s"]) < 1e-9 and 0 < r["host_fraction"] < 1
