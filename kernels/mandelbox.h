@@ -58,6 +58,33 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     for (int k = 0; k < 16; k++) F->sl[k] = P[CLBOX_SL_SLICE + k];
 }
 
+/* The start of a render kernel: this work-item's packet of pixels in the tile (tw x th at x0, y0):
+ * lx, ly (tile-local; lanes past the edge repeat the last pixel and are not written: `valid`), px, py
+ * (image pixel), the fold parameters F and the work counters. A work-item past the tile (padding of
+ * the launch grid) zeroes its counters and returns. */
+#ifdef CLBOX_COUNT
+#define CLBOX_ZERO_COUNTERS_                                                                \
+    for (int k = 0; k < 5; k++) counters[5 * (get_global_id(1) * get_global_size(0) + get_global_id(0)) + k] = 0.0f;
+#else
+#define CLBOX_ZERO_COUNTERS_
+#endif
+#define CLBOX_PACKET_BEGIN                                                                  \
+    const int bx = get_global_id(0) * CLBOX_PW, by = get_global_id(1) * CLBOX_PH;           \
+    if (bx >= tw || by >= th) {                                                             \
+        CLBOX_ZERO_COUNTERS_                                                                \
+        return;                                                                             \
+    }                                                                                       \
+    lane_t lx = L(bx) + CLBOX_LANE_DX, ly = L(by) + CLBOX_LANE_DY;                          \
+    const mask_t valid = (lx < (real)tw) & (ly < (real)th);                                 \
+    lx = L_MIN(lx, L(tw - 1));                                                              \
+    ly = L_MIN(ly, L(th - 1));                                                              \
+    const lane_t px = lx + (real)x0, py = ly + (real)y0;                                    \
+    clbox_frac_t F;                                                                         \
+    clbox_load_frac(&F, P);                                                                 \
+    clbox_work_t work;                                                                      \
+    work.fold = work.de = work.steps = L(0);                                                \
+    work.trips = work.calls = 0;
+
 /* A centre (shape_c, min_c, julia) as a point of lanes. */
 CLBOX_FN vec_t clbox_centre(const real *c) {
 #if CLBOX_DIM == 2

@@ -223,25 +223,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
                              __global float *restrict rgba, __global float *restrict zbuf,
                              __global float *restrict nbuf, __global float *restrict stepbuf,
                              __global float *restrict trapbuf, __global float *restrict counters) {
-    const int bx = get_global_id(0) * CLBOX_PW, by = get_global_id(1) * CLBOX_PH;
-    if (bx >= tw || by >= th) {
-#ifdef CLBOX_COUNT
-        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
-        for (int k = 0; k < 5; k++) counters[5 * wi + k] = 0.0f;
-#endif
-        return;
-    }
-    /* tile-local pixel of each lane; lanes past the edge repeat the last pixel and are not written */
-    lane_t lx = L(bx) + CLBOX_LANE_DX, ly = L(by) + CLBOX_LANE_DY;
-    const mask_t valid = (lx < (real)tw) & (ly < (real)th);
-    lx = L_MIN(lx, L(tw - 1));
-    ly = L_MIN(ly, L(th - 1));
-    const lane_t px = lx + (real)x0, py = ly + (real)y0;
-    clbox_frac_t F;
-    clbox_load_frac(&F, P);
-    clbox_work_t work;
-    work.fold = work.de = work.steps = L(0);
-    work.trips = work.calls = 0;
+    CLBOX_PACKET_BEGIN
     const int n = (int)P[CLBOX_SL_AA];
     const real3 fwd = clbox_load3(P, CLBOX_SL_DIR);
     const real3 right = clbox_load3(P, CLBOX_SL_RIGHT);

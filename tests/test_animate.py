@@ -19,41 +19,10 @@ from clbox.cli import cli
 from clbox.engine import Renderer
 from clbox.output import read_image, read_metadata
 
+from _support import tiny_animation as _tiny_anim
+
 ANIMS = Path(__file__).resolve().parents[1] / "animations"
 SHIPPED = sorted(p for p in ANIMS.glob("*.toml"))
-
-
-def _tiny_anim(tmp_path: Path, frames: int = 3, extra: str = "") -> Path:
-    p = tmp_path / "tiny.toml"
-    p.write_text(f"""
-name = "tiny"
-fps = 12
-frames = {frames}
-[scene]
-name = "tiny"
-[scene.fractal]
-dim = 2
-shape = "rotate(square(0.8), $a)"
-min_shape = "circle(0.3)"
-scale = -1.45
-fold = 0.95
-iterations = 7
-bailout = 4.8
-[scene.params]
-a = 0.0
-[scene.view]
-width = 5.0
-[scene.render]
-width = 24
-height = 16
-
-[[track]]
-key = "$a"
-interpolation = "linear"
-keys = [[0, 0.0], [{frames - 1}, 40.0]]
-{extra}
-""")
-    return p
 
 
 def test_every_shipped_animation_loads_and_has_motion():

@@ -132,8 +132,10 @@ def test_values_never_rebuild(renderer, frames):
     assert renderer.builds == builds, "a value change rebuilt the kernel"
     assert len(hashes) == 1
     assert not np.array_equal(images[0], images[1])
-    # a structural change does build
-    renderer.render(base.replace(**{"fractal.kind": "juliabox", "fractal.julia": (0.2, 0.1, 0.0)}), passes=("RGBA",))
+    # a structural change does build (a structure no other test renders: the runtime's memo is per process)
+    renderer.render(base.replace(**{"fractal.kind": "juliabox", "fractal.julia": (0.2, 0.1, 0.0),
+                                    "fractal.shape": "rotate(pnorm($h, 3), x=1) & octahedron(3) | cube(9)"}),
+                    passes=("RGBA",))
     assert renderer.builds == builds + 1
 
 

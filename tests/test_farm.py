@@ -31,6 +31,8 @@ from clbox.farm.tasks import worker_info  # noqa: E402
 from clbox.output import file_checksum, read_image  # noqa: E402
 from clbox.render_still import render_still  # noqa: E402
 
+from _support import tiny_animation  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_3D = ROOT / "animations" / "paper" / "fig3d.toml"
 CUBE = ROOT / "animations" / "cube_rotation.toml"
@@ -38,35 +40,7 @@ SIZE = {"render.width": 48, "render.height": 27}
 
 
 def _tiny_anim(tmp_path: Path, frames: int = 6) -> Path:
-    p = tmp_path / "tiny.toml"
-    p.write_text(f"""
-name = "tiny"
-fps = 12
-frames = {frames}
-[scene]
-name = "tiny"
-[scene.fractal]
-dim = 2
-shape = "rotate(square(0.8), $a)"
-min_shape = "circle(0.3)"
-scale = -1.45
-fold = 0.95
-iterations = 7
-bailout = 4.8
-[scene.params]
-a = 0.0
-[scene.view]
-width = 5.0
-[scene.render]
-width = 48
-height = 27
-
-[[track]]
-key = "$a"
-interpolation = "linear"
-keys = [[0, 0.0], [{frames - 1}, 40.0]]
-""")
-    return p
+    return tiny_animation(tmp_path, frames, size=(48, 27))
 
 
 def _job(anim_path: Path, out: Path, frames=None, extra=None):

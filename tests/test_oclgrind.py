@@ -39,6 +39,9 @@ from pathlib import Path
 
 import pytest
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the worker runs this file as a script
+from _support import default_expression  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 PAPER = ROOT / "animations" / "paper"
@@ -60,23 +63,6 @@ MARK_START, MARK_END = "@@clbox-check-start ", "@@clbox-check-end "
 # ---------------------------------------------------------------------------------------------
 # the checks
 
-def _default_expression(name: str, dim: int) -> str:
-    from clbox.shapes import lookup
-
-    prim, _ = lookup(name)
-    parts = []
-    for spec in prim.params_for(dim):
-        if spec.kind == "shape":
-            parts.append("cube" if not parts else "ball")
-        elif spec.kind == "shapes":
-            parts += ["ball", "cube"]
-        elif spec.kind == "formula":
-            parts.append("sqrt(" + " + ".join(f"{c}^2" for c in "xyzw"[:dim]) + ")")
-        elif spec.default is None:
-            parts.append("1")
-    return f"{name}({', '.join(parts)})" if parts else name
-
-
 COMPOSITES = {
     2: ["rotate(polygon(5, 1.2), 17) | squircle(1.1, 0.8) & supershape(5, 2, 3, 4, 1.1, 0.9)",
         "blend(superellipse(1.2, 0.8, 3.5), scale(ellipse(1.3, 0.7), 1.7), 0.3)"],
@@ -90,7 +76,7 @@ COMPOSITES = {
 def sampler_checks(dim: int) -> list[dict]:
     from clbox.shapes import all_names, lookup
 
-    exprs = [_default_expression(n, dim) for n in all_names() if dim in lookup(n)[1]] + COMPOSITES[dim]
+    exprs = [default_expression(n, dim) for n in all_names() if dim in lookup(n)[1]] + COMPOSITES[dim]
     return [{"kind": "sampler", "id": f"sampler-{dim}d-{'f64' if double else 'f32'}-{text}", "text": text,
              "dim": dim, "double": double} for text in exprs for double in (False, True)]
 
@@ -346,7 +332,7 @@ def test_every_primitive_is_checked():
     texts = {s["text"] for d in (2, 3, 4) for s in sampler_checks(d)}
     for name in all_names():
         for dim in lookup(name)[1]:
-            assert _default_expression(name, dim) in texts
+            assert default_expression(name, dim) in texts
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ from clbox.errors import ClboxError
 from clbox.sampling import device_rho, shape_source
 from clbox.shapes import all_names, lookup
 
+from _support import default_expression
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = sorted((ROOT / "animations" / "paper").glob("*.toml"))
 THUMB = ["render.width=32", "render.height=18"]
@@ -81,23 +83,6 @@ def degenerate_directions(dim: int) -> np.ndarray:
     odd = [np.full(dim, -0.0), np.r_[-0.0, np.ones(dim - 1)], np.full(dim, 1e-38), np.full(dim, 1e-300),
            np.full(dim, 3e38), np.r_[1.0, np.full(dim - 1, 1e-30)], np.r_[np.full(dim - 1, -0.0), -1.0]]
     return np.concatenate([grid, -grid, np.array(odd)])
-
-
-def default_expression(name: str, dim: int) -> str:
-    """The name with every argument at its default; required shape arguments are default balls and
-    cubes, a gauge gets the Euclidean norm."""
-    prim, _ = lookup(name)
-    parts = []
-    for spec in prim.params_for(dim):
-        if spec.kind == "shape":
-            parts.append("cube" if not parts else "ball")
-        elif spec.kind == "shapes":
-            parts += ["ball", "cube"]
-        elif spec.kind == "formula":
-            parts.append("sqrt(" + " + ".join(f"{c}^2" for c in "xyzw"[:dim]) + ")")
-        elif spec.default is None:  # a required number: its lower bound, else 1
-            parts.append(f"{spec.lo if spec.lo is not None and not spec.lo_open else 1}")
-    return f"{name}({', '.join(parts)})" if parts else name
 
 
 PRIMITIVE_CASES = [(n, d) for n in all_names() for d in sorted(lookup(n)[1])]
