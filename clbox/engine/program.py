@@ -12,6 +12,7 @@ form of the same source. See kernels/clbox_common.h.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from dataclasses import dataclass
@@ -155,9 +156,29 @@ def _shape_signature(shape) -> str:
 
 def compile_scene_shapes(scene: Scene) -> tuple[CheckedShape, CheckedShape]:
     dim = scene.fractal.dim
-    shape = compile_shape(Source(scene.fractal.shape, "fractal.shape"), dim)
-    min_shape = compile_shape(Source(scene.fractal.min_shape, "fractal.min_shape"), dim)
-    return shape, min_shape
+    return _compiled(scene.fractal.shape, "fractal.shape", dim), _compiled(scene.fractal.min_shape, "fractal.min_shape", dim)
+
+
+@functools.lru_cache(maxsize=256)
+def _compiled(text: str, key: str, dim: int) -> CheckedShape:
+    """Checked shapes are immutable and depend only on the text: an animation's frames, which change
+    values, not expressions, parse each expression once (errors are not cached: they raise)."""
+    return compile_shape(Source(text, key), dim)
+
+
+@functools.lru_cache(maxsize=256)
+def _min_scale_ir(text: str, dim: int):
+    """The resolved scalar IR of a min_scale expression (parsed once per process, as shapes are)."""
+    source = Source(text, "fractal.min_scale")
+    prog = parse(source)
+    res = Resolver(source, dim)
+    for let in prog.lets:
+        res.lets[let.name] = res.node(let.value)
+    val = res.node(prog.body)
+    if val.scalar is None:
+        raise DslError("fractal.min_scale must be \"ratio\", a number or a scalar expression such as "
+                       "\"2.528^2/1.502137^2\", not a shape", source, val.span)
+    return source, val
 
 
 def min_scale_value(scene: Scene) -> float | None:
@@ -170,15 +191,7 @@ def min_scale_value(scene: Scene) -> float | None:
     text = str(ms).strip()
     if text == "ratio":
         return None
-    source = Source(text, "fractal.min_scale")
-    prog = parse(source)
-    res = Resolver(source, scene.fractal.dim)
-    for let in prog.lets:
-        res.lets[let.name] = res.node(let.value)
-    val = res.node(prog.body)
-    if val.scalar is None:
-        raise DslError("fractal.min_scale must be \"ratio\", a number or a scalar expression such as "
-                       "\"2.528^2/1.502137^2\", not a shape", source, val.span)
+    source, val = _min_scale_ir(text, scene.fractal.dim)
     from .. import ir
     missing = sorted(ir.scalar_params(val.scalar) - set(scene.params))
     if missing:
