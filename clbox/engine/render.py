@@ -29,7 +29,10 @@ try:  # another module owns the colour transforms; fall back to the same exact c
 except ImportError:  # pragma: no cover
     _srgb_decode_impl = None
 
-DEFAULT_TILE = 256
+# (width, height) in pixels: a 640x360 frame in one launch. Each launch ends with a tail where one
+# worker thread waits for the other's last packets; six 256x256 launches per 640x360 frame cost 2-19%
+# (benchmark rows 3c/3d/5a). Device and host tile buffers: 1024*512*13 channels*4 bytes, 27 MiB each.
+DEFAULT_TILE = (1024, 512)
 # Work-group sizes, in work-items (packets or pixels). Left to PoCL, large work-groups of packet
 # work-items overflow its worker threads' stacks (a crash at 640x360 in one tile) and gain nothing.
 LOCAL_SIZE = {"packet": (1, 1), "scalar": (8, 1)}
