@@ -353,7 +353,13 @@ def run_bench(json: bool = False, quick: bool = False, *, device: str | None = N
     scalar = Renderer(device, kernel="scalar")
     counter = Renderer(device, kernel="packet", count=True)
     rt = packet.runtime
-    peak = measure_fma_peak(rt)
+    # the best of three windows: one window can lose a core to another process (209 against 410
+    # GFLOP/s seen once), which would double every row's %FMA
+    peaks = []
+    for _ in range(3):
+        peaks.append(measure_fma_peak(rt))
+        time.sleep(0.2)
+    peak = max(peaks, key=lambda p: p["gflops"])
     cfg = packet.config()
     result = {
         "device": rt.describe(), "cores": peak["cores"], "fma_peak_gflops": peak["gflops"],
