@@ -85,6 +85,21 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     work.fold = work.de = work.steps = L(0);                                                \
     work.trips = work.calls = 0;
 
+/* The end of a render kernel: CLBOX_COUNT builds store this work-item's work counters. */
+#ifdef CLBOX_COUNT
+#define CLBOX_PACKET_END                                                                    \
+    {                                                                                       \
+        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);            \
+        counters[5 * wi] = (float)L_HSUM(work.fold);                                        \
+        counters[5 * wi + 1] = (float)L_HSUM(work.de);                                      \
+        counters[5 * wi + 2] = (float)L_HSUM(work.steps);                                   \
+        counters[5 * wi + 3] = (float)work.trips;                                           \
+        counters[5 * wi + 4] = (float)work.calls;                                           \
+    }
+#else
+#define CLBOX_PACKET_END
+#endif
+
 /* A centre (shape_c, min_c, julia) as a point of lanes. */
 CLBOX_FN vec_t clbox_centre(const real *c) {
 #if CLBOX_DIM == 2

@@ -142,14 +142,5 @@ __kernel void clbox_render2d(__global const real *restrict P, const int x0, cons
         }
         if (passmask & 2) iters_out[o] = (float)L_LANE(it_keep, k);
     }
-#ifdef CLBOX_COUNT
-    {
-        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
-        counters[5 * wi] = (float)L_HSUM(work.fold);
-        counters[5 * wi + 1] = (float)L_HSUM(work.de);
-        counters[5 * wi + 2] = (float)L_HSUM(work.steps);
-        counters[5 * wi + 3] = (float)work.trips;
-        counters[5 * wi + 4] = (float)work.calls;
-    }
-#endif
+    CLBOX_PACKET_END
 }

@@ -285,16 +285,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
             trapbuf[4 * o + 3] = (float)L_LANE(best.trap.w, k);
         }
     }
-#ifdef CLBOX_COUNT
-    {
-        const int wi = get_global_id(1) * get_global_size(0) + get_global_id(0);
-        counters[5 * wi] = (float)L_HSUM(work.fold);
-        counters[5 * wi + 1] = (float)L_HSUM(work.de);
-        counters[5 * wi + 2] = (float)L_HSUM(work.steps);
-        counters[5 * wi + 3] = (float)work.trips;
-        counters[5 * wi + 4] = (float)work.calls;
-    }
-#endif
+    CLBOX_PACKET_END
 }
 
 /* Debug/test entry: the raw DE (no fudge), escape iteration and trap at N points of the 3D view space

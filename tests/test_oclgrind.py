@@ -240,7 +240,7 @@ pytestmark = pytest.mark.skipif(_WHY is not None, reason=_WHY or "")
 def run_under_oclgrind(tmp_path: Path, specs: list[dict]) -> dict[str, tuple[str, dict]]:
     spec_file = tmp_path / "spec.json"
     spec_file.write_text(json.dumps(specs))
-    env = {**os.environ, **OCLGRIND_ENV,
+    env = {**{k: v for k, v in os.environ.items() if k != "CLBOX_KERNEL"}, **OCLGRIND_ENV,
            "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
     env.pop("CLBOX_DEVICE", None)
     env.pop("PYOPENCL_CTX", None)

@@ -31,7 +31,7 @@ def test_verify_reproduces_every_frame(sequence):
 
 
 def test_verify_with_the_other_kernel_reports_same_pixels(sequence, monkeypatch):
-    monkeypatch.delenv("CLBOX_KERNEL", raising=False)
+    monkeypatch.setenv("CLBOX_KERNEL", "packet")  # recorded, so the CLI's own setting is undone after the test
     r = CliRunner().invoke(cli, ["--kernel", "scalar", "verify", str(sequence), "--sample", "2"])
     assert r.exit_code == 0, r.output
     assert "same pixels from another kernel build" in r.output
