@@ -58,6 +58,16 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     for (int k = 0; k < 16; k++) F->sl[k] = P[CLBOX_SL_SLICE + k];
 }
 
+/* Packet geometry (set by clbox.engine.program; one pixel by default). */
+#ifndef CLBOX_PW
+#define CLBOX_PW 1
+#define CLBOX_PH 1
+#endif
+#ifndef CLBOX_LANE_DX
+#define CLBOX_LANE_DX ((real)0)
+#define CLBOX_LANE_DY ((real)0)
+#endif
+
 /* The start of a render kernel: this work-item's packet of pixels in the tile (tw x th at x0, y0):
  * lx, ly (tile-local; lanes past the edge repeat the last pixel and are not written: `valid`), px, py
  * (image pixel), the fold parameters F and the work counters. A work-item past the tile (padding of
@@ -84,6 +94,16 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     clbox_work_t work;                                                                      \
     work.fold = work.de = work.steps = L(0);                                                \
     work.trips = work.calls = 0;
+
+/* Lane k of colour c as opaque RGBA at pixel o of the tile's rgba buffer (alpha 1: the background is
+ * part of the picture). */
+#define CLBOX_STORE_RGBA(rgba, o, c, k)                                                     \
+    do {                                                                                    \
+        (rgba)[4 * (o)] = (float)L_LANE((c).x, k);                                          \
+        (rgba)[4 * (o) + 1] = (float)L_LANE((c).y, k);                                      \
+        (rgba)[4 * (o) + 2] = (float)L_LANE((c).z, k);                                      \
+        (rgba)[4 * (o) + 3] = 1.0f;                                                         \
+    } while (0)
 
 /* The end of a render kernel: CLBOX_COUNT builds store this work-item's work counters. */
 #ifdef CLBOX_COUNT

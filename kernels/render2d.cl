@@ -8,15 +8,6 @@
 #include "mandelbox.h"
 #include "clbox_post.h"
 
-#ifndef CLBOX_PW
-#define CLBOX_PW 1
-#define CLBOX_PH 1
-#endif
-#ifndef CLBOX_LANE_DX
-#define CLBOX_LANE_DX ((real)0)
-#define CLBOX_LANE_DY ((real)0)
-#endif
-
 /* The 2D iteration count and colour (before ^gamma) for the points c0 of the live lanes. Returns the
  * reference's i per lane. */
 static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __global const real *restrict P,
@@ -134,12 +125,7 @@ __kernel void clbox_render2d(__global const real *restrict P, const int x0, cons
     for (int k = 0; k < CLBOX_W; k++) {
         if (!L_LANE(valid, k)) continue;
         const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
-        if (passmask & 1) {
-            rgba[4 * o] = (float)L_LANE(c.x, k);
-            rgba[4 * o + 1] = (float)L_LANE(c.y, k);
-            rgba[4 * o + 2] = (float)L_LANE(c.z, k);
-            rgba[4 * o + 3] = 1.0f;
-        }
+        if (passmask & 1) CLBOX_STORE_RGBA(rgba, o, c, k);
         if (passmask & 2) iters_out[o] = (float)L_LANE(it_keep, k);
     }
     CLBOX_PACKET_END

@@ -18,15 +18,6 @@
 #include "mandelbox.h"
 #include "clbox_post.h"
 
-#ifndef CLBOX_PW
-#define CLBOX_PW 1
-#define CLBOX_PH 1
-#endif
-#ifndef CLBOX_LANE_DX
-#define CLBOX_LANE_DX ((real)0)
-#define CLBOX_LANE_DY ((real)0)
-#endif
-
 /* The DE at a point of the 3D view (lifted through the slice in 4D): the one call site of the fold loop. */
 __attribute__((noinline)) static lane_t clbox_de3(lane_t x, lane_t y, lane_t z, mask_t live, const clbox_frac_t *F,
                         __global const real *restrict P, clbox_trap_t *trap, clbox_work_t *work) {
@@ -265,12 +256,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
     for (int k = 0; k < CLBOX_W; k++) {
         if (!L_LANE(valid, k)) continue;
         const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
-        if (passmask & 1) {
-            rgba[4 * o] = (float)L_LANE(c.x, k);
-            rgba[4 * o + 1] = (float)L_LANE(c.y, k);
-            rgba[4 * o + 2] = (float)L_LANE(c.z, k);
-            rgba[4 * o + 3] = 1.0f;
-        }
+        if (passmask & 1) CLBOX_STORE_RGBA(rgba, o, c, k);
         if (passmask & 2) zbuf[o] = (float)L_LANE(best.z, k);
         if (passmask & 4) {
             nbuf[3 * o] = (float)L_LANE(best.nx, k);
