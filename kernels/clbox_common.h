@@ -126,11 +126,13 @@ CLBOX_FN lane_t L_SQRT(lane_t v) {
  * latency-bound), with the same per-lane arithmetic. Library functions run on the two halves. */
 typedef float lane_t __attribute__((ext_vector_type(32)));
 typedef int mask_t __attribute__((ext_vector_type(32)));
-CLBOX_FN lane_t L_SQRT(lane_t v) {
-    lane_t r;
-    for (int k = 0; k < 32; k++) r[k] = L_SQRT1(v[k]);
-    return r;
+CLBOX_FN float16 clbox_sqrt16(float16 v) { /* the 16-lane form, which the SLP vectorizer makes one vsqrtps */
+    return (float16)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3),
+                     L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7),
+                     L_SQRT1(v.s8), L_SQRT1(v.s9), L_SQRT1(v.sa), L_SQRT1(v.sb),
+                     L_SQRT1(v.sc), L_SQRT1(v.sd), L_SQRT1(v.se), L_SQRT1(v.sf));
 }
+CLBOX_FN lane_t L_SQRT(lane_t v) { return (lane_t)(clbox_sqrt16(v.lo), clbox_sqrt16(v.hi)); }
 #define CLBOX_HALVES1(name, f) CLBOX_FN lane_t name(lane_t x) { return (lane_t)(f(x.lo), f(x.hi)); }
 #define CLBOX_HALVES2(name, f) CLBOX_FN lane_t name(lane_t x, lane_t y) { return (lane_t)(f(x.lo, y.lo), f(x.hi, y.hi)); }
 CLBOX_HALVES1(clbox_exp32, exp)

@@ -103,6 +103,12 @@ def render_checks() -> list[dict]:
     # the default (packet) kernel above; the one-pixel scalar kernel too, in every dimension
     out += [{"kind": "render", "id": f"render-{stem}-scalar", "scene": str(PAPER / f"{stem}.toml"), "sets": TINY,
              "passes": None, "tile": None, "kernel": "scalar"} for stem in ("fig2b", "fig3d", "fig5c")]
+    # Oclgrind's device prefers 8 lanes; 16 lanes too. Not the 32-lane build (the default on AVX-512
+    # CPUs): it uses clang's 32-wide vectors, beyond OpenCL's 16, which Oclgrind's older clang compiles
+    # with lanes left uninitialised (its vector literals) and then crashes on; tests/test_packet.py holds
+    # every 32-lane pixel bit-identical to the scalar kernel, which is checked here.
+    out += [{"kind": "render", "id": f"render-{stem}-16-lanes", "scene": str(PAPER / f"{stem}.toml"), "sets": TINY,
+             "passes": None, "tile": None, "kernel": "packet", "lanes": 16} for stem in ("fig2b", "fig3d", "fig5c")]
     out.append({"kind": "de_points", "id": "de_points-3d", "scene": str(PAPER / "fig3d.toml"), "sets": TINY})
     out.append({"kind": "de_points", "id": "de_points-4d", "scene": str(PAPER / "fig5c.toml"), "sets": TINY})
     return out
@@ -148,14 +154,14 @@ def run_check(spec: dict) -> dict:
 
     scene = load_scene(spec["scene"], spec["sets"])
     tile = tuple(spec["tile"]) if spec.get("tile") else 256
-    r = Renderer("oclgrind", tile_size=tile, kernel=spec.get("kernel"))
+    r = Renderer("oclgrind", tile_size=tile, kernel=spec.get("kernel"), lanes=spec.get("lanes"))
     if spec["kind"] == "de_points":
         pts = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [0.1, -0.2, 0.3], [50.0, 0.0, 0.0]])
         de = r.de_points(scene, pts)
         return {"shape": list(de.shape), "finite": bool(np.all(np.isfinite(de[:, :2]))), "device": r.describe()}
     frame = r.render(scene, passes=tuple(spec["passes"]) if spec.get("passes") else None)
     return {"passes": sorted(frame.passes), "nan": int(sum(np.isnan(v).sum() for v in frame.passes.values())),
-            "kernel": frame.meta["kernel"], "device": r.describe()}
+            "kernel": frame.meta["kernel"], "lanes": frame.meta["lanes"], "device": r.describe()}
 
 
 def worker(spec_path: str) -> int:
@@ -283,6 +289,7 @@ def test_render_kernels_under_oclgrind(tmp_path):
     for cid, (_, r) in checks.items():
         if "kernel" in r:
             assert r["kernel"] == ("scalar" if cid.endswith("-scalar") else "packet"), (cid, r)
+            assert r["lanes"] == 16 or not cid.endswith("-16-lanes"), (cid, r)
         if "nan" in r:
             assert r["nan"] == 0, f"{cid}: NaN in the passes"
         if "finite" in r:

@@ -85,7 +85,8 @@ def test_aa_shading_options_and_tiles(scalar, packet):
     _same(scalar.render(s2), packet.render(s2), "2d aa")
 
 
-@pytest.mark.parametrize("lanes,shape", [(8, (4, 2)), (8, (8, 1)), (16, (16, 1)), (16, (2, 8)), (4, (2, 2))])
+@pytest.mark.parametrize("lanes,shape", [(8, (4, 2)), (8, (8, 1)), (16, (4, 4)), (16, (16, 1)), (16, (2, 8)),
+                                         (4, (2, 2)), (32, (4, 8)), (32, (32, 1))])
 def test_every_packet_shape_gives_the_same_image(scalar, lanes, shape):
     r = Renderer(kernel="packet", lanes=lanes, packet=shape)
     for key in ("2d", "3d-cube"):

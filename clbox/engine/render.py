@@ -89,12 +89,15 @@ def validate_scene(scene: Scene) -> None:
 
 
 def device_lanes(device, precision: str = "float") -> int:
-    """The packet width for a device: 16 lanes where it prefers 16-wide float vectors (AVX-512), else 8
-    (doubles: 8 where it prefers 8-wide double vectors, else 4)."""
+    """The packet width for a device: 32 float lanes (two 16-wide halves whose independent dependency
+    chains the core interleaves: the fold loop is latency-bound) where it prefers 16-wide float
+    vectors (AVX-512), else 8 (doubles: 8 where it prefers 8-wide double vectors, else 4).
+    Measured on AVX-512 (docs/performance.md): 32 lanes 8x4 against 16 lanes 4x4, +53% Fig. 3c,
+    +57% Fig. 3d, +14% Fig. 5a, +20-35% with full shading."""
     try:
         if precision == "double":
             return 8 if int(device.preferred_vector_width_double) >= 8 else 4
-        return 16 if int(device.preferred_vector_width_float) >= 16 else 8
+        return 32 if int(device.preferred_vector_width_float) >= 16 else 8
     except Exception:  # pragma: no cover - an exotic device without the query
         return 8
 
@@ -112,7 +115,7 @@ class Renderer:
     """Holds one OpenCL runtime; programs are built once per structure (``builds`` counts them).
 
     kernel: "packet" (SIMD packets of neighbouring pixels; the default on CPU devices) or "scalar" (one
-    pixel per work-item; the default elsewhere). lanes: 4, 8 or 16 (default: chosen from the device);
+    pixel per work-item; the default elsewhere). lanes: 4, 8, 16 or 32 (float only; default: chosen from the device);
     packet: the packet's (width, height) in pixels (default ``program.DEFAULT_PACKET``); normal:
     "central" (6-tap, the reference) or "tetra" (4-tap)."""
 
@@ -142,7 +145,10 @@ class Renderer:
         if self.kernel == "scalar":
             return KernelConfig("scalar", normal=self._normal, count=self._count)
         lanes = self._lanes or device_lanes(self.runtime.device, precision)
-        return prog_mod.packet_config(lanes, self._packet, normal=self._normal, count=self._count)
+        packet = self._packet
+        if precision == "double" and lanes == 32:  # the 32-lane build is float only (two float16 halves)
+            lanes, packet = 16, None
+        return prog_mod.packet_config(lanes, packet, normal=self._normal, count=self._count)
 
     @property
     def builds(self) -> int:
