@@ -34,13 +34,18 @@ _SETTINGS = {"help_option_names": ["-h", "--help"], "show_default": True}
 @click.option("--kernel", envvar="CLBOX_KERNEL", type=click.Choice(["packet", "scalar"]), default=None,
               help="Render kernel: SIMD packets of pixels (the default on CPUs) or one pixel per work-item; "
                    "both give the same pixels. Env: CLBOX_KERNEL.")
+@click.option("--lanes", envvar="CLBOX_LANES", type=click.Choice(["4", "8", "16", "32"]), default=None,
+              help="Pixels per packet of the packet kernel (default: 32 with AVX-512, else 8; the same pixels "
+                   "at any width; pow-heavy shapes such as pnorm can be faster at 16). Env: CLBOX_LANES.")
 @click.pass_context
-def cli(ctx, device, kernel):
+def cli(ctx, device, kernel, lanes):
     """Render and animate shape-inversion Mandelboxes with OpenCL on the CPU."""
-    if kernel:  # read by every Renderer, farm workers started from here included
-        import os
+    import os
 
+    if kernel:  # read by every Renderer, farm workers started from here included
         os.environ["CLBOX_KERNEL"] = kernel
+    if lanes:
+        os.environ["CLBOX_LANES"] = lanes
     ctx.obj = {"device": device}
 
 

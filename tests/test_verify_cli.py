@@ -89,3 +89,25 @@ def test_bench_animation_overhead_splits_kernel_and_host_time():
     r = animation_overhead(frames=3, size=(32, 18))
     assert r["rendered"] == 3 and r["kernel_s"] > 0 and r["host_s"] > 0
     assert abs(r["kernel_s"] + r["host_s"] - r["wall_s"]) < 1e-9 and 0 < r["host_fraction"] < 1
+
+
+def test_lanes_option_picks_the_packet_width(tmp_path, monkeypatch):
+    from clbox.engine import Renderer
+    from clbox.output import read_image
+
+    monkeypatch.setenv("CLBOX_LANES", "8")  # recorded, so the CLI's own setting is undone after the test
+    assert Renderer(kernel="packet").config().lanes == 8
+    outs = {}
+    for lanes in ("16", "32"):
+        out = tmp_path / f"l{lanes}.png"
+        r = CliRunner().invoke(cli, ["--lanes", lanes, "render", str(ROOT / "animations/paper/fig3d.toml"),
+                                     "--size", "24x16", "-o", str(out), "-q"])
+        assert r.exit_code == 0, r.output
+        outs[lanes] = read_image(out)["RGBA"]
+    assert (outs["16"] == outs["32"]).all()  # the same pixels at any width
+    monkeypatch.setenv("CLBOX_LANES", "12")
+    import pytest as _pytest
+
+    from clbox.errors import RenderError
+    with _pytest.raises(RenderError, match="lanes"):
+        Renderer(kernel="packet")

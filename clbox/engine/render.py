@@ -133,6 +133,11 @@ class Renderer:
         if kernel not in prog_mod.KERNELS:
             raise RenderError(f"kernel must be one of {', '.join(prog_mod.KERNELS)}, got {kernel!r}")
         self.kernel = kernel
+        if lanes is None and os.environ.get("CLBOX_LANES"):
+            try:
+                lanes = int(os.environ["CLBOX_LANES"])
+            except ValueError:
+                raise RenderError(f"CLBOX_LANES must be 4, 8, 16 or 32, got {os.environ['CLBOX_LANES']!r}") from None
         self._lanes, self._packet, self._normal, self._count = lanes, packet, normal, count
         for precision in ("float", "double"):  # validate the options now, not at the first frame
             self.config(precision)

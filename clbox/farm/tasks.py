@@ -97,8 +97,8 @@ def _host_ip() -> str:
 
 
 def renderer_for(device: str | None):
-    """This process's Renderer for a device spec (and CLBOX_KERNEL), created on first use and kept warm."""
-    key = (device, os.environ.get("CLBOX_KERNEL"))
+    """This process's Renderer for a device spec (and CLBOX_KERNEL/CLBOX_LANES), created on first use and kept warm."""
+    key = (device, os.environ.get("CLBOX_KERNEL"), os.environ.get("CLBOX_LANES"))
     with _RENDERERS_LOCK:
         r = _RENDERERS.get(key)
         if r is None:
