@@ -185,3 +185,14 @@ def test_a_region_is_exactly_that_part_of_the_frame(kernel, key):
 def test_a_region_outside_the_image_is_an_error():
     with pytest.raises(RenderError, match="not inside"):
         Renderer().render(S3, region=(10, 0, 5, 5))
+
+
+def test_pow_bound_shapes_get_16_lanes_where_32_is_the_default(packet):
+    """pnorm's fold is pow-bound and faster at 16 lanes (docs/performance.md); other shapes keep the
+    device's default; an explicit lane count is always kept."""
+    default = packet.config().lanes
+    pn = S3.replace(**{"fractal.shape": "pnorm(2.528, 6)"})
+    ep, _ = packet.program(pn)
+    assert ep.structure.config.lanes == (16 if default == 32 else default)
+    assert packet.program(S3D)[0].structure.config.lanes == default
+    assert Renderer(kernel="packet", lanes=32).program(pn)[0].structure.config.lanes == 32

@@ -111,6 +111,15 @@ def _is_cpu(device) -> bool:
         return True
 
 
+def _pow_bound(scene: Scene) -> bool:
+    """Whether a radial function is dominated by pow calls (pnorm: one per axis per fold iteration).
+    Library calls clobber every vector register, so 32 lanes spill twice the state around each and
+    run such a fold 4-18% slower than 16 lanes (sphere_to_cube, docs/performance.md); every other
+    shape measured, transcendental ones included (supershape), is faster at 32."""
+    shape, min_shape = prog_mod.compile_scene_shapes(scene)
+    return any("pnorm[" in prog_mod._shape_signature(s.shape) for s in (shape, min_shape))
+
+
 class Renderer:
     """Holds one OpenCL runtime; programs are built once per structure (``builds`` counts them).
 
@@ -170,7 +179,10 @@ class Renderer:
         if scene.render.precision == "double" and not self.runtime.has_fp64:
             raise RenderError(f"render.precision = \"double\" needs a device with fp64 (cl_khr_fp64); "
                               f"{self.runtime.describe()} has none: use precision = \"float\"")
-        ep = prog_mod.build_source(scene, config=self.config(scene.render.precision))
+        config = self.config(scene.render.precision)
+        if config.lanes == 32 and self._lanes is None and _pow_bound(scene):
+            config = prog_mod.packet_config(16, None, normal=self._normal, count=self._count)
+        ep = prog_mod.build_source(scene, config=config)
         built = self.runtime.build(ep.source, ep.options, save_as=f"render{ep.structure.dim}d")
         return ep, built
 
