@@ -201,7 +201,7 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
                         if res["packet"]["cpu_mpix_s"] and res["scalar"]["cpu_mpix_s"] else None)
     iters = counted["fold_iterations"]
     res["counts"] = {**counted, "per_pixel": {k: v / px for k, v in counted.items()},
-                     "simd_efficiency": iters / (counted["fold_trips"] * counter.config().lanes)
+                     "simd_efficiency": iters / (counted["fold_trips"] * counter.config(scene.render.precision, scene).lanes)
                      if counted["fold_trips"] else None}
     res["fold_iterations_per_s"] = iters / res["packet"]["seconds"]
     flops = FOLD_FLOPS.get(b.fold)

@@ -133,7 +133,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
 
         def payload(ids, attempts):
             return {"scene": scene, "passes": passes, "device": getattr(executor, "device", device),
-                    "pocl_per_host": pocl_per_host, "grid_tile": grid[0][2:],
+                    "pocl_per_host": pocl_per_host,
                     "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
 
         def on_done(tid, result, outcome):

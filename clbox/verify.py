@@ -65,7 +65,6 @@ def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, device: str |
            renderer=None, progress=None) -> VerifyReport:
     """Re-render ``sample`` frames of ``folder`` (None: every frame) and compare with its manifest."""
     from .anim.manifest import NAME, Manifest
-    from .output import file_checksum
 
     folder = Path(folder)
     if not (folder / NAME).is_file():
@@ -77,15 +76,15 @@ def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, device: str |
     chosen = sample_indices(list(manifest.frames), sample, seed)
     for k, index in enumerate(chosen):
         entry = manifest.frames[index]
-        report.checks.append(_check_frame(folder, index, entry, device, renderer, file_checksum))
+        report.checks.append(_check_frame(folder, index, entry, device, renderer))
         if progress is not None:
             progress(k + 1, len(chosen))
     return report
 
 
-def _check_frame(folder: Path, index: int, entry: dict, device, renderer, file_checksum) -> FrameCheck:
+def _check_frame(folder: Path, index: int, entry: dict, device, renderer) -> FrameCheck:
     from .farm.tasks import frame_metadata, renderer_for
-    from .output import read_image, read_metadata, write_image
+    from .output import file_checksum, read_image, read_metadata, write_image
     from .render_still import scene_from_image
 
     name = entry.get("file", "?")

@@ -106,8 +106,7 @@ def test_lanes_option_picks_the_packet_width(tmp_path, monkeypatch):
         outs[lanes] = read_image(out)["RGBA"]
     assert (outs["16"] == outs["32"]).all()  # the same pixels at any width
     monkeypatch.setenv("CLBOX_LANES", "12")
-    import pytest as _pytest
-
     from clbox.errors import RenderError
-    with _pytest.raises(RenderError, match="lanes"):
+
+    with pytest.raises(RenderError, match="lanes"):
         Renderer(kernel="packet")

@@ -97,7 +97,7 @@ def _track_span(text: str, index: int) -> Span:
 def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Animation:
     """Read and validate an animation file, every frame's scene included, so that a bad file fails
     here with its name, line and key, before anything renders; `sets` are --set overrides of the scene."""
-    from ..scene.loader import _parse_toml, scene_for_animation
+    from ..scene.loader import parse_toml, scene_for_animation
 
     path = Path(path)
     try:
@@ -115,7 +115,7 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         if str(err).startswith(("Cannot overwrite", "Cannot declare")):
-            _parse_toml(text, src)  # the scene loader's "KEY is set twice (first on line N)"
+            parse_toml(text, src)  # the scene loader's "KEY is set twice (first on line N)"
         raise SceneError(f"{path}: not valid TOML: {err}") from None
     for k in data:
         if k not in TOP_KEYS:

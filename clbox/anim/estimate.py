@@ -4,14 +4,15 @@ Render time per frame is, to a good approximation (docs/performance.md, measured
 scripts/cost_model.py), the cost of one ray (or 2D orbit) times pixels times AA samples; the cost of
 a ray depends on everything else (iterations, march steps, the shape, how much of the view is solid),
 and that changes along an animation. So the estimate renders a few probe frames spread over the job,
-each only in a quarter of the image (the diagonal cells of a 4x4 grid, at full
-resolution: lower resolutions make neighbouring rays less alike, which slows the SIMD packets and
-would overestimate), with one sample per pixel, after one warm-up render that builds the kernel,
-and scales each probe's kernel time per sample to the whole frame; frames between probes take the
-linear interpolation of their neighbours' costs, plus the renderer's host time (a fixed part per
-call, the probes' median, and the decode of the read-back, timed at the frame's size). Writing a frame (a frame-sized image in the job's format) is measured once; as the
-serial executor writes frame N while N+1 renders, a frame costs the larger of the two. Measured
-against real renders of the shipped animations: within about 10% (docs/performance.md).
+each only in a quarter of the image (the diagonal cells of a 4x4 grid, at full resolution: lower
+resolutions make neighbouring rays less alike, which slows the SIMD packets and would overestimate),
+with one sample per pixel, after one warm-up render that builds the kernel, and scales each probe's
+kernel time per sample to the whole frame; frames between probes take the linear interpolation of
+their neighbours' costs. Added: the renderer's host time (a fixed part per call, the probes' median,
+and the decode of the read-back, timed at the frame's size). Writing a frame (a frame-sized image in
+the job's format) is measured once; as the serial executor writes frame N while N+1 renders, a frame
+costs the larger of the two. Against real renders of the shipped animations: within about 15% for
+jobs over a few seconds (docs/performance.md).
 """
 from __future__ import annotations
 

@@ -119,7 +119,7 @@ class Summary:
         for index, message in sorted(self.failed.items()):
             n = self.attempts.get(index, 1)
             out.append(f"frame {index} failed{f' after {n} attempts' if n > 1 else ''}: {message}")
-            earlier = [e for e in self.errors.get(index, [])[:-1]]
+            earlier = self.errors.get(index, [])[:-1]
             out += [f"    {e}" for e in _distinct(earlier)]
         retried = sorted(i for i, n in self.attempts.items() if n > 1 and i not in self.failed)
         if retried:
@@ -137,12 +137,6 @@ def _distinct(lines: list[str], limit: int = 6) -> list[str]:
     if len(lines) > limit:
         out.append(f"... {len(lines) - limit} more")
     return out
-
-
-def _metadata(task: FrameTask, job: Job, kernel_hash: str) -> dict:
-    from ..farm.tasks import frame_metadata
-
-    return frame_metadata(task.scene, task.index, job.animation.name, task.hash, job.animation.fps, kernel_hash)
 
 
 def _clean_stale_temporaries(folder: Path) -> None:

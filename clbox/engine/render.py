@@ -5,7 +5,7 @@ and 1/gamma) in [0, 1]; it is returned decoded to LINEAR light with the exact sR
 writer that re-encodes sRGB shows exactly the reference's display values. Alpha is 1 everywhere: the
 background (including ray misses) is part of the picture.
 
-Kernels: ``kernel="packet"`` (the default on CPU devices) renders packets of 8 or 16 neighbouring
+Kernels: ``kernel="packet"`` (the default on CPU devices) renders packets of 8, 16 or 32 neighbouring
 pixels per work-item in SIMD lanes; ``kernel="scalar"`` one pixel per work-item. Both run the same
 arithmetic per pixel (see docs/performance.md for where the two can differ). Device buffers and host
 tiles are kept between frames of the same size; programs are built once per structure (``builds``).
@@ -116,8 +116,8 @@ def _pow_bound(scene: Scene) -> bool:
     Library calls clobber every vector register, so 32 lanes spill twice the state around each and
     run such a fold 4-18% slower than 16 lanes (sphere_to_cube, docs/performance.md); every other
     shape measured, transcendental ones included (supershape), is faster at 32."""
-    shape, min_shape = prog_mod.compile_scene_shapes(scene)
-    return any("pnorm[" in prog_mod._shape_signature(s.shape) for s in (shape, min_shape))
+    st = prog_mod.structure_of(scene)
+    return "pnorm[" in st.shape_sig or "pnorm[" in st.min_shape_sig
 
 
 class Renderer:
@@ -154,13 +154,15 @@ class Renderer:
         self._bufs: dict = {}
         self.last_counts: dict | None = None
 
-    def config(self, precision: str = "float") -> KernelConfig:
-        """The kernel configuration this renderer uses for a precision."""
+    def config(self, precision: str = "float", scene: Scene | None = None) -> KernelConfig:
+        """The kernel configuration this renderer uses for a precision (and, given one, a scene: the
+        device's 32 lanes become 16 for a pow-bound shape unless lanes were asked for)."""
         if self.kernel == "scalar":
             return KernelConfig("scalar", normal=self._normal, count=self._count)
         lanes = self._lanes or device_lanes(self.runtime.device, precision)
         packet = self._packet
-        if precision == "double" and lanes == 32:  # the 32-lane build is float only (two float16 halves)
+        if lanes == 32 and (precision == "double"  # the 32-lane build is float only (two float16 halves)
+                            or (self._lanes is None and scene is not None and _pow_bound(scene))):
             lanes, packet = 16, None
         return prog_mod.packet_config(lanes, packet, normal=self._normal, count=self._count)
 
@@ -179,10 +181,7 @@ class Renderer:
         if scene.render.precision == "double" and not self.runtime.has_fp64:
             raise RenderError(f"render.precision = \"double\" needs a device with fp64 (cl_khr_fp64); "
                               f"{self.runtime.describe()} has none: use precision = \"float\"")
-        config = self.config(scene.render.precision)
-        if config.lanes == 32 and self._lanes is None and _pow_bound(scene):
-            config = prog_mod.packet_config(16, None, normal=self._normal, count=self._count)
-        ep = prog_mod.build_source(scene, config=config)
+        ep = prog_mod.build_source(scene, config=self.config(scene.render.precision, scene))
         built = self.runtime.build(ep.source, ep.options, save_as=f"render{ep.structure.dim}d")
         return ep, built
 
@@ -268,7 +267,6 @@ class Renderer:
             tw, th = min(tw_max, rx + rw - x0), min(th_max, ry + rh - y0)
             ox, oy = x0 - rx, y0 - ry  # where the tile goes in the output
             gsize = (-(-tw // cfg.pw), -(-th // cfg.ph))
-            lsize = self.local_size
             gpad = (-(-gsize[0] // lsize[0]) * lsize[0], -(-gsize[1] // lsize[1]) * lsize[1])
             t0 = time.perf_counter()
             kernel(queue, gpad, lsize, p_buf, np.int32(x0), np.int32(y0), np.int32(tw), np.int32(th),

@@ -260,8 +260,7 @@ def run_tiles(payload: dict, renderer=None) -> dict:
             r = renderer or renderer_for(payload.get("device"))
             t0 = time.perf_counter()
             with _RENDER_LOCK:
-                passes, kernel_hash = render_region(r, scene, payload["passes"], (x0, y0, w, h),
-                                                    tuple(payload["grid_tile"]))
+                passes, kernel_hash = render_region(r, scene, payload["passes"], (x0, y0, w, h))
             done[tid] = {"passes": passes, "kernel_hash": kernel_hash, "seconds": time.perf_counter() - t0,
                          "device": r.describe()}
         except Exception as err:

@@ -49,8 +49,7 @@ def stitch(width: int, height: int, tiles: list[tuple[tuple[int, int, int, int],
     return out
 
 
-def render_region(renderer, scene, passes, region: tuple[int, int, int, int], grid_tile=None):
-    """(passes of region = (x0, y0, w, h) of the scene's image, kernel hash); ``grid_tile``, the grid's
-    full tile size, is accepted for callers that pass it and not needed."""
+def render_region(renderer, scene, passes, region: tuple[int, int, int, int]):
+    """(passes of region = (x0, y0, w, h) of the scene's image, kernel hash)."""
     frame = renderer.render(scene, passes=passes, region=tuple(region))
     return frame.passes, frame.kernel_hash

@@ -458,7 +458,7 @@ def _flatten(lay: _Layout, data: Mapping[str, Any], where: _Locator, skip: Itera
 # ---------------------------------------------------------------------------------------------
 # reading files
 
-def _parse_toml(text: str, source: Source) -> dict:
+def parse_toml(text: str, source: Source) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -546,7 +546,7 @@ def _read(path: Path, display: str, loc: _Loc | None = None) -> str:
 def _file_layer(lay: _Layout, path: Path, display: str, chain: tuple[tuple[Path, str], ...] = ()) -> _Layer:
     text = _read(path, display)
     source = Source(text, display)
-    data = _parse_toml(text, source)
+    data = parse_toml(text, source)
     return _text_layer(lay, data, source, _positions(text), path, chain + ((path.resolve(), display),))
 
 
@@ -1020,7 +1020,7 @@ def load_scene(path, overrides: Iterable[str] = (), *, base: dict | None = None)
     path = Path(path)
     text = _read(path, display)
     source = Source(text, display)
-    data = _parse_toml(text, source)
+    data = parse_toml(text, source)
     layer = _base_layer(lay, base)
     layer.update(_text_layer(lay, data, source, _positions(text), path, ((path.resolve(), display),)))
     for o in overrides:
@@ -1033,7 +1033,7 @@ def scene_from_text(text: str, name: str = "<scene>", overrides: Iterable[str] =
     lay = _layout()
     overrides = [overrides] if isinstance(overrides, str) else list(overrides)
     source = Source(text, name)
-    data = _parse_toml(text, source)
+    data = parse_toml(text, source)
     path = None if name.startswith("<") else Path(name)
     chain = ((path.resolve(), name),) if path is not None else ()
     layer = _text_layer(lay, data, source, _positions(text), path, chain)
