@@ -124,6 +124,29 @@ def reference(tmp_path_factory):
     return ref, runs[1]
 
 
+def _run_and_kill(cmd, out: Path, err, *, delay: float | None = None, new_frames: int | None = None) -> tuple[bool, int]:
+    """Start the job and SIGKILL it either `delay` seconds after it starts (a kill anywhere: imports,
+    the build, a frame, a write) or as soon as `new_frames` more frames than it started with are
+    on disk (a kill that lands mid-sequence whatever this machine's speed: wall-clock delays alone
+    land mostly in the start-up, which is most of this small job's time and varies with load).
+    Consistency is checked throughout. Returns (killed while running, polls, exit status)."""
+    start = len(frames_in(out))
+    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=err, cwd=out.parent)
+    deadline = time.monotonic() + (delay if delay is not None else 600)
+    polls = 0
+    while time.monotonic() < deadline and p.poll() is None:
+        check_consistent(out, KILL_SIZE)  # nothing is ever visible half-written
+        polls += 1
+        if new_frames is not None and len(frames_in(out)) >= start + new_frames:
+            break
+        time.sleep(0.002 if new_frames is not None else 0.01)
+    killed = p.poll() is None
+    if killed:
+        os.kill(p.pid, signal.SIGKILL)
+    p.wait(timeout=60)
+    return killed, polls, p.returncode
+
+
 def test_kill_9_at_random_moments_then_resume(tmp_path, reference):
     ref, ref_seconds = reference
     out = tmp_path / "seq"
@@ -131,19 +154,15 @@ def test_kill_9_at_random_moments_then_resume(tmp_path, reference):
     cmd = animate_cmd(out, KILL_FRAMES, "%dx%d" % KILL_SIZE)
     progress, killed_running, polls = [], 0, 0
     for cycle in range(KILL_CYCLES):
-        delay = rng.uniform(0.2, 0.85) * ref_seconds  # from process start to the last frames
         with open(tmp_path / f"stderr.{cycle}", "w") as err:
-            p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=err, cwd=tmp_path)
-            deadline = time.monotonic() + delay
-            while time.monotonic() < deadline and p.poll() is None:
-                check_consistent(out, KILL_SIZE)  # nothing is ever visible half-written
-                polls += 1
-                time.sleep(0.01)
-            if p.poll() is None:
-                killed_running += 1
-                os.kill(p.pid, signal.SIGKILL)
-            p.wait(timeout=60)
-        assert p.returncode in (0, -signal.SIGKILL), (tmp_path / f"stderr.{cycle}").read_text()[-3000:]
+            if cycle % 2:  # 1-2 more frames, then kill: mid-sequence, possibly mid-write of the next
+                killed, n, rc = _run_and_kill(cmd, out, err, new_frames=rng.randint(1, 2))
+            else:  # a random moment, mostly in the start-up and the first frame
+                killed, n, rc = _run_and_kill(cmd, out, err, delay=rng.uniform(0.1, 0.9) * ref_seconds)
+        stderr = (tmp_path / f"stderr.{cycle}").read_text()
+        assert rc in (0, -signal.SIGKILL) and "Traceback" not in stderr, stderr[-3000:]
+        killed_running += killed
+        polls += n
         progress.append(check_consistent(out, KILL_SIZE))
     assert killed_running >= 3, f"only {killed_running} kills landed while the job ran ({progress})"
     assert any(0 < n < 12 for n in progress), f"no kill landed mid-sequence: {progress}"
