@@ -65,6 +65,47 @@ def test_srgb_curve_known_values():
     np.testing.assert_array_equal(srgb_encode(np.array([-1.0, 3.0, np.nan])), [0.0, 1.0, 0.0])
 
 
+def _float64_decode(x):  # the curve written out again, one whole-array float64 pass
+    x = np.clip(np.nan_to_num(np.asarray(x, np.float64), nan=0.0), 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+@pytest.mark.parametrize("shape", [(1537, 1031, 3), (7, 3), (300_001,), (2, 70_000, 4)])
+def test_blocked_threaded_curves_equal_one_whole_array_pass(shape):
+    """The curves run in cache-sized blocks on a thread pool: the bits must not depend on it."""
+    rng = np.random.default_rng(len(shape))
+    x = rng.uniform(-0.2, 1.2, shape).astype(np.float32)
+    x.flat[::997] = np.nan
+    x.flat[5::1009] = np.inf
+    np.testing.assert_array_equal(srgb_decode(x), _float64_decode(x))
+    enc = srgb_encode(x)
+    assert enc.dtype == np.float32 and enc.shape == x.shape
+    whole = colour._encode_curve(x).astype(np.float32)
+    np.testing.assert_array_equal(enc, whole)
+    if len(shape) == 3:  # into a strided view of a larger image, as the renderer does
+        dst = np.full(shape[:2] + (shape[2] + 1,), 7.0, np.float32)
+        assert srgb_decode(x, out=dst[..., :-1]) is not None
+        np.testing.assert_array_equal(dst[..., :-1], _float64_decode(x))
+        assert (dst[..., -1] == 7.0).all()
+    with pytest.raises(ValueError, match="shape"):
+        srgb_decode(x, out=np.empty((3,), np.float32))
+
+
+def test_colour_pool_works_in_a_forked_child():
+    big = np.linspace(0, 1, 400_000, dtype=np.float32)
+    want = srgb_decode(big)  # the parent's pool exists now
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child must not wait on the parent's (absent) pool threads
+        ok = np.array_equal(srgb_decode(big), want)
+        os.write(w, b"1" if ok else b"0")
+        os._exit(0)
+    os.close(w)
+    got = os.read(r, 1)
+    os.waitpid(pid, 0)
+    assert got == b"1"
+
+
 def test_srgb_uint8_codes_survive_decode_encode():
     codes = np.arange(256, dtype=np.uint8)
     back = colour.quantise(srgb_encode(srgb_decode(codes / 255.0)), np.uint8)

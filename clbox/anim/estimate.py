@@ -118,10 +118,10 @@ def estimate_job(anim, indices: list[int], extra: dict | None = None, *, rendere
         write = times[-1]
     # host time of a frame: a fixed part per render() call (parameters, launches; the probes' median)
     # and the read-back's decode to linear light, timed here at the frame's size
-    from ..engine.render import _srgb_decode
+    from ..output.colour import srgb_decode
 
     t0 = time.perf_counter()
-    _srgb_decode(np.full((H, W, 3), 0.5, np.float32))
+    srgb_decode(np.full((H, W, 3), 0.5, np.float32))
     decode = time.perf_counter() - t0
     fixed = float(np.median(host))
     per_frame = []

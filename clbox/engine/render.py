@@ -24,10 +24,7 @@ from ..scene.model import Scene
 from . import program as prog_mod
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 
-try:  # another module owns the colour transforms; fall back to the same exact curve
-    from ..output.colour import srgb_decode as _srgb_decode_impl
-except ImportError:  # pragma: no cover
-    _srgb_decode_impl = None
+from ..output.colour import srgb_decode
 
 # (width, height) in pixels: a 640x360 frame in one launch. Each launch ends with a tail where one
 # worker thread waits for the other's last packets; six 256x256 launches per 640x360 frame cost 2-19%
@@ -39,14 +36,6 @@ LOCAL_SIZE = {"packet": (1, 1), "scalar": (8, 1)}
 _PASS_BITS_2D = {"RGBA": 1, "iterations": 2}
 _PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16}
 _PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4}
-
-
-def _srgb_decode(x: np.ndarray) -> np.ndarray:
-    """sRGB-encoded [0, 1] -> linear (IEC 61966-2-1), float32."""
-    if _srgb_decode_impl is not None:
-        return _srgb_decode_impl(x)
-    x = np.clip(np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0), 0.0, 1.0)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 @dataclass
@@ -281,7 +270,7 @@ class Renderer:
                 cl.enqueue_copy(queue, host, buf, wait_for=None, is_blocking=True)
                 block = host.reshape((th, tw, ch) if ch > 1 else (th, tw))
                 if p == "RGBA":
-                    out[p][oy:oy + th, ox:ox + tw, :3] = _srgb_decode(block[..., :3])
+                    srgb_decode(block[..., :3], out=out[p][oy:oy + th, ox:ox + tw, :3])  # kernels write sRGB
                     out[p][oy:oy + th, ox:ox + tw, 3] = block[..., 3]
                 else:
                     out[p][oy:oy + th, ox:ox + tw] = block
