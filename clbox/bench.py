@@ -213,6 +213,40 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
     return res
 
 
+FOLD_ALONE_ITERS = 400
+
+
+def fold_loop_alone(renderer, b: BenchScene, peak: float, *, points: int = 1 << 17, repeats: int = 5) -> dict:
+    """The fold loop's own throughput: the scene's DE (``clbox_de_points``, one packet of points per
+    work-item) at points whose orbits stay bounded for FOLD_ALONE_ITERS iterations, so every lane is
+    live in every iteration and the loop is nearly all of the time. Scale 1 and bailout 1e4 keep the
+    orbits bounded (the paper's scales escape within ~20 iterations); the loop executes the same
+    instructions for any values (the packet fold selects, it does not branch, except where no lane
+    needs the shape function), so its flops per second are the loop's, without the march, normals
+    and shading that dilute the rows' %FMA."""
+    import numpy as np
+
+    scene = bench_scene(b).replace(**{"fractal.iterations": FOLD_ALONE_ITERS, "fractal.scale": 1.0,
+                                      "fractal.bailout": 1e4, "shading.color_iterations": 0})
+    rng = np.random.default_rng(20261216)
+    cand = rng.uniform(-0.3, 0.3, size=(4096, 3))
+    bounded = cand[renderer.de_points(scene, cand)[:, 1] >= FOLD_ALONE_ITERS]
+    if len(bounded) < 16:
+        return {"key": b.key, "title": b.title, "error": f"only {len(bounded)} of 4096 points stay bounded"}
+    pts = bounded[rng.integers(0, len(bounded), points)]
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = renderer.de_points(scene, pts)
+        times.append(time.perf_counter() - t0)
+    live = float(np.mean(out[:, 1] >= FOLD_ALONE_ITERS))
+    seconds = _median(times)
+    flops = FOLD_FLOPS[b.fold]
+    gflops = points * FOLD_ALONE_ITERS * flops / seconds / 1e9
+    return {"key": b.key, "title": b.title, "points": points, "iterations": FOLD_ALONE_ITERS, "seconds": seconds,
+            "all_seconds": times, "live_fraction": live, "fold_gflops": gflops, "fma_peak_fraction": gflops / peak}
+
+
 def _subprocess_checks(device: str | None, quick: bool) -> dict:
     """Cold/warm builds in fresh processes, a small `clbox render`, and (not quick) the 7680x4320 still."""
     out: dict = {}
@@ -377,6 +411,13 @@ def run_bench(json: bool = False, quick: bool = False, *, device: str | None = N
         if not json:
             print(_format_row(row), file=out, flush=True) if len(result["rows"]) > 1 else \
                 print(_header(result) + "\n" + _format_row(row), file=out, flush=True)
+    result["fold_alone"] = []
+    for b in SCENES:
+        if b.key in ("3c", "3d", "5a") and (not rows or b.key in rows):
+            fa = fold_loop_alone(packet, b, peak["gflops"], points=(1 << 15) if quick else (1 << 17), repeats=repeats)
+            result["fold_alone"].append(fa)
+            if not json:
+                print(_format_fold_alone(fa), file=out, flush=True)
     if checks:
         result["checks"] = _subprocess_checks(device, quick)
     result["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
@@ -414,6 +455,14 @@ def _format_row(r) -> str:
             f"{p['cpu_mpix_s'] or 0:7.3f} {s['cpu_mpix_s'] or 0:7.3f} {p['util'] or 0:5.2f} "
             f"{r['fold_iterations_per_s'] / 1e9:7.3f} {pct:>5s} {eff or 0:5.2f} {p['host_overhead_ms']:7.1f} "
             f"{r['peak_rss_mib']:7.0f}")
+
+
+def _format_fold_alone(fa) -> str:
+    if "error" in fa:
+        return f"fold loop alone, {fa['title']}: {fa['error']}"
+    return (f"fold loop alone, {fa['title']:18s}: {fa['points']} points x {fa['iterations']} iterations "
+            f"in {fa['seconds'] * 1e3:.1f} ms, {fa['fold_gflops']:.1f} GFLOP/s = {100 * fa['fma_peak_fraction']:.1f} "
+            f"% of peak (lanes live {100 * fa['live_fraction']:.0f} %)")
 
 
 def _footer(result) -> str:
@@ -463,8 +512,14 @@ def targets(result) -> dict:
     add("Fig 3c 640x360 1 spp diffuse, Mpix/s", r3c["packet"]["mpix_s"] if r3c else None, ">= 2.5",
         r3c["packet"]["mpix_s"] >= 2.5 if r3c else None, "{:.3f}")
     fr = [rows[k]["fma_peak_fraction"] for k in ("3c", "3d", "5a") if k in rows and rows[k]["fma_peak_fraction"]]
-    add("fold loop fraction of FMA peak (best 3D/4D row)", max(fr) * 100 if fr else None, ">= 25 %",
-        max(fr) >= 0.25 if fr else None, "{:.1f} %")
+    add("fold loop fraction of FMA peak, in whole renders (best 3D/4D row)", max(fr) * 100 if fr else None,
+        ">= 25 %", max(fr) >= 0.25 if fr else None, "{:.1f} %")
+    fa = [f for f in result.get("fold_alone", []) if "fma_peak_fraction" in f]
+    if fa:
+        lo, hi = min(fa, key=lambda f: f["fma_peak_fraction"]), max(fa, key=lambda f: f["fma_peak_fraction"])
+        add(f"fold loop fraction of FMA peak, loop alone (worst {lo['key']} .. best {hi['key']})",
+            100 * lo["fma_peak_fraction"], ">= 25 %", lo["fma_peak_fraction"] >= 0.25,
+            "{:.1f} %% .. %.1f %%" % (100 * hi["fma_peak_fraction"]))
     cli = (result.get("checks") or {}).get("cli_small_render") or {}
     add("warm clbox render small frame, start to file", cli.get("warm_s"), "< 1 s",
         cli["warm_s"] < 1.0 if cli.get("warm_s") else None, "{:.2f} s")

@@ -83,6 +83,18 @@ def test_bench_json_row(tmp_path):
     assert data["fma_peak_gflops"] > 0
 
 
+def test_bench_fold_loop_alone_keeps_every_lane_live():
+    from clbox.bench import FOLD_ALONE_ITERS, FOLD_FLOPS, SCENES, fold_loop_alone
+    from clbox.engine import Renderer
+
+    b = next(s for s in SCENES if s.key == "5a")
+    r = fold_loop_alone(Renderer(kernel="packet"), b, peak=300.0, points=512, repeats=1)
+    assert r["live_fraction"] == 1.0  # every point ran all the iterations: the loop was never idle
+    assert r["iterations"] == FOLD_ALONE_ITERS and r["seconds"] > 0
+    assert r["fold_gflops"] == pytest.approx(512 * FOLD_ALONE_ITERS * FOLD_FLOPS["fig5a"] / r["seconds"] / 1e9)
+    assert r["fma_peak_fraction"] == pytest.approx(r["fold_gflops"] / 300.0)
+
+
 def test_bench_animation_overhead_splits_kernel_and_host_time():
     from clbox.bench import animation_overhead
 
