@@ -45,6 +45,7 @@ PAPER = REPO / "animations" / "paper"
 #  ball: 0; cube/hypercube |I| with the unit scaling: linf 2D+1.. -> 3D 25, 4D 31; squircle ~20,
 #  hexagon (atan2, floor, cos: library calls, counted as 40 flops)                      ~55
 FOLD_FLOPS = {"fig3c": 53, "fig3d": 53 + 25, "fig5a": 69 + 31 + 31, "fig3b": 36 + 20 + 55}
+FOLD_ROWS = ("3c", "3d", "5a")  # the simple 3D/4D rows: where the fold loop's fraction of peak is read
 
 
 @dataclass(frozen=True)
@@ -413,7 +414,7 @@ def run_bench(json: bool = False, quick: bool = False, *, device: str | None = N
                 print(_header(result) + "\n" + _format_row(row), file=out, flush=True)
     result["fold_alone"] = []
     for b in SCENES:
-        if b.key in ("3c", "3d", "5a") and (not rows or b.key in rows):
+        if b.key in FOLD_ROWS and (not rows or b.key in rows):
             fa = fold_loop_alone(packet, b, peak["gflops"], points=(1 << 15) if quick else (1 << 17), repeats=repeats)
             result["fold_alone"].append(fa)
             if not json:
@@ -511,7 +512,7 @@ def targets(result) -> dict:
     r3c = rows.get("3c")
     add("Fig 3c 640x360 1 spp diffuse, Mpix/s", r3c["packet"]["mpix_s"] if r3c else None, ">= 2.5",
         r3c["packet"]["mpix_s"] >= 2.5 if r3c else None, "{:.3f}")
-    fr = [rows[k]["fma_peak_fraction"] for k in ("3c", "3d", "5a") if k in rows and rows[k]["fma_peak_fraction"]]
+    fr = [rows[k]["fma_peak_fraction"] for k in FOLD_ROWS if k in rows and rows[k]["fma_peak_fraction"]]
     add("fold loop fraction of FMA peak, in whole renders (best 3D/4D row)", max(fr) * 100 if fr else None,
         ">= 25 %", max(fr) >= 0.25 if fr else None, "{:.1f} %")
     fa = [f for f in result.get("fold_alone", []) if "fma_peak_fraction" in f]

@@ -85,53 +85,36 @@ CLBOX_FN real clbox_pow1(real x, real y) { real4 v = pow((real4)(x), (real4)(y))
 #define L_SETLANE(v, k, x) ((v) = (x))
 #define L_HSUM(v) (v)
 #else
+/* The lane and mask types of an n-wide packet build. */
+#ifdef CLBOX_DOUBLE
+#define CLBOX_LANE_TYPES(n) typedef double##n lane_t; typedef long##n mask_t;
+#else
+#define CLBOX_LANE_TYPES(n) typedef float##n lane_t; typedef int##n mask_t;
+#endif
+/* Per-lane correctly rounded square roots, written out lane by lane: the SLP vectorizer turns each
+ * group into one vsqrtps/vsqrtpd (a vector sqrt() would be a library call, see above). */
+#define CLBOX_SQRT4_(T, v) (T)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3))
+#define CLBOX_SQRT8_(T, v) (T)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3), \
+                               L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7))
+#define CLBOX_SQRT16_(T, v) (T)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3), \
+                                L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7), \
+                                L_SQRT1(v.s8), L_SQRT1(v.s9), L_SQRT1(v.sa), L_SQRT1(v.sb), \
+                                L_SQRT1(v.sc), L_SQRT1(v.sd), L_SQRT1(v.se), L_SQRT1(v.sf))
 #if CLBOX_W == 4
-#ifdef CLBOX_DOUBLE
-typedef double4 lane_t;
-typedef long4 mask_t;
-#else
-typedef float4 lane_t;
-typedef int4 mask_t;
-#endif
-CLBOX_FN lane_t L_SQRT(lane_t v) { return (lane_t)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3)); }
+CLBOX_LANE_TYPES(4)
+CLBOX_FN lane_t L_SQRT(lane_t v) { return CLBOX_SQRT4_(lane_t, v); }
 #elif CLBOX_W == 8
-#ifdef CLBOX_DOUBLE
-typedef double8 lane_t;
-typedef long8 mask_t;
-#else
-typedef float8 lane_t;
-typedef int8 mask_t;
-#endif
-CLBOX_FN lane_t L_SQRT(lane_t v) {
-    return (lane_t)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3),
-                    L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7));
-}
+CLBOX_LANE_TYPES(8)
+CLBOX_FN lane_t L_SQRT(lane_t v) { return CLBOX_SQRT8_(lane_t, v); }
 #elif CLBOX_W == 16
-#ifdef CLBOX_DOUBLE
-typedef double16 lane_t;
-typedef long16 mask_t;
-#else
-typedef float16 lane_t;
-typedef int16 mask_t;
-#endif
-/* Per-lane correctly rounded square roots; the SLP vectorizer turns them into one vsqrtps. */
-CLBOX_FN lane_t L_SQRT(lane_t v) {
-    return (lane_t)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3),
-                    L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7),
-                    L_SQRT1(v.s8), L_SQRT1(v.s9), L_SQRT1(v.sa), L_SQRT1(v.sb),
-                    L_SQRT1(v.sc), L_SQRT1(v.sd), L_SQRT1(v.se), L_SQRT1(v.sf));
-}
+CLBOX_LANE_TYPES(16)
+CLBOX_FN lane_t L_SQRT(lane_t v) { return CLBOX_SQRT16_(lane_t, v); }
 #elif CLBOX_W == 32 && !defined(CLBOX_DOUBLE)
 /* Two 16-lane halves: LLVM interleaves their independent dependency chains (the fold loop is
  * latency-bound), with the same per-lane arithmetic. Library functions run on the two halves. */
 typedef float lane_t __attribute__((ext_vector_type(32)));
 typedef int mask_t __attribute__((ext_vector_type(32)));
-CLBOX_FN float16 clbox_sqrt16(float16 v) { /* the 16-lane form, which the SLP vectorizer makes one vsqrtps */
-    return (float16)(L_SQRT1(v.s0), L_SQRT1(v.s1), L_SQRT1(v.s2), L_SQRT1(v.s3),
-                     L_SQRT1(v.s4), L_SQRT1(v.s5), L_SQRT1(v.s6), L_SQRT1(v.s7),
-                     L_SQRT1(v.s8), L_SQRT1(v.s9), L_SQRT1(v.sa), L_SQRT1(v.sb),
-                     L_SQRT1(v.sc), L_SQRT1(v.sd), L_SQRT1(v.se), L_SQRT1(v.sf));
-}
+CLBOX_FN float16 clbox_sqrt16(float16 v) { return CLBOX_SQRT16_(float16, v); }
 CLBOX_FN lane_t L_SQRT(lane_t v) { return (lane_t)(clbox_sqrt16(v.lo), clbox_sqrt16(v.hi)); }
 #define CLBOX_HALVES1(name, f) CLBOX_FN lane_t name(lane_t x) { return (lane_t)(f(x.lo), f(x.hi)); }
 #define CLBOX_HALVES2(name, f) CLBOX_FN lane_t name(lane_t x, lane_t y) { return (lane_t)(f(x.lo, y.lo), f(x.hi, y.hi)); }

@@ -124,7 +124,7 @@ def reference(tmp_path_factory):
     return ref, runs[1]
 
 
-def _run_and_kill(cmd, out: Path, err, *, delay: float | None = None, new_frames: int | None = None) -> tuple[bool, int]:
+def _run_and_kill(cmd, out: Path, err, *, delay: float | None = None, new_frames: int | None = None) -> tuple[bool, int, int]:
     """Start the job and SIGKILL it either `delay` seconds after it starts (a kill anywhere: imports,
     the build, a frame, a write) or as soon as `new_frames` more frames than it started with are
     on disk (a kill that lands mid-sequence whatever this machine's speed: wall-clock delays alone
