@@ -1,11 +1,13 @@
 """`clbox verify`: re-render a sample of a finished sequence's frames and compare them with the manifest.
 
-A frame sequence is reproducible when the same frame, rendered again from the provenance stored in
-its file (scene, frame number, animation, frame hash), gives the same bytes. For each sampled frame
-this checks, in order: the file is there; its checksum is the manifest's (nothing changed it since);
-its frame hash is the manifest's; and a fresh render written the same way has the manifest's
-checksum. A mismatch reports how far the pixels differ, so a real numerical difference (another
-device or build) can be told from a changed file.
+A frame is reproduced when everything that determines it matches: the pixels of every pass, exactly
+(NaN equal to NaN, inf to inf), and the provenance stored in the file. For each sampled frame this
+checks, in order: the file is there; its checksum is the manifest's (nothing changed or damaged it
+since); its frame hash is the manifest's; and a fresh render, written the same way, has the
+manifest's checksum (the writer stamps no time into headers, so it normally has) or else the same
+passes and provenance (a file from another kernel build, or one with an older clbox's timestamp).
+A mismatch reports how far the pixels differ, so a real numerical difference (another device or
+build) can be told from a changed file.
 """
 from __future__ import annotations
 
@@ -115,17 +117,41 @@ def _check_frame(folder: Path, index: int, entry: dict, device, renderer) -> Fra
         if file_checksum(again) == entry.get("sha256"):
             return FrameCheck(index, name, True)
         old, new = read_image(path), read_image(again)
-    diffs = [float(np.max(np.abs(old[p].astype(np.float64) - new[p].astype(np.float64))))
-             for p in old if p in new and old[p].shape == new[p].shape]
-    diff = max(diffs) if diffs else None
+    same, diff = compare_passes(old, new)
+    stored = {k: v for k, v in meta.items() if k != "kernel_hash"}
+    provenance = stored == {k: v for k, v in fresh_meta.items() if k != "kernel_hash"}
     other_kernel = out.kernel_hash != entry.get("kernel_hash")
-    if other_kernel and diff == 0.0 and set(old) == set(new):
-        # the kernel's hash is part of the file's metadata: another build (the scalar kernel, say)
-        # that gives the same pixels writes other bytes, and that is still a reproduction
-        return FrameCheck(index, name, True, "same pixels from another kernel build", 0.0)
-    why = "a fresh render has other bytes"
+    if same and provenance:
+        # What determines the frame matches; only bytes that do not (the kernel build's hash in the
+        # metadata, or a header timestamp of a file written before clbox left it out) differ.
+        why = "same pixels from another kernel build" if other_kernel else \
+            "same pixels and provenance; the file's header differs (written by an older clbox?)"
+        return FrameCheck(index, name, True, why, 0.0)
+    if same:
+        return fail("same pixels, but the provenance stored in the file is not what a fresh render records", 0.0)
+    why = "a fresh render has other pixels"
     if other_kernel:
         why += f" (kernel {out.kernel_hash[:12]} here, {str(entry.get('kernel_hash'))[:12]} in the manifest)"
     if diff is not None:
         why += f"; largest pixel difference {diff:.3g}"
     return fail(why, diff)
+
+
+def compare_passes(old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> tuple[bool, float | None]:
+    """(every pass identical, the largest difference): exact, NaN equal to NaN and +inf to +inf, so
+    a depth pass of ray misses compares without warnings; a value against inf or NaN differs by inf."""
+    if set(old) != set(new) or any(old[p].shape != new[p].shape for p in old):
+        return False, None
+    same, largest = True, 0.0
+    for p in old:
+        a, b = old[p].astype(np.float64), new[p].astype(np.float64)
+        equal = (a == b) | (np.isnan(a) & np.isnan(b))
+        if equal.all():
+            continue
+        same = False
+        bad = ~equal
+        finite = bad & np.isfinite(a) & np.isfinite(b)
+        largest = max(largest, float(np.abs(a[finite] - b[finite]).max()) if finite.any() else 0.0)
+        if (bad & ~finite).any():
+            largest = float("inf")
+    return same, largest

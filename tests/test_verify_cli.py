@@ -122,3 +122,63 @@ def test_lanes_option_picks_the_packet_width(tmp_path, monkeypatch):
 
     with pytest.raises(RenderError, match="lanes"):
         Renderer(kernel="packet")
+
+
+@pytest.mark.parametrize("ext", ["exr", "tif", "png"])
+def test_verify_reproduces_exr_tiff_and_png_with_no_warning(tmp_path, ext):
+    """The writer's clock must not decide: an EXR/TIFF header has no time stamp, so the bytes of a
+    fresh render are the manifest's; the EXR's Z pass (+inf on a miss) compares without a NumPy
+    warning."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "seq"
+    r = CliRunner().invoke(cli, ["animate", str(CUBE), "-o", str(out / f"f.%04d.{ext}"), "--size", "32x18",
+                                 "--frames", "0-1", "-q"])
+    assert r.exit_code == 0, r.output
+    # a separate process with warnings made errors: a RuntimeWarning would fail it
+    proc = subprocess.run([sys.executable, "-W", "error", "-m", "clbox", "verify", str(out), "--all"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.count(": identical\n") == 2, proc.stdout
+    assert "Warning" not in proc.stderr, proc.stderr
+
+
+def test_compare_passes_is_exact_and_nan_inf_aware():
+    import numpy as np
+
+    from clbox.verify import compare_passes
+
+    z = np.array([[1.0, np.inf], [np.nan, 2.0]], np.float32)
+    assert compare_passes({"Z": z}, {"Z": z.copy()}) == (True, 0.0)
+    moved = z.copy()
+    moved[0, 0] = 1.5
+    assert compare_passes({"Z": z}, {"Z": moved}) == (False, 0.5)
+    lost = z.copy()
+    lost[0, 1] = 3.0  # a miss became a hit
+    assert compare_passes({"Z": z}, {"Z": lost}) == (False, float("inf"))
+    assert compare_passes({"Z": z}, {"Z": z, "N": z})[0] is False
+
+
+def test_verify_of_a_file_with_an_old_time_stamp_is_a_reproduction(tmp_path):
+    """A frame written before the header lost its DateTime has other bytes but the same pixels and
+    provenance: reproduced, and said so."""
+    import OpenImageIO as oiio
+
+    from clbox.output import file_checksum
+
+    out = tmp_path / "seq"
+    r = CliRunner().invoke(cli, ["animate", str(CUBE), "-o", str(out / "f.%04d.tif"), "--size", "32x18",
+                                 "--frames", "1", "-q"])
+    assert r.exit_code == 0, r.output
+    tif = out / "f.0001.tif"
+    buf = oiio.ImageBuf(str(tif))  # stamped as OIIO does by default
+    buf.specmod().attribute("DateTime", "2026:01:01 00:00:00")
+    assert buf.write(str(tmp_path / "stamped.tif"))
+    (tmp_path / "stamped.tif").replace(tif)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["frames"]["1"]["sha256"] = file_checksum(tif)
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    r = CliRunner().invoke(cli, ["verify", str(out), "--all"])
+    assert r.exit_code == 0, r.output
+    assert "identical (same pixels and provenance; the file's header differs" in r.output

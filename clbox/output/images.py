@@ -261,6 +261,10 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
             spec.attribute("ImageDescription", params)  # TIFF drops custom attributes
     spec.attribute(_PARAMS_ATTR, params)
     spec.attribute("Software", software)
+    # OIIO stamps EXR and TIFF headers with the time of writing unless DateTime is set; an empty value
+    # leaves it out, so the same frame written twice has the same bytes (`clbox verify`, the manifest's
+    # checksums). When a frame was rendered is in the manifest.
+    spec.attribute("DateTime", "")
     return spec, pixels
 
 
