@@ -317,7 +317,8 @@ def animation_overhead(device: str | None = None, frames: int = 240, size: tuple
     the job's wall time and its host overhead (the job's wall time minus the kernels' time: parameters,
     read-back, decode, PNG encoding and writing where not overlapped, the manifest)."""
     from .anim.animation import load_animation
-    from .anim.sequence import plan, run
+    from .anim.frames import plan
+    from .jobs.sequence import run
     from .engine import Renderer
 
     with tempfile.TemporaryDirectory(prefix="clbox-bench-anim-") as tmp:

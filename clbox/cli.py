@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from .version import __version__
 from .errors import ClboxError
 
 
@@ -29,24 +29,29 @@ _SETTINGS = {"help_option_names": ["-h", "--help"], "show_default": True}
 
 @click.group(cls=_Group, context_settings=_SETTINGS, no_args_is_help=True)
 @click.version_option(__version__, "--version", prog_name="clbox")
-@click.option("--device", envvar="CLBOX_DEVICE", default=None, metavar="PLATFORM[:DEVICE]",
+@click.option("--device", default=None, metavar="PLATFORM[:DEVICE]",
               help="OpenCL device by index or name piece (default: the PoCL CPU device). Env: CLBOX_DEVICE.")
-@click.option("--kernel", envvar="CLBOX_KERNEL", type=click.Choice(["packet", "scalar"]), default=None,
+@click.option("--kernel", type=click.Choice(["packet", "scalar"]), default=None,
               help="Render kernel: SIMD packets of pixels (the default on CPUs) or one pixel per work-item; "
                    "both give the same pixels. Env: CLBOX_KERNEL.")
-@click.option("--lanes", envvar="CLBOX_LANES", type=click.Choice(["4", "8", "16", "32"]), default=None,
+@click.option("--lanes", type=click.Choice(["4", "8", "16", "32"]), default=None,
               help="Pixels per packet of the packet kernel (default: 32 with AVX-512, else 8; the same pixels "
                    "at any width; pow-heavy shapes such as pnorm can be faster at 16). Env: CLBOX_LANES.")
 @click.pass_context
 def cli(ctx, device, kernel, lanes):
     """Render and animate shape-inversion Mandelboxes with OpenCL on the CPU."""
-    import os
+    ctx.obj = {"flags": {"device": device, "kernel": kernel, "lanes": int(lanes) if lanes else None}}
 
-    if kernel:  # read by every Renderer, farm workers started from here included
-        os.environ["CLBOX_KERNEL"] = kernel
-    if lanes:
-        os.environ["CLBOX_LANES"] = lanes
-    ctx.obj = {"device": device}
+
+def _settings(ctx):
+    """The run's Settings: the flags over the CLBOX_* variables, built once when a command needs them
+    (so a bad variable stops only the commands it concerns) and passed down, never put in os.environ."""
+    obj = ctx.find_root().obj
+    if "settings" not in obj:
+        from .config import Settings
+
+        obj["settings"] = Settings.from_env().with_(**obj["flags"])
+    return obj["settings"]
 
 
 def main() -> None:
@@ -64,7 +69,7 @@ def devices(as_json):
     rows = list_devices()
     if not rows:
         raise ClboxError(NO_PLATFORM)
-    default = choose_device()
+    default = choose_device(_settings(click.get_current_context()).device)
     for r in rows:
         r["default"] = r["device"] == default.name and r["platform"] == default.platform.name
     if as_json:
@@ -159,7 +164,7 @@ def shape_sample(ctx, expr, dim, count, seed, sets, double):
 
     checked = _shape_arg(expr, dim)
     u = random_directions(count, dim, seed)
-    rho = device_rho(checked, u, _parse_sets(sets), double=double, device=ctx.obj["device"])
+    rho = device_rho(checked, u, _parse_sets(sets), double=double, device=_settings(ctx).device)
     out = sys.stdout
     for d, r in zip(u, rho):
         out.write(json.dumps({"u": [round(float(x), 9) for x in d], "rho": float(r)}) + "\n")
@@ -239,7 +244,7 @@ def _farm_options(f):
         click.option("--workers", type=click.IntRange(1, 4096), default=None, metavar="N",
                      help="Worker processes of --executor local (default: one per core; each gets cores/N "
                           "PoCL threads)."),
-        click.option("--scheduler", envvar="CLBOX_SCHEDULER", default=None, metavar="ADDR",
+        click.option("--scheduler", default=None, metavar="ADDR",
                      help="Dask scheduler of an existing cluster, tcp://HOST:8786 (implies --executor dask). "
                           "Env: CLBOX_SCHEDULER."),
         click.option("--chunk", type=click.IntRange(1, 100000), default=1, metavar="K",
@@ -255,15 +260,11 @@ def _farm_options(f):
 
 
 def _make_executor(ctx, executor, workers, scheduler):
-    """The executor the options ask for; CLBOX_SCHEDULER is ignored when another executor is named."""
-    from click.core import ParameterSource
-
+    """The executor the options ask for (CLBOX_SCHEDULER, in the settings, is ignored when another
+    executor is named)."""
     from .farm import make_executor
 
-    if scheduler and executor in ("serial", "local") and \
-            ctx.get_parameter_source("scheduler") == ParameterSource.ENVIRONMENT:
-        scheduler = None
-    return make_executor(executor, workers=workers, scheduler=scheduler, device=ctx.obj["device"])
+    return make_executor(executor, workers=workers, scheduler=scheduler, settings=_settings(ctx))
 
 
 @cli.command()
@@ -287,7 +288,7 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
     from .farm.tiles import parse_tiles
-    from .render_still import render_still
+    from .jobs.still import render_still
 
     if (scene is None) == (from_file is None):
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
@@ -296,7 +297,7 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
     ex = _make_executor(ctx, executor, workers, scheduler)
     farm = ex.name != "serial"
     try:
-        result = render_still(scene, output, overrides=overrides, from_file=from_file, device=ctx.obj["device"],
+        result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=_settings(ctx),
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
                               max_worker_failures=max_worker_failures)
@@ -334,7 +335,8 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
-    from .anim.sequence import plan, run
+    from .anim.frames import plan
+    from .jobs.sequence import order_tasks, run
 
     anim = load_animation(animation, sets)
     frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
@@ -342,18 +344,16 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
     if dry_run:
         _dry_run(anim, frames, extra, as_json)
         if estimate:
-            from .anim.estimate import estimate_job
+            from .jobs.estimate import estimate_job
 
             suffix = Path(output or anim.output or "x.png").suffix or ".png"
             indices = frames if frames is not None else list(range(anim.frames))
-            est = estimate_job(anim, indices, extra, device=ctx.obj["device"], suffix=suffix)
+            est = estimate_job(anim, indices, extra, settings=_settings(ctx), suffix=suffix)
             click.echo(est.line(), err=True)
         return
     job = plan(anim, output, frames, extra)
     if video is None and not no_video and output is None and frames is None:
         video = job.folder / f"{job.folder.name}.mp4"  # the whole animation in its default folder
-    from .anim.sequence import order_tasks
-
     order_tasks([], order)  # a bad --order fails before a cluster starts
     policy = {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures}
     with _make_executor(ctx, executor, workers, scheduler) as ex:  # started by the first run that needs it
@@ -364,9 +364,9 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
                      **{k: v for k, v in extra.items() if k == "render.aa"}}
             pframes = [t.index for t in job.tasks][::every]
             pjob = plan(anim, str(job.folder / "preview" / Path(job.pattern).name), pframes, small)
-            ps = run(pjob, device=ctx.obj["device"], progress=not quiet, executor=ex, **policy)
+            ps = run(pjob, progress=not quiet, executor=ex, **policy)
             click.echo(f"preview: {ps.line()} -> {pjob.folder}", err=True)
-        summary = run(job, device=ctx.obj["device"], progress=not quiet, order=order, executor=ex, **policy)
+        summary = run(job, progress=not quiet, order=order, executor=ex, **policy)
     where = f" on {summary.where}" if summary.where and summary.executor != "serial" else ""
     click.echo(f"{anim.name}: {summary.line()}{where}", err=True)
     for line in summary.details():
@@ -462,9 +462,9 @@ def sheet(frames, output, columns, thumb_width, every, label):
 def verify(ctx, folder, sample, every, seed):
     """Re-render frames of FOLDER (a sequence written by `clbox animate`) and compare them, byte for
     byte, with its manifest. Exit 1 if any differs."""
-    from .verify import verify as run_verify
+    from .jobs.verify import verify as run_verify
 
-    report = run_verify(folder, None if every else sample, seed=seed, device=ctx.obj["device"])
+    report = run_verify(folder, None if every else sample, seed=seed, settings=_settings(ctx))
     for line in report.lines():
         click.echo(line)
     if not report.ok:
@@ -482,5 +482,5 @@ def bench(ctx, as_json, quick, repeats, rows, no_checks):
     """The benchmark: fixed scenes, packet and scalar kernels side by side (also scripts/bench.py)."""
     from .bench import run_bench
 
-    run_bench(json=as_json, quick=quick, device=ctx.obj["device"], repeats=repeats,
+    run_bench(json=as_json, quick=quick, device=_settings(ctx).device, repeats=repeats,
               rows=tuple(rows.split(",")) if rows else None, checks=not no_checks)

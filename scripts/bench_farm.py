@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from clbox.anim.animation import load_animation  # noqa: E402
-from clbox.anim.sequence import plan, run  # noqa: E402
+from clbox.anim.frames import plan  # noqa: E402
+from clbox.jobs.sequence import run  # noqa: E402
 from clbox.farm import LocalExecutor, SerialExecutor  # noqa: E402
 from clbox.farm.tasks import machine_cores  # noqa: E402
 

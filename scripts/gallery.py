@@ -23,7 +23,7 @@ from clbox.dsl import compile_shape  # noqa: E402
 from clbox.engine import Renderer  # noqa: E402
 from clbox.output import contact_sheet, srgb_decode, write_image  # noqa: E402
 from clbox.plotting import inversion_diagram  # noqa: E402
-from clbox.render_still import still_metadata  # noqa: E402
+from clbox.jobs.still import still_metadata  # noqa: E402
 from clbox.scene.loader import load_scene  # noqa: E402
 
 

@@ -14,7 +14,8 @@ import pytest
 from click.testing import CliRunner
 
 from clbox.anim.animation import load_animation
-from clbox.anim.sequence import frame_hash, plan, run
+from clbox.anim.frames import frame_hash, plan
+from clbox.jobs.sequence import run
 from clbox.cli import cli
 from clbox.engine import Renderer
 from clbox.output import read_image, read_metadata

@@ -8,7 +8,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from clbox.anim.animation import load_animation
-from clbox.anim.estimate import _probe_cells, _probe_indices, estimate_job
+from clbox.jobs.estimate import _probe_cells, _probe_indices, estimate_job
 from clbox.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -121,7 +121,7 @@ def test_mutations_damage_the_text():
                                   "ball(3 + 1 / ((-0) * $a))"])  # -0: 1 / (-0 * 2) is -inf, not inf
 def test_canonical_text_keeps_the_meaning(text):
     from clbox.dsl import shape_to_text
-    from clbox.dsl.evaluate import evaluate
+    from clbox.ir.evaluate import evaluate
 
     c = compile_shape(text, 3)
     again = compile_shape(shape_to_text(c.shape, 3), 3)

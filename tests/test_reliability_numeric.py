@@ -181,7 +181,7 @@ def test_same_frame_twice_is_bit_identical(renderer, stem):
 
 
 def test_frame_hash_separates_builds_that_change_numerics(monkeypatch):
-    from clbox.anim.sequence import frame_hash
+    from clbox.anim.frames import frame_hash
     from clbox.runtime import device
     from clbox.scene.loader import load_scene
 
@@ -194,15 +194,16 @@ def test_frame_hash_separates_builds_that_change_numerics(monkeypatch):
               frame_hash(load_scene(path, [*THUMB, "render.max_steps=473"]), png)}
     assert len(hashes) == 4
     # a kernel source edit (what kernels/*.h hash to) changes every frame's hash
-    monkeypatch.setattr(device, "_include_digest", lambda: "0" * 64)
+    monkeypatch.setattr(device, "kernel_digest", lambda: "0" * 64)
     assert frame_hash(f, png) not in hashes
 
 
 def test_a_resume_never_mixes_float_and_double_frames(tmp_path, renderer):
     """Frames rendered in float are stale for the same job in double precision (and back)."""
     from clbox.anim.animation import load_animation
-    from clbox.anim.manifest import Manifest
-    from clbox.anim.sequence import pending, plan, run
+    from clbox.jobs.manifest import Manifest
+    from clbox.anim.frames import plan
+    from clbox.jobs.sequence import pending, run
 
     if not renderer.runtime.has_fp64:
         pytest.skip("the OpenCL device has no fp64")

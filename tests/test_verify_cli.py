@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from clbox.cli import cli
-from clbox.verify import sample_indices
+from clbox.jobs.verify import sample_indices
 
 ROOT = Path(__file__).resolve().parents[1]
 CUBE = ROOT / "animations" / "cube_rotation.toml"
@@ -30,8 +30,7 @@ def test_verify_reproduces_every_frame(sequence):
     assert r.output.count(": identical") == 5 and "all reproduce the manifest" in r.output
 
 
-def test_verify_with_the_other_kernel_reports_same_pixels(sequence, monkeypatch):
-    monkeypatch.setenv("CLBOX_KERNEL", "packet")  # recorded, so the CLI's own setting is undone after the test
+def test_verify_with_the_other_kernel_reports_same_pixels(sequence):
     r = CliRunner().invoke(cli, ["--kernel", "scalar", "verify", str(sequence), "--sample", "2"])
     assert r.exit_code == 0, r.output
     assert "same pixels from another kernel build" in r.output
@@ -104,11 +103,13 @@ def test_bench_animation_overhead_splits_kernel_and_host_time():
 
 
 def test_lanes_option_picks_the_packet_width(tmp_path, monkeypatch):
+    from clbox.config import Settings, SettingsError
     from clbox.engine import Renderer
     from clbox.output import read_image
 
-    monkeypatch.setenv("CLBOX_LANES", "8")  # recorded, so the CLI's own setting is undone after the test
-    assert Renderer(kernel="packet").config().lanes == 8
+    monkeypatch.setenv("CLBOX_LANES", "8")
+    assert Renderer(kernel="packet", settings=Settings.from_env()).config().lanes == 8
+    assert Renderer(kernel="packet").config().lanes != 8  # the library reads no environment
     outs = {}
     for lanes in ("16", "32"):
         out = tmp_path / f"l{lanes}.png"
@@ -118,10 +119,10 @@ def test_lanes_option_picks_the_packet_width(tmp_path, monkeypatch):
         outs[lanes] = read_image(out)["RGBA"]
     assert (outs["16"] == outs["32"]).all()  # the same pixels at any width
     monkeypatch.setenv("CLBOX_LANES", "12")
-    from clbox.errors import RenderError
-
-    with pytest.raises(RenderError, match="lanes"):
-        Renderer(kernel="packet")
+    with pytest.raises(SettingsError, match="CLBOX_LANES='12': expected 4, 8, 16 or 32"):
+        Settings.from_env()
+    r = CliRunner().invoke(cli, ["render", str(ROOT / "animations/paper/fig3d.toml"), "-o", str(tmp_path / "x.png")])
+    assert r.exit_code == 1 and "error: CLBOX_LANES='12': expected 4, 8, 16 or 32" in r.output
 
 
 @pytest.mark.parametrize("ext", ["exr", "tif", "png"])
@@ -147,7 +148,7 @@ def test_verify_reproduces_exr_tiff_and_png_with_no_warning(tmp_path, ext):
 def test_compare_passes_is_exact_and_nan_inf_aware():
     import numpy as np
 
-    from clbox.verify import compare_passes
+    from clbox.jobs.verify import compare_passes
 
     z = np.array([[1.0, np.inf], [np.nan, 2.0]], np.float32)
     assert compare_passes({"Z": z}, {"Z": z.copy()}) == (True, 0.0)

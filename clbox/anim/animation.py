@@ -175,7 +175,7 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
 
 def _numbered(pattern: str) -> bool:
     """Whether an output pattern has a frame number (the rule frame_path applies when planning)."""
-    from .sequence import frame_path
+    from .frames import frame_path
 
     try:
         frame_path(pattern, 0)

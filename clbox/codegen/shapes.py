@@ -22,9 +22,9 @@ import numpy as np
 
 from .. import ir
 from ..dsl import CheckedShape
-from ..dsl.evaluate import evaluate
-from ..dsl.mathfuncs import COORDS, FUNCS
-from ..dsl.mathfuncs import R as _RAD  # the DSL's trigonometry takes degrees
+from ..ir.evaluate import evaluate
+from ..ir.funcs import COORDS, FUNCS
+from ..ir.funcs import R as _RAD  # the DSL's trigonometry takes degrees
 from ..errors import DslError
 from ..shapes import registry
 from ..span import Source
@@ -206,7 +206,7 @@ def _chain(fn: str):
     return emit
 
 
-# The DSL's functions in lane form: the same meaning as clbox.dsl.mathfuncs' C text (OpenCL builtins),
+# The DSL's functions in lane form: the same meaning as clbox.ir.funcs' C text (OpenCL builtins),
 # through the L_* helpers (inline instructions, or library calls that give scalar and packet builds the
 # same bits). A function missing here falls back to mathfuncs' text with lane_t arguments.
 _LANE_FUNCS = {

@@ -79,7 +79,7 @@ def _shape_text(shape: ir.Shape, dim: int) -> str:
 def scalar_to_text(e: ir.Scalar) -> str:
     """DSL text that parses back to the same value: every operation parenthesised, and a negative
     number too where a bare '-' would bind looser than the operator (-1 ^ $a reads as -(1 ^ $a))."""
-    from .mathfuncs import COORDS
+    from ..ir.funcs import COORDS
 
     if isinstance(e, ir.Const):
         v = e.value

@@ -17,8 +17,8 @@ from ..errors import DslError, did_you_mean
 from ..shapes import registry
 from ..span import Source, Span
 from . import ast
-from .evaluate import evaluate
-from .mathfuncs import CONSTANTS, COORDS, FUNCS
+from ..ir.evaluate import evaluate
+from ..ir.funcs import CONSTANTS, COORDS, FUNCS
 
 # A level costs the recursive passes (resolver, printer, codegen) about 5 Python frames: 100 levels
 # take about half of the default recursion limit, the rest is left to the caller (pytest, click).

@@ -22,7 +22,7 @@ import numpy as np
 from ..codegen import assemble, emit_shapes
 from ..codegen.shapes import SlotLayout
 from ..dsl import CheckedShape, compile_shape
-from ..dsl.evaluate import evaluate
+from ..ir.evaluate import evaluate
 from ..dsl.parser import parse
 from ..dsl.resolve import Resolver
 from ..errors import DslError, RenderError, SceneError

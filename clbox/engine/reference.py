@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ..dsl import compile_shape
-from ..dsl.evaluate import evaluate
+from ..ir.evaluate import evaluate
 from ..shapes.reference import rho_reference
 from ..span import Source
 

@@ -12,19 +12,18 @@ tiles are kept between frames of the same size; programs are built once per stru
 """
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from ..config import Settings
 from ..errors import RenderError, SceneError
 from ..scene.model import Scene
+from ..output.colour import srgb_decode
 from . import program as prog_mod
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
-
-from ..output.colour import srgb_decode
 
 # (width, height) in pixels: a 640x360 frame in one launch. Each launch ends with a tail where one
 # worker thread waits for the other's last packets; six 256x256 launches per 640x360 frame cost 2-19%
@@ -49,6 +48,49 @@ class Frame:
     tiles: int = 1
     device: str = ""
     meta: dict = field(default_factory=dict)
+
+    @property
+    def rgba(self) -> np.ndarray:
+        """The beauty, (H, W, 4) linear float32 with straight alpha."""
+        return self.passes["RGBA"]
+
+    def display(self, dtype=np.uint8) -> np.ndarray:
+        """The picture as a PNG of this frame shows it: sRGB (H, W, 3) integers."""
+        from ..output import to_display
+
+        return to_display(self.rgba, dtype=dtype)
+
+    def save(self, path, *, bits: int | None = None):
+        """Write the frame atomically (EXR: every pass; PNG/TIFF/JPEG: the beauty) with its scene as
+        provenance, so ``clbox render --from`` can render it again; the folder is created if needed.
+        Returns the path."""
+        from pathlib import Path
+
+        from ..output import check_output, write_image
+        from ..version import __version__
+
+        path = Path(path)
+        check_output(path, bits)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise RenderError(f"cannot create the folder {path.parent}: {err.strerror}") from None
+
+        meta = {"clbox_version": __version__, "kernel_hash": self.kernel_hash}
+        if self.scene is not None:
+            meta = {"scene": self.scene.to_dict(), **meta}
+        return write_image(path, self.passes, meta, bits=bits)
+
+    def _repr_png_(self) -> bytes:
+        """PNG bytes of the beauty, so a Jupyter notebook shows the frame."""
+        import tempfile
+        from pathlib import Path
+
+        from ..output import write_image
+
+        with tempfile.TemporaryDirectory(prefix="clbox-repr-") as tmp:
+            path = write_image(Path(tmp) / "frame.png", {"RGBA": self.rgba})
+            return path.read_bytes()
 
 
 def validate_scene(scene: Scene) -> None:
@@ -117,26 +159,24 @@ class Renderer:
     packet: the packet's (width, height) in pixels (default ``program.DEFAULT_PACKET``); normal:
     "central" (6-tap, the reference) or "tetra" (4-tap)."""
 
-    def __init__(self, device: str | None = None, *, tile_size: int | tuple[int, int] = DEFAULT_TILE,
-                 kernel: str | None = None, lanes: int | None = None, packet: tuple[int, int] | None = None,
-                 normal: str = "central", count: bool = False, local_size: tuple[int, int] | None = None):
+    def __init__(self, device: str | None = None, *, settings: Settings | None = None,
+                 tile_size: int | tuple[int, int] = DEFAULT_TILE, kernel: str | None = None,
+                 lanes: int | None = None, packet: tuple[int, int] | None = None, normal: str = "central",
+                 count: bool = False, local_size: tuple[int, int] | None = None):
         from ..runtime import get_runtime
 
-        self.runtime = get_runtime(device)
+        # explicit arguments beat the settings object, which the CLI builds from flags and CLBOX_*
+        settings = (settings or Settings()).with_(device=device, kernel=kernel, lanes=lanes)
+        self.settings = settings
+        self.runtime = get_runtime(settings.device)
         self.tile_size = (tile_size, tile_size) if isinstance(tile_size, int) else tuple(tile_size)
         if min(self.tile_size) < 1:
             raise RenderError(f"tile size must be positive, got {tile_size}")
-        if kernel is None:
-            kernel = os.environ.get("CLBOX_KERNEL") or ("packet" if _is_cpu(self.runtime.device) else "scalar")
+        kernel = settings.kernel or ("packet" if _is_cpu(self.runtime.device) else "scalar")
         if kernel not in prog_mod.KERNELS:
             raise RenderError(f"kernel must be one of {', '.join(prog_mod.KERNELS)}, got {kernel!r}")
         self.kernel = kernel
-        if lanes is None and os.environ.get("CLBOX_LANES"):
-            try:
-                lanes = int(os.environ["CLBOX_LANES"])
-            except ValueError:
-                raise RenderError(f"CLBOX_LANES must be 4, 8, 16 or 32, got {os.environ['CLBOX_LANES']!r}") from None
-        self._lanes, self._packet, self._normal, self._count = lanes, packet, normal, count
+        self._lanes, self._packet, self._normal, self._count = settings.lanes, packet, normal, count
         for precision in ("float", "double"):  # validate the options now, not at the first frame
             self.config(precision)
         self.local_size = tuple(local_size or LOCAL_SIZE[kernel])

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import os
 import queue
 import signal
 import threading
@@ -29,17 +28,13 @@ import time
 import uuid
 from concurrent.futures import Future, ThreadPoolExecutor
 
+from ..config import Settings
 from ..errors import ClboxError
-from .tasks import describe_error, machine_cores, pocl_env, worker_name
+from ..runtime.device import pocl_env
+from .tasks import describe_error, machine_cores, worker_name
 
 EXECUTORS = ("serial", "local", "dask")
 
-
-def _env_seconds(name: str, default: float) -> float:
-    try:
-        return float(os.environ.get(name, default))
-    except ValueError:
-        raise ClboxError(f"{name}={os.environ[name]!r}: expected a number of seconds") from None
 
 RESULT_TIMEOUT = 120.0  # fetching a finished task's small result from its worker
 
@@ -114,9 +109,9 @@ class SerialExecutor(Executor):
 
     name = "serial"
 
-    def __init__(self, device: str | None = None, renderer=None):
+    def __init__(self, settings: Settings | None = None, renderer=None):
         super().__init__()
-        self.device = device
+        self.settings = settings or Settings()
         self.renderer = renderer
         self._queue: list = []
         self._pending: tuple | None = None
@@ -127,7 +122,7 @@ class SerialExecutor(Executor):
         if self.renderer is None:
             from ..engine import Renderer
 
-            self.renderer = Renderer(self.device)
+            self.renderer = Renderer(settings=self.settings)
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="clbox-writer")
 
     def _close(self) -> None:
@@ -201,16 +196,16 @@ class DaskExecutor(Executor):
     save_interval = 0.5
     fatal_kinds = frozenset()  # a worker that cannot write may have a broken mount: retry elsewhere
 
-    def __init__(self, address: str | None = None, *, client=None, device: str | None = None,
+    def __init__(self, address: str | None = None, *, client=None, settings: Settings | None = None,
                  connect_timeout: float | None = None, worker_wait: float | None = None):
         super().__init__()
-        self.address = address
+        self.settings = settings or Settings()
+        self.address = address or self.settings.scheduler
         self.client = client
         self._own_client = client is None
-        self.device = device
         # how long to try to reach the scheduler, and to wait for its first worker
-        self.connect_timeout = _env_seconds("CLBOX_CONNECT_TIMEOUT", 10) if connect_timeout is None else connect_timeout
-        self.worker_wait = _env_seconds("CLBOX_WORKER_WAIT", 60) if worker_wait is None else worker_wait
+        self.connect_timeout = self.settings.connect_timeout if connect_timeout is None else connect_timeout
+        self.worker_wait = self.settings.worker_wait if worker_wait is None else worker_wait
         self._done: queue.Queue = queue.Queue()
         self._futures: dict = {}
         self._workers_cache: tuple[float, dict] = (0.0, {})
@@ -413,8 +408,10 @@ class LocalExecutor(DaskExecutor):
     name = "local"
     fatal_kinds = frozenset({"output"})  # every worker writes into this machine's folder
 
-    def __init__(self, workers: int | None = None, *, device: str | None = None, pocl_threads: int | None = None):
-        super().__init__(None, device=device)
+    def __init__(self, workers: int | None = None, *, settings: Settings | None = None,
+                 pocl_threads: int | None = None):
+        super().__init__(None, settings=settings)
+        self.address = None  # the cluster's own, once started
         cores = machine_cores()
         self.n_workers = int(workers) if workers else default_local_workers()
         if self.n_workers < 1:
@@ -487,8 +484,11 @@ def _short(err: BaseException) -> str:
 
 
 def make_executor(kind: str | None = None, *, workers: int | None = None, scheduler: str | None = None,
-                  device: str | None = None, renderer=None) -> Executor:
-    """The executor a command asked for; a scheduler address implies dask, --workers implies local."""
+                  settings: Settings | None = None, renderer=None) -> Executor:
+    """The executor a command asked for; a scheduler address (given, or the settings') implies dask,
+    --workers implies local."""
+    settings = settings or Settings()
+    scheduler = scheduler or (settings.scheduler if kind in (None, "dask") else None)
     if kind is None:
         kind = "dask" if scheduler else ("local" if workers else "serial")
     if kind not in EXECUTORS:
@@ -498,7 +498,7 @@ def make_executor(kind: str | None = None, *, workers: int | None = None, schedu
     if workers and kind != "local":
         raise ClboxError(f"--workers is for --executor local (the dask executor uses the cluster's workers)")
     if kind == "serial":
-        return SerialExecutor(device=device, renderer=renderer)
+        return SerialExecutor(settings, renderer=renderer)
     if kind == "local":
-        return LocalExecutor(workers, device=device)
-    return DaskExecutor(scheduler, device=device)
+        return LocalExecutor(workers, settings=settings)
+    return DaskExecutor(scheduler, settings=settings)

@@ -5,7 +5,7 @@ set of tiles of a still (returning their pixels). Tasks never raise for a failed
 ``{"worker", "pid", "done": {id: result}, "failed": {id: [message, retryable, kind]}}`` so that a chunk's
 finished frames are kept when one of its frames fails, and the client knows which worker failed.
 
-Each worker process keeps one Renderer per device spec (one OpenCL context and queue; every program
+Each worker process keeps one Renderer per Settings (one OpenCL context and queue; every program
 built once and reused for every later frame). Renders in one process are serialised by a lock (the
 runtime's queue and Kernel objects are shared), so a worker started with several threads still
 renders one frame at a time while another thread writes.
@@ -29,6 +29,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..config import Settings
 from ..errors import ClboxError, DslError, SceneError
 
 _RENDERERS: dict = {}
@@ -66,25 +67,16 @@ def machine_cores() -> int:
         return os.cpu_count() or 1
 
 
-def pocl_env(threads: int) -> dict[str, str]:
-    """The environment that gives PoCL's CPU device this many threads and compute units."""
-    threads = str(max(1, int(threads)))
-    return {"POCL_MAX_PTHREAD_COUNT": threads, "POCL_CPU_MAX_CU_COUNT": threads}
-
-
 def _configure_pocl(per_host: dict | None) -> None:
     """Before this process first touches OpenCL: share the host's cores among its worker processes,
     unless the worker's environment already says how many threads PoCL may use."""
-    if per_host is None or "POCL_MAX_PTHREAD_COUNT" in os.environ or _RENDERERS:
+    if per_host is None or _RENDERERS:
         return
-    from ..runtime import device as device_mod
+    from ..runtime import limit_pocl_threads
 
-    if device_mod._RUNTIMES:  # OpenCL already initialised in this process: too late to change
-        return
     host = socket.gethostname()
     procs = per_host.get(host) or per_host.get(_host_ip()) or 1
-    for k, v in pocl_env(machine_cores() // max(1, procs)).items():
-        os.environ.setdefault(k, v)
+    limit_pocl_threads(machine_cores() // max(1, procs))
 
 
 def _host_ip() -> str:
@@ -96,15 +88,15 @@ def _host_ip() -> str:
         return ""
 
 
-def renderer_for(device: str | None):
-    """This process's Renderer for a device spec (and CLBOX_KERNEL/CLBOX_LANES), created on first use and kept warm."""
-    key = (device, os.environ.get("CLBOX_KERNEL"), os.environ.get("CLBOX_LANES"))
+def renderer_for(settings: Settings | None = None):
+    """This process's Renderer for these settings, created on first use and kept warm."""
+    settings = settings or Settings()
     with _RENDERERS_LOCK:
-        r = _RENDERERS.get(key)
+        r = _RENDERERS.get(settings)
         if r is None:
             from ..engine import Renderer
 
-            r = _RENDERERS[key] = Renderer(device)
+            r = _RENDERERS[settings] = Renderer(settings=settings)
         return r
 
 
@@ -165,7 +157,7 @@ def _failure(err: BaseException, kind: str = "render") -> list:
 
 def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float, kernel_hash: str) -> dict:
     """The provenance stored in every frame file (key order is part of the file's bytes)."""
-    from .. import __version__
+    from ..version import __version__
 
     return {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash,
             "frame": index, "animation": animation, "frame_hash": frame_hash, "fps": fps}
@@ -174,8 +166,8 @@ def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: floa
 def _check_same_code(frame: dict) -> None:
     """The frame hash covers clbox's version and kernel sources: a worker whose installation
     differs from the client's would write frames the manifest cannot vouch for."""
-    from .. import __version__
-    from ..anim.sequence import frame_hash
+    from ..version import __version__
+    from ..anim.frames import frame_hash
 
     if frame_hash(frame["scene"], Path(frame["path"])) != frame["hash"]:
         raise ClboxError(f"this worker's clbox (version {__version__}, kernels in "
@@ -202,7 +194,7 @@ def render_phase(payload: dict, renderer=None) -> dict:
             _fault(index, frame.get("attempt", 1))
             if payload.get("check_code", True):
                 _check_same_code(frame)
-            r = renderer or renderer_for(payload.get("device"))
+            r = renderer or renderer_for(payload.get("settings"))
             t0 = time.perf_counter()
             with _RENDER_LOCK:
                 out = r.render(frame["scene"], passes=frame["passes"])
@@ -257,7 +249,7 @@ def run_tiles(payload: dict, renderer=None) -> dict:
         tid, x0, y0, w, h = tile["id"], *tile["region"]
         try:
             _fault(tid, tile.get("attempt", 1))
-            r = renderer or renderer_for(payload.get("device"))
+            r = renderer or renderer_for(payload.get("settings"))
             t0 = time.perf_counter()
             with _RENDER_LOCK:
                 passes, kernel_hash = render_region(r, scene, payload["passes"], (x0, y0, w, h))
@@ -270,7 +262,7 @@ def run_tiles(payload: dict, renderer=None) -> dict:
 
 def worker_info() -> dict:
     """What a worker process runs (for `client.run` checks and the benchmark)."""
-    from .. import __version__
+    from ..version import __version__
 
     return {"pid": os.getpid(), "host": socket.gethostname(), "clbox": __version__, "cores": machine_cores(),
             "pocl_threads": os.environ.get("POCL_MAX_PTHREAD_COUNT"),

@@ -1,8 +1,8 @@
 """Device selection and the per-process OpenCL context, queue and program memo.
 
-A PoCL CPU device is chosen by default with no environment needed; ``--device`` / ``CLBOX_DEVICE``
-(or pyopencl's own ``PYOPENCL_CTX``) choose another as ``platform[:device]`` by index or by a
-case-insensitive piece of the name. Everything is created lazily so ``clbox --help`` stays fast and
+A PoCL CPU device is chosen by default with no environment needed; a device spec (``--device``,
+``CLBOX_DEVICE`` or pyopencl's own ``PYOPENCL_CTX``, read into clbox.config.Settings at the edge)
+chooses another as ``platform[:device]`` by index or by a case-insensitive piece of the name. Everything is created lazily so ``clbox --help`` stays fast and
 each farm worker builds its own context.
 """
 from __future__ import annotations
@@ -87,9 +87,8 @@ def _match(items, spec: str, what: str):
 
 
 def choose_device(spec: str | None = None):
-    """The device for spec, $CLBOX_DEVICE, $PYOPENCL_CTX, or else the first PoCL CPU device."""
+    """The device for spec, or else the first PoCL CPU device."""
     cl = _cl()
-    spec = spec or os.environ.get("CLBOX_DEVICE") or os.environ.get("PYOPENCL_CTX") or None
     platforms = _platforms()
     if not platforms:
         raise DeviceError(NO_PLATFORM)
@@ -143,7 +142,7 @@ class Runtime:
     def program_key(self, source: str, options: tuple[str, ...]) -> str:
         d = self.device
         ident = "\0".join([source, " ".join(options), d.platform.name, d.platform.version, d.name, d.version,
-                           d.driver_version, _include_digest()])
+                           d.driver_version, kernel_digest()])
         return hashlib.sha256(ident.encode()).hexdigest()
 
     def build(self, source: str, options: tuple[str, ...] = (), *, save_as: str = "kernel") -> object:
@@ -194,7 +193,7 @@ def _save_failed_source(source: str, name: str, key: str) -> Path:
 
 
 @lru_cache(maxsize=1)
-def _include_digest() -> str:
+def kernel_digest() -> str:
     """Hash of the hand-written headers, so an edited kernel file never reuses a stale program."""
     h = hashlib.sha256()
     for p in sorted(kernels_dir().glob("*")):
@@ -206,6 +205,30 @@ def _include_digest() -> str:
 
 _RUNTIMES: dict[str | None, Runtime] = {}
 _RT_LOCK = threading.Lock()
+
+
+def runtime_started() -> bool:
+    """Whether this process has initialised OpenCL (after which PoCL's thread count is fixed)."""
+    return bool(_RUNTIMES)
+
+
+def limit_pocl_threads(threads: int) -> bool:
+    """Give PoCL's CPU device this many threads and compute units in this process, unless OpenCL is
+    already initialised or the process's environment already says. PoCL reads its configuration
+    from the environment when its platform loads and has no other interface, so this is the one
+    place clbox writes ``os.environ``: it configures PoCL, it carries no clbox setting. Returns
+    whether the limit was set."""
+    if runtime_started() or "POCL_MAX_PTHREAD_COUNT" in os.environ:
+        return False
+    for k, v in pocl_env(threads).items():
+        os.environ.setdefault(k, v)
+    return True
+
+
+def pocl_env(threads: int) -> dict[str, str]:
+    """The environment that gives PoCL's CPU device this many threads and compute units."""
+    threads_text = str(max(1, int(threads)))
+    return {"POCL_MAX_PTHREAD_COUNT": threads_text, "POCL_CPU_MAX_CU_COUNT": threads_text}
 
 
 def get_runtime(spec: str | None = None) -> Runtime:

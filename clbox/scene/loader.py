@@ -929,8 +929,8 @@ def _check_expressions(scene, dim: int, layer: _Layer) -> None:
 
 
 def _check_scalar_expr(text: str, key: str, dim: int, params, src: Source, loc: _Loc) -> None:
-    from ..dsl.evaluate import evaluate
-    from ..dsl.mathfuncs import CONSTANTS
+    from ..ir.evaluate import evaluate
+    from ..ir.funcs import CONSTANTS
     from ..dsl.parser import parse
     from ..dsl.resolve import Resolver
 

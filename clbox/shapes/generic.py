@@ -53,7 +53,7 @@ register(Primitive(
 
 
 def _gauge_ref(q, v, kids, dim, node=None, params=None, **_):
-    from ..dsl.evaluate import evaluate
+    from ..ir.evaluate import evaluate
 
     u = q / norm(q)[:, None]
     with np.errstate(all="ignore"):

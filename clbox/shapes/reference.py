@@ -6,7 +6,7 @@ from typing import Mapping
 import numpy as np
 
 from .. import ir
-from ..dsl.evaluate import evaluate
+from ..ir.evaluate import evaluate
 from .registry import REGISTRY
 
 

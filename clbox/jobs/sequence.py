@@ -1,15 +1,12 @@
-"""Rendering an animation to a frame sequence that survives interruption.
+"""The sequence job: an animation's frames rendered into a folder that survives interruption.
 
-plan() turns an animation into frame tasks (scene, output path, hash of everything that determines
-the frame); run() renders what is missing or stale, writing frame N while frame N+1 renders, and
-records each finished frame in the manifest. Ctrl-C or a kill leaves only complete files.
+run() renders what clbox.anim.frames.plan() lists and is missing or stale, writing frame N while
+frame N+1 renders, and records each finished frame in the manifest. Ctrl-C or a kill leaves only
+complete files.
 """
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import json
-import re
 import signal
 import sys
 import threading
@@ -17,77 +14,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import __version__
-from ..errors import ClboxError, FramesFailed, RenderError
-from .animation import Animation
-from .manifest import TEMPORARY as MANIFEST_TEMPORARY, Manifest
-
-_PRINTF = re.compile(r"%0?(\d*)d")
-
-
-def frame_path(pattern: str, index: int) -> Path:
-    """frame.%04d.png / frame.####.png -> the file of one frame."""
-    if _PRINTF.search(pattern):
-        return Path(_PRINTF.sub(lambda m: f"{index:0{int(m.group(1) or 1)}d}", pattern, count=1))
-    if "#" in pattern:
-        run = max(re.findall(r"#+", pattern), key=len)
-        return Path(pattern.replace(run, f"{index:0{len(run)}d}", 1))
-    raise ClboxError(f"output pattern {pattern!r} needs a frame number: write %04d or #### (frame.%04d.png)")
-
-
-def default_output(anim: Animation) -> str:
-    return str(Path("renders") / anim.name / "frame.%04d.png")
-
-
-@dataclass
-class FrameTask:
-    index: int
-    scene: object
-    path: Path
-    hash: str
-
-    @property
-    def passes(self) -> tuple[str, ...] | None:
-        return None if self.path.suffix.lower() == ".exr" else ("RGBA",)
-
-
-@dataclass
-class Job:
-    animation: Animation
-    pattern: str
-    folder: Path
-    tasks: list[FrameTask]
-    overrides: dict = field(default_factory=dict)
-
-
-def frame_hash(scene, path: Path) -> str:
-    """sha256 of everything that determines a frame's bytes: the resolved scene (values, size,
-    precision), the clbox version, the kernel sources and the output format."""
-    from ..runtime.device import _include_digest
-
-    ident = {"scene": scene.to_dict(), "clbox": __version__, "kernels": _include_digest(),
-             "format": path.suffix.lower()}
-    return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
-
-
-def plan(anim: Animation, output: str | None = None, frames: list[int] | None = None,
-         extra: dict | None = None) -> Job:
-    """The frame tasks of a job; extra overrides (size, aa) apply to every frame."""
-    pattern = output or anim.output or default_output(anim)
-    if anim.path is not None and not Path(pattern).is_absolute() and output is None and anim.output:
-        pattern = str(anim.path.parent / pattern)
-    from ..output import check_output
-
-    check_output(frame_path(pattern, 0))  # the pattern and its image format, before any folder exists
-    indices = list(range(anim.frames)) if frames is None else frames
-    tasks = []
-    for i in indices:
-        scene = anim.scene_at(i, extra)
-        path = frame_path(pattern, i)
-        tasks.append(FrameTask(i, scene, path, frame_hash(scene, path)))
-    folder = frame_path(pattern, 0).parent
-    return Job(anim, pattern, folder, tasks, dict(extra or {}))
-
+from ..anim.frames import FrameTask, Job
+from ..config import Settings
+from ..errors import ClboxError, RenderError
+from ..version import __version__
+from .manifest import TEMPORARY as MANIFEST_TEMPORARY
+from .manifest import Manifest
 
 @dataclass
 class Summary:
@@ -158,7 +90,7 @@ def pending(job: Job, manifest: Manifest) -> tuple[list[FrameTask], list[FrameTa
     return todo, done
 
 
-def run(job: Job, *, device: str | None = None, progress: bool = True, renderer=None,
+def run(job: Job, *, settings: Settings | None = None, progress: bool = True, renderer=None,
         order: str = "linear", executor=None, chunk: int = 1, retries: int | None = None,
         max_worker_failures: int | None = None) -> Summary:
     """Render the job's missing or stale frames on an executor (default: this process, serially).
@@ -187,7 +119,8 @@ def run(job: Job, *, device: str | None = None, progress: bool = True, renderer=
     todo = order_tasks(todo, order)
     summary = Summary(skipped=len(done))
     own = executor is None
-    executor = executor or SerialExecutor(device=device, renderer=renderer)
+    settings = settings or getattr(executor, "settings", None) or Settings()
+    executor = executor or SerialExecutor(settings, renderer=renderer)
     summary.executor = executor.name
     if not todo and executor.name != "serial":  # nothing to do: no cluster to start
         summary.seconds = time.perf_counter() - t_start
@@ -217,7 +150,7 @@ def run(job: Job, *, device: str | None = None, progress: bool = True, renderer=
             frames.append({"index": i, "scene": t.scene, "path": str(t.path.resolve()), "hash": t.hash,
                            "passes": t.passes, "attempt": attempts[i]})
         return {"frames": frames, "animation": job.animation.name, "fps": job.animation.fps,
-                "device": getattr(executor, "device", device), "pocl_per_host": pocl_per_host}
+                "settings": settings, "pocl_per_host": pocl_per_host}
 
     def on_done(index: int, result: dict, outcome: dict) -> None:
         t = by_index[index]

@@ -6,7 +6,7 @@ from typing import Mapping
 import numpy as np
 
 from .. import ir
-from .mathfuncs import FUNCS
+from .funcs import FUNCS
 
 
 def evaluate(expr: ir.Scalar, params: Mapping[str, float], coords: np.ndarray | None = None):

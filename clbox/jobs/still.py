@@ -5,15 +5,16 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
-from .errors import ClboxError, SceneError
+from ..config import Settings
+from ..version import __version__
+from ..errors import ClboxError, SceneError
 
 
 def scene_from_image(path: Path, overrides=()):
     """The scene a clbox image was rendered from, read from its metadata."""
-    from .output import read_metadata
-    from .scene.loader import dump_scene_toml, scene_from_dict, scene_from_text
-    from .span import Source
+    from ..output import read_metadata
+    from ..scene.loader import dump_scene_toml, scene_from_dict, scene_from_text
+    from ..span import Source
 
     meta = read_metadata(path)
     if "scene" not in meta:
@@ -57,30 +58,30 @@ class _LateProgress:
 
 
 def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), from_file: Path | None = None,
-                 device: str | None = None, bits: int | None = None, progress: bool = True, renderer=None,
+                 settings: Settings | None = None, bits: int | None = None, progress: bool = True, renderer=None,
                  tiles: tuple[int, int] | str | None = None, executor=None, chunk: int = 1,
                  retries: int | None = None, max_worker_failures: int | None = None) -> dict:
     """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary.
 
     With ``tiles`` (columns, rows) or an ``executor``, the image is split into tiles rendered as tasks
     (on the executor; default: this process) and stitched: the result is the untiled render's bytes."""
-    from .engine import Renderer
-    from .output import write_image
-    from .scene.loader import load_scene
+    from ..engine import Renderer
+    from ..output import write_image
+    from ..scene.loader import load_scene
 
     if isinstance(tiles, str):
-        from .farm.tiles import parse_tiles
+        from ..farm.tiles import parse_tiles
 
         tiles = parse_tiles(tiles)
     scene = scene_from_image(from_file, overrides) if from_file else load_scene(scene_path, list(overrides))
     if output is None:
         output = Path("renders") / f"{scene.name or 'render'}.png"
     output = Path(output)
-    from .output import check_output
+    from ..output import check_output
 
     check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
     if tiles is not None:
-        from .farm.tiles import tile_grid
+        from ..farm.tiles import tile_grid
 
         tile_grid(int(scene.render.width), int(scene.render.height), *tiles)  # a bad grid fails first
     if not output.parent.exists():
@@ -90,10 +91,10 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
             raise ClboxError(f"cannot create the folder {output.parent}: {err.strerror}") from None
     passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
     if tiles is not None or executor is not None:
-        return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, device=device, bits=bits,
+        return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, settings=settings, bits=bits,
                              progress=progress, renderer=renderer, chunk=chunk, retries=retries,
                              max_worker_failures=max_worker_failures)
-    renderer = renderer or Renderer(device)
+    renderer = renderer or Renderer(settings=settings)
     bar = _LateProgress(progress)
     t0 = time.perf_counter()
     try:
@@ -106,15 +107,15 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
             "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": frame.kernel_hash}
 
 
-def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, device, bits, progress,
+def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, settings, bits, progress,
                   renderer, chunk, retries, max_worker_failures) -> dict:
     """The still as tile tasks on an executor, stitched here and written once."""
-    from .errors import RenderError
-    from .farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
-    from .farm.executors import SerialExecutor
-    from .farm.tasks import run_tiles
-    from .farm.tiles import stitch, tile_grid
-    from .output import write_image
+    from ..errors import RenderError
+    from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
+    from ..farm.executors import SerialExecutor
+    from ..farm.tasks import run_tiles
+    from ..farm.tiles import stitch, tile_grid
+    from ..output import write_image
 
     W, H = int(scene.render.width), int(scene.render.height)
     grid = tile_grid(W, H, *tiles)
@@ -122,7 +123,8 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
                     max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
                     else max_worker_failures, chunk=chunk)
     own = executor is None
-    executor = executor or SerialExecutor(device=device, renderer=renderer)
+    settings = settings or getattr(executor, "settings", None) or Settings()
+    executor = executor or SerialExecutor(settings, renderer=renderer)
     t0 = time.perf_counter()
     results: dict[int, dict] = {}
     bar = _LateProgress(progress)
@@ -132,7 +134,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
         where = executor.describe()
 
         def payload(ids, attempts):
-            return {"scene": scene, "passes": passes, "device": getattr(executor, "device", device),
+            return {"scene": scene, "passes": passes, "settings": settings,
                     "pocl_per_host": pocl_per_host,
                     "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
 

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ClboxError
+from ..config import Settings
+from ..errors import ClboxError
 
 
 @dataclass
@@ -63,10 +64,10 @@ def sample_indices(indices: list[int], n: int | None, seed: int = 0) -> list[int
     return sorted(set(ends + rest))
 
 
-def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, device: str | None = None,
+def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, settings: Settings | None = None,
            renderer=None, progress=None) -> VerifyReport:
     """Re-render ``sample`` frames of ``folder`` (None: every frame) and compare with its manifest."""
-    from .anim.manifest import NAME, Manifest
+    from .manifest import NAME, Manifest
 
     folder = Path(folder)
     if not (folder / NAME).is_file():
@@ -78,16 +79,16 @@ def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, device: str |
     chosen = sample_indices(list(manifest.frames), sample, seed)
     for k, index in enumerate(chosen):
         entry = manifest.frames[index]
-        report.checks.append(_check_frame(folder, index, entry, device, renderer))
+        report.checks.append(_check_frame(folder, index, entry, settings, renderer))
         if progress is not None:
             progress(k + 1, len(chosen))
     return report
 
 
-def _check_frame(folder: Path, index: int, entry: dict, device, renderer) -> FrameCheck:
-    from .farm.tasks import frame_metadata, renderer_for
-    from .output import file_checksum, read_image, read_metadata, write_image
-    from .render_still import scene_from_image
+def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> FrameCheck:
+    from ..farm.tasks import frame_metadata, renderer_for
+    from ..output import file_checksum, read_image, read_metadata, write_image
+    from .still import scene_from_image
 
     name = entry.get("file", "?")
     path = folder / name
@@ -106,7 +107,7 @@ def _check_frame(folder: Path, index: int, entry: dict, device, renderer) -> Fra
         return fail(f"its metadata cannot be read: {err}")
     if meta.get("frame_hash") != entry.get("hash"):
         return fail("its frame hash is not the manifest's")
-    r = renderer or renderer_for(device)
+    r = renderer or renderer_for(settings)
     passes = None if path.suffix.lower() == ".exr" else ("RGBA",)
     out = r.render(scene, passes=passes)
     fresh_meta = frame_metadata(scene, int(meta.get("frame", index)), meta.get("animation", ""),

@@ -81,13 +81,13 @@ def _probe_cells(W: int, H: int) -> list[tuple[int, int, int, int]]:
     return cells or [(0, 0, W, H)]
 
 
-def estimate_job(anim, indices: list[int], extra: dict | None = None, *, renderer=None, device=None,
+def estimate_job(anim, indices: list[int], extra: dict | None = None, *, renderer=None, settings=None,
                  suffix: str = ".png", probes: int = 3) -> Estimate:
     """Estimate the serial render time of ``indices`` of ``anim`` (see the module docstring)."""
     from ..farm.tasks import renderer_for
     from ..output import write_image
 
-    r = renderer or renderer_for(device)
+    r = renderer or renderer_for(settings)
     passes = None if suffix.lower() == ".exr" else ("RGBA",)
     first = anim.scene_at(indices[0], extra)
     W, H, aa = int(first.render.width), int(first.render.height), int(first.render.aa)

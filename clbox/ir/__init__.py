@@ -10,7 +10,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Union
 
-from .span import Span
+from ..span import Span
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class Binary:
 
 @dataclass(frozen=True)
 class Func:
-    name: str  # a math function from clbox.dsl.mathfuncs
+    name: str  # a math function from clbox.ir.funcs
     args: tuple["Scalar", ...]
     span: Span | None = field(default=None, compare=False)
 
