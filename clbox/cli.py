@@ -229,6 +229,27 @@ def _as_sets(overrides: dict) -> list[str]:
 
 
 _SIZE = click.option("--size", metavar="WxH", default=None, help="Override the scene's render size.")
+_WAIT = click.option("--wait", is_flag=True, help="If another job holds the output's lock, wait for it to finish "
+                     "(then render only what is missing or stale) instead of exiting at once.")
+
+
+class _Waiting:
+    """on_wait for a lock: one line when the wait starts, then one every 30 s (stderr)."""
+
+    def __init__(self):
+        self.next = 0.0
+
+    def __call__(self, holder: dict, waited: float) -> None:
+        if waited >= self.next:
+            from .jobs.lock import describe
+
+            click.echo(f"waiting for the lock ({describe(holder)}): {waited:.0f} s", err=True)
+            self.next = waited + 30.0
+
+
+def _took_over(message: str | None) -> None:
+    if message:
+        click.echo(f"note: {message}", err=True)
 _AA = click.option("--aa", type=click.IntRange(1, 16), default=None, help="Samples per pixel per axis (2 = 2x2).")
 _SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
                           help="Override any scene key (fractal.scale=2.1, camera.eye=[1,2,3]) or $param (spin=30).")
@@ -280,10 +301,11 @@ def _make_executor(ctx, executor, workers, scheduler):
 @click.option("--tiles", default=None, metavar="WxH",
               help="Split the image into W columns x H rows of tiles rendered as tasks and stitched (seam-free).")
 @_farm_options
+@_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor, workers, scheduler, chunk, retries,
-           max_worker_failures, quiet):
+           max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -300,9 +322,10 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
         result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=_settings(ctx),
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
-                              max_worker_failures=max_worker_failures)
+                              max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting())
     finally:
         ex.close()
+    _took_over(result.get("took_over"))
     click.echo(str(result["path"]))
     click.echo(f"{result['width']}x{result['height']} in {result['seconds']:.2f} s on {result['device']}", err=True)
 
@@ -328,15 +351,16 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
               help="Video frame rate (default: the animation's fps).")
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
 @_farm_options
+@_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video,
-            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, quiet):
+            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
     from .anim.frames import plan
-    from .jobs.sequence import order_tasks, run
+    from .jobs.sequence import job_lock, order_tasks
 
     anim = load_animation(animation, sets)
     frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
@@ -355,7 +379,21 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
     if video is None and not no_video and output is None and frames is None:
         video = job.folder / f"{job.folder.name}.mp4"  # the whole animation in its default folder
     order_tasks([], order)  # a bad --order fails before a cluster starts
-    policy = {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures}
+    # one lock on the folder for the whole command: the preview inside it, the frames and the video
+    lock = job_lock(job).acquire(wait=wait, on_wait=_Waiting())
+    try:
+        _took_over(lock.took_over)
+        _animate(ctx, anim, job, extra, preview, video, fps, order, executor, workers, scheduler,
+                 {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures, "lock": lock},
+                 quiet)
+    finally:
+        lock.release()
+
+
+def _animate(ctx, anim, job, extra, preview, video, fps, order, executor, workers, scheduler, policy, quiet):
+    from .anim.frames import plan
+    from .jobs.sequence import run
+
     with _make_executor(ctx, executor, workers, scheduler) as ex:  # started by the first run that needs it
         if preview:
             every = max(1, anim.preview_every)

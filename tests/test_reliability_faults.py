@@ -465,7 +465,8 @@ def test_read_only_filesystem(namespace_report, small_reference):
     assert rep["first"]["rc"] == 0, rep["first"]
     text = _clean(rep["readonly"])
     assert rep["readonly"]["rc"] == 1, rep["readonly"]
-    assert "frame.0004.png" in text and ("not writable" in text or "Read-only" in text), text
+    # the folder's lock cannot be taken there: the job stops before it renders, naming the folder
+    assert "cannot lock " in text and "mnt/: Read-only file system" in text, text
     assert rep["after_readonly"] == rep["after_first"], "the read-only run changed the folder"
     assert _frames_of(rep["after_first"]) == {k: ref[k] for k in _frames_of(rep["after_first"])}
     assert rep["fixed"]["rc"] == 0, rep["fixed"]

@@ -7,6 +7,7 @@ complete files.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import signal
 import sys
 import threading
@@ -18,6 +19,7 @@ from ..anim.frames import FrameTask, Job
 from ..config import Settings
 from ..errors import ClboxError, RenderError
 from ..version import __version__
+from .lock import OutputLock
 from .manifest import TEMPORARY as MANIFEST_TEMPORARY
 from .manifest import Manifest
 
@@ -33,6 +35,7 @@ class Summary:
     blocked_workers: dict[str, int] = field(default_factory=dict)   # worker -> tasks it failed
     executor: str = "serial"
     where: str = ""                                                 # the executor, described
+    took_over: str | None = None                                    # the crashed job whose lock was taken
 
     @property
     def per_frame(self) -> float:
@@ -90,15 +93,49 @@ def pending(job: Job, manifest: Manifest) -> tuple[list[FrameTask], list[FrameTa
     return todo, done
 
 
+def job_id(job: Job) -> str:
+    """A short name of what the job renders (its frames' hashes), recorded in the folder's lock."""
+    h = hashlib.sha256()
+    for t in sorted(job.tasks, key=lambda t: t.index):
+        h.update(f"{t.index}:{t.hash};".encode())
+    return h.hexdigest()[:12]
+
+
+def job_lock(job: Job, command: str | None = None) -> OutputLock:
+    """The (not yet taken) lock on the job's output folder."""
+    return OutputLock(job.folder, kind="folder", job=job_id(job), command=command or " ".join(sys.argv))
+
+
 def run(job: Job, *, settings: Settings | None = None, progress: bool = True, renderer=None,
         order: str = "linear", executor=None, chunk: int = 1, retries: int | None = None,
-        max_worker_failures: int | None = None) -> Summary:
+        max_worker_failures: int | None = None, lock: OutputLock | bool = True, wait: bool = False,
+        on_wait=None) -> Summary:
     """Render the job's missing or stale frames on an executor (default: this process, serially).
 
-    Workers write frames atomically into the output folder; this process alone writes the manifest,
-    after every frame (serial) or at most every half second (farm) and at the end. Failed frames are
-    retried (``retries``, default 3); a farm worker that fails ``max_worker_failures`` tasks (default
-    3) gets no more of this job's tasks. Ctrl-C leaves only complete files."""
+    The output folder's lock is taken first (``lock=True``; a second job on the folder gets
+    OutputLocked naming the holder, or waits with ``wait``) and held to the end; a caller that holds
+    it already (the CLI, across a preview and the video) passes its OutputLock. Workers write frames
+    atomically into the output folder; this process alone writes the manifest, after every frame
+    (serial) or at most every half second (farm) and at the end. Failed frames are retried
+    (``retries``, default 3); a farm worker that fails ``max_worker_failures`` tasks (default 3) gets
+    no more of this job's tasks. Ctrl-C leaves only complete files."""
+    own_lock = job_lock(job) if lock is True else None
+    if own_lock is not None:
+        own_lock.acquire(wait=wait, on_wait=on_wait)
+    try:
+        summary = _run(job, settings=settings, progress=progress, renderer=renderer, order=order,
+                       executor=executor, chunk=chunk, retries=retries, max_worker_failures=max_worker_failures,
+                       lock=own_lock or (lock if isinstance(lock, OutputLock) else None))
+        if own_lock is not None:
+            summary.took_over = own_lock.took_over
+        return summary
+    finally:
+        if own_lock is not None:
+            own_lock.release()
+
+
+def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retries, max_worker_failures,
+         lock: OutputLock | None) -> Summary:
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
     from ..farm.executors import SerialExecutor
     from ..farm.tasks import run_frames
@@ -177,6 +214,8 @@ def run(job: Job, *, settings: Settings | None = None, progress: bool = True, re
 
     def on_tick(d) -> None:
         save()
+        if lock is not None:
+            lock.check()  # another job took the folder over (this one stalled past its lease): stop
         if executor.name == "serial":
             nxt = [i for items in d.in_flight.values() for i in items]
             if nxt:

@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from ..config import Settings
+from .lock import OutputLock
 from ..version import __version__
 from ..errors import ClboxError, SceneError
 
@@ -60,14 +61,16 @@ class _LateProgress:
 def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), from_file: Path | None = None,
                  settings: Settings | None = None, bits: int | None = None, progress: bool = True, renderer=None,
                  tiles: tuple[int, int] | str | None = None, executor=None, chunk: int = 1,
-                 retries: int | None = None, max_worker_failures: int | None = None) -> dict:
+                 retries: int | None = None, max_worker_failures: int | None = None, lock: bool = True,
+                 wait: bool = False, on_wait=None, command: str | None = None) -> dict:
     """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary.
 
-    With ``tiles`` (columns, rows) or an ``executor``, the image is split into tiles rendered as tasks
-    (on the executor; default: this process) and stitched: the result is the untiled render's bytes."""
-    from ..engine import Renderer
-    from ..output import write_image
+    The output file is locked first (``out/.pic.png.clbox-lock``; OutputLocked names the holder, or
+    ``wait`` for it) and released once written. With ``tiles`` (columns, rows) or an ``executor``,
+    the image is split into tiles rendered as tasks (on the executor; default: this process) and
+    stitched: the result is the untiled render's bytes."""
     from ..scene.loader import load_scene
+    from ..scene.model import scene_hash
 
     if isinstance(tiles, str):
         from ..farm.tiles import parse_tiles
@@ -89,6 +92,26 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
             output.parent.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise ClboxError(f"cannot create the folder {output.parent}: {err.strerror}") from None
+    held = None
+    if lock:
+        held = OutputLock(output, kind="file", job=scene_hash(scene)[:12],
+                          command=command or " ".join(sys.argv)).acquire(wait=wait, on_wait=on_wait)
+    try:
+        result = _render(scene, output, bits=bits, settings=settings, progress=progress, renderer=renderer,
+                         tiles=tiles, executor=executor, chunk=chunk, retries=retries,
+                         max_worker_failures=max_worker_failures)
+    finally:
+        if held is not None:
+            held.release()
+    result["took_over"] = held.took_over if held is not None else None
+    return result
+
+
+def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,
+            max_worker_failures) -> dict:
+    from ..engine import Renderer
+    from ..output import write_image
+
     passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
     if tiles is not None or executor is not None:
         return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, settings=settings, bits=bits,
