@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from .version import __version__
 from .errors import ClboxError
+from .version import __version__
 
 
 class _Group(click.Group):
@@ -297,7 +297,8 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_SCENE_SET
 @click.option("--from", "from_file", type=click.Path(exists=False, dir_okay=False, path_type=Path), default=None,
               help="Re-render from the provenance stored in a clbox image instead of a scene file.")
-@click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None, help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
+@click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None,
+              help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
 @click.option("--tiles", default=None, metavar="WxH",
               help="Split the image into W columns x H rows of tiles rendered as tasks and stitched (seam-free).")
 @_farm_options
@@ -352,10 +353,13 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
 @_farm_options
 @_WAIT
+@click.option("--force", is_flag=True, help="Start even when the frames and video will not fit in the output's "
+              "free space (measured before rendering).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video,
-            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
+            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, force,
+            quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -384,8 +388,8 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
     try:
         _took_over(lock.took_over)
         _animate(ctx, anim, job, extra, preview, video, fps, order, executor, workers, scheduler,
-                 {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures, "lock": lock},
-                 quiet)
+                 {"chunk": chunk, "retries": retries, "max_worker_failures": max_worker_failures, "lock": lock,
+                  "force": force}, quiet)
     finally:
         lock.release()
 
@@ -404,7 +408,7 @@ def _animate(ctx, anim, job, extra, preview, video, fps, order, executor, worker
             pjob = plan(anim, str(job.folder / "preview" / Path(job.pattern).name), pframes, small)
             ps = run(pjob, progress=not quiet, executor=ex, **policy)
             click.echo(f"preview: {ps.line()} -> {pjob.folder}", err=True)
-        summary = run(job, progress=not quiet, order=order, executor=ex, **policy)
+        summary = run(job, progress=not quiet, order=order, executor=ex, video=bool(video), **policy)
     where = f" on {summary.where}" if summary.where and summary.executor != "serial" else ""
     click.echo(f"{anim.name}: {summary.line()}{where}", err=True)
     for line in summary.details():

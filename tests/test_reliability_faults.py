@@ -386,9 +386,9 @@ def sh(*cmd):
     r = subprocess.run(cmd, capture_output=True, text=True)
     return r.returncode, r.stderr.strip()
 
-def animate(frames):
+def animate(frames, *extra):
     r = CliRunner().invoke(cli, ["animate", anim, "--frames", frames, "--size", "48x27", "-q",
-                                 "-o", str(out / "frame.%04d.png")])
+                                 "-o", str(out / "frame.%04d.png"), *extra])
     exc = None if r.exception is None or isinstance(r.exception, SystemExit) else repr(r.exception)
     return {"rc": r.exit_code, "output": r.output[-3000:], "exception": exc}
 
@@ -415,7 +415,9 @@ rep["full"] = []
 for kb in sizes:  # a fresh tmpfs of kb KiB holds the first frames only
     sh("umount", str(out))
     sh("mount", "-t", "tmpfs", "-o", "size=%dk" % kb, "tmpfs", str(out))
-    run = {"kb": kb, "run": animate("0-5")}
+    run = {"kb": kb, "refused": animate("0-5")}  # space before time: measured, refused with numbers
+    run["after_refused"] = state()
+    run["run"] = animate("0-5", "--force")  # started anyway: the disk fills mid-job
     run["after"] = state()
     sh("mount", "-o", "remount,size=4m", str(out))
     run["grown"] = animate("0-5")
@@ -471,6 +473,18 @@ def test_read_only_filesystem(namespace_report, small_reference):
     assert _frames_of(rep["after_first"]) == {k: ref[k] for k in _frames_of(rep["after_first"])}
     assert rep["fixed"]["rc"] == 0, rep["fixed"]
     assert _frames_of(rep["after_fixed"]) == ref
+
+
+def test_a_job_that_will_not_fit_is_refused_before_it_starts(namespace_report):
+    """On a real tiny filesystem: the frames are measured on a probe and the job refused with the
+    numbers, before any frame is written."""
+    for run in namespace_report["full"]:
+        where = f"tmpfs of {run['kb']} KiB"
+        text = _clean(run["refused"])
+        assert run["refused"]["rc"] == 1, (where, run["refused"])
+        assert "needs about" in text and "for 6 frames of 48x27 PNG" in text, (where, text)
+        assert "measured on a probe frame" in text and "--force to start anyway" in text, (where, text)
+        assert not _frames_of(run["after_refused"]), (where, run["after_refused"])
 
 
 def test_full_filesystem_gives_a_clear_error_and_growing_it_completes_the_job(namespace_report, small_reference):

@@ -23,6 +23,7 @@ from .lock import OutputLock
 from .manifest import TEMPORARY as MANIFEST_TEMPORARY
 from .manifest import Manifest
 
+
 @dataclass
 class Summary:
     rendered: int = 0
@@ -87,7 +88,8 @@ def _clean_stale_temporaries(folder: Path) -> None:
 
 def pending(job: Job, manifest: Manifest) -> tuple[list[FrameTask], list[FrameTask]]:
     """(to render, up to date) by the manifest and the files' checksums."""
-    todo, done = [], []
+    todo: list[FrameTask] = []
+    done: list[FrameTask] = []
     for t in job.tasks:
         (done if manifest.is_current(t.index, t.hash, t.path) else todo).append(t)
     return todo, done
@@ -106,10 +108,46 @@ def job_lock(job: Job, command: str | None = None) -> OutputLock:
     return OutputLock(job.folder, kind="folder", job=job_id(job), command=command or " ".join(sys.argv))
 
 
+def check_job_fits(job: Job, todo: list[FrameTask], *, video: bool = False, force: bool = False,
+                   renderer=None, settings: Settings | None = None) -> None:
+    """Before a sequence starts: refuse (NotEnoughMemory / NotEnoughSpace, with the numbers) a frame
+    this process cannot hold, or frames (and the video) that the output filesystem cannot hold, so a
+    job never fails hours later at frame 900. The uncompressed size bounds a frame's file; only when
+    that bound does not fit is a probe frame rendered (at half width and height, scaled by 4) and
+    written to a temporary folder to measure it."""
+    from .preflight import check_memory, check_space, frame_bytes, free_space, render_memory, video_bytes
+
+    if not todo:
+        return
+    scene = todo[0].scene
+    w, h, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
+    suffix = todo[0].path.suffix.lower()
+    mem = render_memory(w, h, dim, todo[0].passes, suffix, None, in_flight=2)
+    check_memory(mem, what=str(job.folder / Path(job.pattern).name))
+    movie = video_bytes(len(job.tasks), w, h) if video else 0
+    shown = f"{w}x{h} {suffix.lstrip('.').upper()}"
+    bound = check_space(job.folder, len(todo), mem.file, movie, force=True, describe=shown)
+    if bound.fits or force:
+        return
+    from ..engine import Renderer
+
+    probe = scene.replace(**{"render.width": max(1, w // 2), "render.height": max(1, h // 2)})
+    frame = (renderer or Renderer(settings=settings)).render(probe, passes=todo[0].passes)
+    per_frame = frame_bytes(frame.passes, suffix) * (w * h) // max(1, (w // 2) * (h // 2))
+    check_space(job.folder, len(todo), per_frame, movie, describe=f"{shown} ({_mib(per_frame)} each, measured on a "
+                f"probe frame)", free_bytes=free_space(job.folder))
+
+
+def _mib(n: int) -> str:
+    from .preflight import human
+
+    return human(n)
+
+
 def run(job: Job, *, settings: Settings | None = None, progress: bool = True, renderer=None,
         order: str = "linear", executor=None, chunk: int = 1, retries: int | None = None,
         max_worker_failures: int | None = None, lock: OutputLock | bool = True, wait: bool = False,
-        on_wait=None) -> Summary:
+        on_wait=None, video: bool = False, force: bool = False) -> Summary:
     """Render the job's missing or stale frames on an executor (default: this process, serially).
 
     The output folder's lock is taken first (``lock=True``; a second job on the folder gets
@@ -118,14 +156,16 @@ def run(job: Job, *, settings: Settings | None = None, progress: bool = True, re
     atomically into the output folder; this process alone writes the manifest, after every frame
     (serial) or at most every half second (farm) and at the end. Failed frames are retried
     (``retries``, default 3); a farm worker that fails ``max_worker_failures`` tasks (default 3) gets
-    no more of this job's tasks. Ctrl-C leaves only complete files."""
+    no more of this job's tasks. Ctrl-C leaves only complete files. Before anything renders, the job
+    is checked to fit in memory and on the output's filesystem (with ``video``: its video too;
+    ``force`` starts it anyway)."""
     own_lock = job_lock(job) if lock is True else None
     if own_lock is not None:
         own_lock.acquire(wait=wait, on_wait=on_wait)
     try:
         summary = _run(job, settings=settings, progress=progress, renderer=renderer, order=order,
                        executor=executor, chunk=chunk, retries=retries, max_worker_failures=max_worker_failures,
-                       lock=own_lock or (lock if isinstance(lock, OutputLock) else None))
+                       lock=own_lock or (lock if isinstance(lock, OutputLock) else None), video=video, force=force)
         if own_lock is not None:
             summary.took_over = own_lock.took_over
         return summary
@@ -135,7 +175,7 @@ def run(job: Job, *, settings: Settings | None = None, progress: bool = True, re
 
 
 def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retries, max_worker_failures,
-         lock: OutputLock | None) -> Summary:
+         lock: OutputLock | None, video: bool, force: bool) -> Summary:
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
     from ..farm.executors import SerialExecutor
     from ..farm.tasks import run_frames
@@ -154,6 +194,7 @@ def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retr
                      "frames": job.animation.frames, "clbox_version": __version__}
     todo, done = pending(job, manifest)
     todo = order_tasks(todo, order)
+    check_job_fits(job, todo, video=video, force=force, renderer=renderer, settings=settings)
     summary = Summary(skipped=len(done))
     own = executor is None
     settings = settings or getattr(executor, "settings", None) or Settings()

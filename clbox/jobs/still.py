@@ -4,11 +4,12 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from ..config import Settings
-from .lock import OutputLock
-from ..version import __version__
 from ..errors import ClboxError, SceneError
+from ..version import __version__
+from .lock import OutputLock
 
 
 def scene_from_image(path: Path, overrides=()):
@@ -36,7 +37,7 @@ class _LateProgress:
     def __init__(self, enabled: bool):
         self.enabled = enabled and sys.stderr is not None
         self.t0 = time.perf_counter()
-        self._p = None
+        self._p: Any = None  # a rich Progress, made once a render has taken a second
 
     def __call__(self, done: int, total: int) -> None:
         if not self.enabled:
@@ -47,7 +48,8 @@ class _LateProgress:
             from rich.console import Console
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-            self._p = Progress(TextColumn("[bold]render"), BarColumn(), TextColumn("{task.completed}/{task.total} tiles"),
+            self._p = Progress(TextColumn("[bold]render"), BarColumn(),
+                               TextColumn("{task.completed}/{task.total} tiles"),
                                TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True), transient=True)
             self._p.start()
             self._task = self._p.add_task("render", total=total)
@@ -82,7 +84,11 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     output = Path(output)
     from ..output import check_output
 
-    check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
+    fmt = check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
+    from .preflight import check_memory, render_memory
+
+    check_memory(render_memory(int(scene.render.width), int(scene.render.height), int(scene.fractal.dim), None,
+                               fmt, bits, tiled=tiles is not None), what=str(output))  # before it is too late
     if tiles is not None:
         from ..farm.tiles import tile_grid
 
