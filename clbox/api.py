@@ -14,14 +14,15 @@ scene loader with the same located errors as on the command line.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Iterable, Mapping, Union
+from typing import TypeAlias
 
 from .config import Settings
 from .engine.render import Frame, Renderer
 from .scene.model import Scene
 
-Overrides = Union[Mapping[str, object], Iterable[str], None]
+Overrides: TypeAlias = Mapping[str, object] | Iterable[str] | None
 
 __all__ = ["Frame", "Renderer", "Scene", "Settings", "animate", "load_animation", "load_scene", "render",
            "verify"]
@@ -68,13 +69,16 @@ def _renderer(settings: Settings | None) -> Renderer:
 def render(scene: Scene | str | Path, overrides: Overrides = None, *, passes: tuple[str, ...] | None = None,
            settings: Settings | None = None) -> Frame:
     """Render a scene (or a scene file) into a Frame of float32 passes (all of them by default)."""
+    resolved: Scene
     if not isinstance(scene, Scene):
-        scene = load_scene(scene, overrides)
+        resolved = load_scene(scene, overrides)
     elif overrides:
         from .scene.loader import dump_scene_toml, scene_from_text
 
-        scene = scene_from_text(dump_scene_toml(scene), f"<{scene.name or 'scene'}>", _sets(overrides))
-    return _renderer(settings).render(scene, passes=passes)
+        resolved = scene_from_text(dump_scene_toml(scene), f"<{scene.name or 'scene'}>", _sets(overrides))
+    else:
+        resolved = scene
+    return _renderer(settings).render(resolved, passes=passes)
 
 
 def animate(animation, output: str | None = None, *, frames: Iterable[int] | None = None,

@@ -30,8 +30,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "animations" / "paper"
@@ -83,7 +84,7 @@ def bench_scene(b: BenchScene, scale: float = 1.0):
         raise FileNotFoundError(f"the benchmark scene {path} is missing")
     scene = load_scene(path)
     w, h = max(1, int(b.size[0] * scale)), max(1, int(b.size[1] * scale))
-    changes = {"render.width": w, "render.height": h, "render.aa": 2 if b.full else 1}
+    changes: dict[str, float] = {"render.width": w, "render.height": h, "render.aa": 2 if b.full else 1}
     if scene.fractal.dim >= 3 and not b.full:
         # simple diffuse shading: lambert + headlight, orbit colour; no AO, specular, shadows or fog
         changes.update({"shading.ao": 0.0, "shading.specular": 0.0, "shading.shadows": 0.0, "shading.fog": 0.0})
@@ -179,7 +180,7 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
         r.render(warm, passes=("RGBA",))  # build + the work-group compile, outside the timing
     _peak_rss_reset()
     rss0 = _peak_rss_mib()
-    runs = {"packet": [], "scalar": []}
+    runs: dict[str, list[tuple[float, float, float]]] = {"packet": [], "scalar": []}
     for i in range(repeats):
         for name, r in (("packet", packet), ("scalar", scalar)):
             if name == "scalar" and i >= 3 and _median([s for s, _, _ in runs["scalar"]]) > 4.0:
@@ -201,9 +202,10 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
     res["cpu_ratio"] = (res["packet"]["cpu_mpix_s"] / res["scalar"]["cpu_mpix_s"]
                         if res["packet"]["cpu_mpix_s"] and res["scalar"]["cpu_mpix_s"] else None)
     iters = counted["fold_iterations"]
+    trips = counted["fold_trips"]
     res["counts"] = {**counted, "per_pixel": {k: v / px for k, v in counted.items()},
-                     "simd_efficiency": iters / (counted["fold_trips"] * counter.config(scene.render.precision, scene).lanes)
-                     if counted["fold_trips"] else None}
+                     "simd_efficiency": (iters / (trips * counter.config(scene.render.precision, scene).lanes)
+                                         if trips else None)}
     res["fold_iterations_per_s"] = iters / res["packet"]["seconds"]
     flops = FOLD_FLOPS.get(b.fold)
     res["fold_flops_per_iteration"] = flops
@@ -268,7 +270,7 @@ def _subprocess_checks(device: str | None, quick: bool) -> dict:
     with tempfile.TemporaryDirectory(prefix="clbox-bench-pocl-") as cache:
         env_c = {**env, "POCL_CACHE_DIR": cache}
         for kernel in ("packet", "scalar"):
-            rows = []
+            rows: list[dict[str, Any]] = []
             for _ in range(2):  # cold (empty PoCL cache), then warm (the same cache, a new process)
                 t0 = time.perf_counter()
                 p = subprocess.run([sys.executable, "-c", probe, str(REPO), kernel], env=env_c, capture_output=True,
@@ -281,7 +283,8 @@ def _subprocess_checks(device: str | None, quick: bool) -> dict:
     # a small frame through the CLI, from process start to file written (warm PoCL cache)
     with tempfile.TemporaryDirectory(prefix="clbox-bench-") as tmp:
         png = Path(tmp) / "small.png"
-        cmd = [sys.executable, "-m", "clbox", "render", str(PAPER / "fig3c.toml"), "--size", "160x90", "-o", str(png), "-q"]
+        cmd = [sys.executable, "-m", "clbox", "render", str(PAPER / "fig3c.toml"), "--size", "160x90",
+               "-o", str(png), "-q"]
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
@@ -318,8 +321,8 @@ def animation_overhead(device: str | None = None, frames: int = 240, size: tuple
     read-back, decode, PNG encoding and writing where not overlapped, the manifest)."""
     from .anim.animation import load_animation
     from .anim.frames import plan
-    from .jobs.sequence import run
     from .engine import Renderer
+    from .jobs.sequence import run
 
     with tempfile.TemporaryDirectory(prefix="clbox-bench-anim-") as tmp:
         anim_file = Path(tmp) / "turn.toml"
@@ -357,7 +360,8 @@ def _still_8k(env, tmp: Path) -> dict:
     png = tmp / "still8k.png"
     wrapper = ("import resource, subprocess, sys, time; t0 = time.perf_counter()\n"
                "p = subprocess.run(sys.argv[1:], capture_output=True)\n"
-               "print(p.returncode, time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n")
+               "print(p.returncode, time.perf_counter() - t0, "
+               "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)\n")
     cmd = [sys.executable, "-m", "clbox", "render", str(PAPER / "fig3c.toml"), "--size", "7680x4320",
            "--set", "shading.ao=0", "--set", "shading.specular=0", "--set", "shading.fog=0",
            "--set", f"render.detail={PEER_DETAIL}", "-o", str(png), "-q"]
@@ -399,9 +403,11 @@ def run_bench(json: bool = False, quick: bool = False, *, device: str | None = N
     cfg = packet.config()
     result = {
         "device": rt.describe(), "cores": peak["cores"], "fma_peak_gflops": peak["gflops"],
-        "fma_peak_kernel": peak["kernel"], "packet": {"lanes": cfg.lanes, "shape": [cfg.pw, cfg.ph],
-                                                      "default_shapes": {str(k): list(v) for k, v in DEFAULT_PACKET.items()}},
-        "repeats": repeats, "quick": quick, "python": sys.version.split()[0], "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "fma_peak_kernel": peak["kernel"],
+        "packet": {"lanes": cfg.lanes, "shape": [cfg.pw, cfg.ph],
+                   "default_shapes": {str(k): list(v) for k, v in DEFAULT_PACKET.items()}},
+        "repeats": repeats, "quick": quick, "python": sys.version.split()[0],
+        "time": time.strftime("%Y-%m-%d %H:%M:%S"),
         "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None, "rows": [],
     }
     for b in SCENES:
@@ -474,12 +480,13 @@ def _footer(result) -> str:
         b = c.get(f"build_{kernel}")
         if b and "build_s" in (b.get("cold") or {}):
             cold, warm = b["cold"], b["warm"] or {}
-            lines.append(f"build ({kernel}): cold {cold['build_s']:.2f} s + first launch {cold['first_launch_s']:.2f} s; "
+            lines.append(f"build ({kernel}): cold {cold['build_s']:.2f} s + "
+                         f"first launch {cold['first_launch_s']:.2f} s; "
                          f"warm (PoCL cache, new process) {warm.get('build_s', float('nan')):.3f} s + "
                          f"{warm.get('first_launch_s', float('nan')):.3f} s; in-process: 0 (memoised)")
     cli = c.get("cli_small_render")
     if cli:
-        lines.append(f"clbox render 160x90, process start to file written: "
+        lines.append("clbox render 160x90, process start to file written: "
                      + (f"{cli['warm_s']:.2f} s (warm; runs {', '.join(f'{t:.2f}' for t in cli['seconds'])})"
                         if cli.get("warm_s") else f"failed: {cli.get('error')}"))
     an = c.get("animation")

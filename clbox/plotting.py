@@ -1,7 +1,7 @@
 """Pictures of shapes: the paper's inversion diagram (Fig. 2b/2c) in 2D, a radius map in 3D/4D."""
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

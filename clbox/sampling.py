@@ -1,7 +1,7 @@
 """Evaluate a shape's radial function on the OpenCL device (``clbox shape sample`` and the tests)."""
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

@@ -19,7 +19,6 @@ Every executor's frames are checked to be byte-identical to serial's.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 import tempfile
@@ -31,9 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 from clbox.anim.animation import load_animation  # noqa: E402
 from clbox.anim.frames import plan  # noqa: E402
-from clbox.jobs.sequence import run  # noqa: E402
 from clbox.farm import LocalExecutor, SerialExecutor  # noqa: E402
 from clbox.farm.tasks import machine_cores  # noqa: E402
+from clbox.jobs.sequence import run  # noqa: E402
 
 
 def _job(anim, out: Path, frames: int, size: tuple[int, int]):

@@ -21,9 +21,9 @@ sys.path.insert(0, str(ROOT))
 
 from clbox.dsl import compile_shape  # noqa: E402
 from clbox.engine import Renderer  # noqa: E402
+from clbox.jobs.still import still_metadata  # noqa: E402
 from clbox.output import contact_sheet, srgb_decode, write_image  # noqa: E402
 from clbox.plotting import inversion_diagram  # noqa: E402
-from clbox.jobs.still import still_metadata  # noqa: E402
 from clbox.scene.loader import load_scene  # noqa: E402
 
 

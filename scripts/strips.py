@@ -16,8 +16,8 @@ sys.path.insert(0, str(ROOT))
 
 from clbox.anim.animation import load_animation  # noqa: E402
 from clbox.anim.frames import plan  # noqa: E402
-from clbox.jobs.sequence import run  # noqa: E402
 from clbox.engine import Renderer  # noqa: E402
+from clbox.jobs.sequence import run  # noqa: E402
 from clbox.output import contact_sheet  # noqa: E402
 
 

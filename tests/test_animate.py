@@ -10,17 +10,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
+from _support import tiny_animation as _tiny_anim
 from click.testing import CliRunner
 
 from clbox.anim.animation import load_animation
 from clbox.anim.frames import frame_hash, plan
-from clbox.jobs.sequence import run
 from clbox.cli import cli
 from clbox.engine import Renderer
+from clbox.jobs.sequence import run
 from clbox.output import read_image, read_metadata
-
-from _support import tiny_animation as _tiny_anim
 
 ANIMS = Path(__file__).resolve().parents[1] / "animations"
 SHIPPED = sorted(p for p in ANIMS.glob("*.toml"))

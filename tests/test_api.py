@@ -60,3 +60,16 @@ def test_frame_save_is_what_clbox_render_writes(tmp_path):
     r = CliRunner().invoke(cli, ["render", str(scene), "--size", "40x24", "-o", str(tmp_path / "cli.png"), "-q"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "api.png").read_bytes() == (tmp_path / "cli.png").read_bytes()
+
+
+def test_a_scene_written_for_a_script(tmp_scene):
+    """A scene file a script writes (on top of the shipped Fig. 3d preset) loads and renders; an error
+    in it names the file, line and key."""
+    import clbox
+    from clbox.errors import ClboxError
+
+    frame = clbox.render(tmp_scene("[render]\nwidth = 20\nheight = 10\n"))
+    assert frame.rgba.shape == (10, 20, 4)
+    bad = tmp_scene("[render]\nwidth = 20\nheight = -10\n", name="bad.toml")
+    with pytest.raises(ClboxError, match=r"bad\.toml:4:1: render\.height must be >= 1, got -10"):
+        clbox.load_scene(bad)

@@ -42,11 +42,6 @@ SCENES = {"2d": SCENE_2D, "3d": SCENE_3D, "4d": SCENE_4D}
 
 
 @pytest.fixture(scope="module")
-def renderer():
-    return Renderer()
-
-
-@pytest.fixture(scope="module")
 def frames(renderer):
     return {k: renderer.render(s) for k, s in SCENES.items()}
 

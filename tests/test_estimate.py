@@ -8,8 +8,8 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from clbox.anim.animation import load_animation
-from clbox.jobs.estimate import _probe_cells, _probe_indices, estimate_job
 from clbox.cli import cli
+from clbox.jobs.estimate import _probe_cells, _probe_indices, estimate_job
 
 ROOT = Path(__file__).resolve().parents[1]
 CUBE = ROOT / "animations" / "cube_rotation.toml"

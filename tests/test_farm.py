@@ -22,17 +22,17 @@ from click.testing import CliRunner
 
 pytest.importorskip("distributed")
 
+from _support import tiny_animation  # noqa: E402
+
 from clbox.anim.animation import load_animation  # noqa: E402
 from clbox.anim.frames import plan  # noqa: E402
-from clbox.jobs.sequence import order_tasks, run  # noqa: E402
 from clbox.cli import cli  # noqa: E402
 from clbox.errors import ClboxError  # noqa: E402
 from clbox.farm import DaskExecutor, LocalExecutor, Policy, SerialExecutor, make_executor, tile_grid  # noqa: E402
 from clbox.farm.tasks import worker_info  # noqa: E402
-from clbox.output import file_checksum, read_image  # noqa: E402
+from clbox.jobs.sequence import order_tasks, run  # noqa: E402
 from clbox.jobs.still import render_still  # noqa: E402
-
-from _support import tiny_animation  # noqa: E402
+from clbox.output import file_checksum, read_image  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE_3D = ROOT / "animations" / "paper" / "fig3d.toml"
@@ -398,8 +398,8 @@ def test_cli_against_dask_scheduler_and_worker_processes(tmp_path):
 
 
 def test_client_rejects_a_frame_it_cannot_see(tmp_path):
-    from clbox.jobs.sequence import _check_visible
     from clbox.farm import Rejected
+    from clbox.jobs.sequence import _check_visible
 
     p = tmp_path / "f.0001.png"
     with pytest.raises(Rejected, match="cannot see it: is the output folder shared"):

@@ -5,14 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clbox.engine import Renderer
 from clbox.engine import reference as ref
 from clbox.scene import Fractal, RenderSettings, Scene, Slice, View
-
-
-@pytest.fixture(scope="module")
-def renderer():
-    return Renderer()
 
 
 def _need_fp64(renderer):

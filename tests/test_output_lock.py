@@ -12,11 +12,10 @@ import time
 from pathlib import Path
 
 import pytest
+from _support import tiny_animation
 from click.testing import CliRunner
 
 from clbox.cli import cli
-
-from _support import tiny_animation
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow

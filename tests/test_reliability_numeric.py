@@ -24,24 +24,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _support import default_expression
 
 from clbox.dsl import compile_shape
 from clbox.errors import ClboxError
 from clbox.sampling import device_rho, shape_source
 from clbox.shapes import all_names, lookup
 
-from _support import default_expression
-
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = sorted((ROOT / "animations" / "paper").glob("*.toml"))
 THUMB = ["render.width=32", "render.height=18"]
-
-
-@pytest.fixture(scope="module")
-def renderer():
-    from clbox.engine import Renderer
-
-    return Renderer()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -201,8 +193,8 @@ def test_frame_hash_separates_builds_that_change_numerics(monkeypatch):
 def test_a_resume_never_mixes_float_and_double_frames(tmp_path, renderer):
     """Frames rendered in float are stale for the same job in double precision (and back)."""
     from clbox.anim.animation import load_animation
-    from clbox.jobs.manifest import Manifest
     from clbox.anim.frames import plan
+    from clbox.jobs.manifest import Manifest
     from clbox.jobs.sequence import pending, run
 
     if not renderer.runtime.has_fp64:

@@ -134,7 +134,7 @@ def _normalise(v) -> np.ndarray:
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def special_directions(dim: int) -> np.ndarray:
     """Axes, diagonals and every {-1, 0, 1}^dim direction (also with -0.0), near-axis directions,
     directions with one zero component, and per dimension the shapes' own special directions."""
@@ -169,14 +169,14 @@ def special_directions(dim: int) -> np.ndarray:
     return np.concatenate(out)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def directions(dim: int) -> np.ndarray:
     return np.concatenate([random_directions(N_RANDOM, dim, seed=dim), special_directions(dim)])
 
 
 # ---- measurement ----------------------------------------------------------------------------------
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def measure(text: str, dim: int) -> dict:
     """Device vs reference for one expression: per precision the max relative error, whether all
     device values are finite and positive, and the worst direction."""
@@ -424,6 +424,7 @@ def test_out_of_range_param_at_bind_time():
 def raw_rho(text: str, dim: int, dirs: np.ndarray, double: bool) -> np.ndarray:
     """device_rho with clbox_guard removed from the entry point, so the emitter's own output shows."""
     import pyopencl as cl
+
     from clbox.runtime import get_runtime
 
     c = compile_shape(text, dim)

@@ -6,7 +6,7 @@ outside the animation or a malformed item is an error naming the item, never sil
 from __future__ import annotations
 
 import re
-from typing import Iterable
+from collections.abc import Iterable
 
 from clbox.errors import ClboxError
 

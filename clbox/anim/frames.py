@@ -17,6 +17,7 @@ from ..errors import ClboxError
 from ..version import __version__
 
 if TYPE_CHECKING:
+    from ..scene.model import Scene
     from .animation import Animation
 
 _PRINTF = re.compile(r"%0?(\d*)d")
@@ -39,7 +40,7 @@ def default_output(anim: Animation) -> str:
 @dataclass
 class FrameTask:
     index: int
-    scene: object
+    scene: Scene
     path: Path
     hash: str
 

@@ -15,17 +15,17 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 
 from .. import ir
 from ..dsl import CheckedShape
-from ..ir.evaluate import evaluate
-from ..ir.funcs import COORDS, FUNCS
-from ..ir.funcs import R as _RAD  # the DSL's trigonometry takes degrees
 from ..errors import DslError
+from ..ir.evaluate import evaluate
+from ..ir.funcs import FUNCS
+from ..ir.funcs import R as _RAD  # the DSL's trigonometry takes degrees
 from ..shapes import registry
 from ..span import Source
 
@@ -72,6 +72,7 @@ class SlotLayout:
 
         limit: the largest magnitude the build's real holds (FLT_MAX in a float build): a larger
         value would reach the kernel as inf, so it is an error naming the argument."""
+        problem: str | None
         for e in self.entries:
             for name in sorted(ir.shape_params(e.node)):
                 if name not in params:
@@ -319,5 +320,5 @@ def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout
                       f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
         entries[name] = entry
     code = "".join(em.out)
-    code += f"#line 1 \"clbox-kernel\"\n"
+    code += "#line 1 \"clbox-kernel\"\n"
     return ShapeProgram(code, layout, entries)

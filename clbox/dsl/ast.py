@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Union
+from typing import TypeAlias
 
 from ..span import Span
 
@@ -68,4 +68,4 @@ class Program:
     body: "Node"
 
 
-Node = Union[Num, ParamRef, Name, Call, BinOp, Neg]
+Node: TypeAlias = Num | ParamRef | Name | Call | BinOp | Neg

@@ -40,6 +40,14 @@ def _number(token: Token) -> float:
     return float(text)
 
 
+def _bin(op: str):
+    """A small factory for _ToAst's binary rules."""
+    def rule(self, meta, children):
+        left, right = children
+        return ast.BinOp(op, left, right, _span(meta))
+    return rule
+
+
 @v_args(meta=True)
 class _ToAst(Transformer_NonRecursive):
     """Lark tree -> AST without recursion, so deep input reaches the resolver's nesting limit."""
@@ -86,12 +94,6 @@ class _ToAst(Transformer_NonRecursive):
     def kwarg(self, meta, children):
         name, value = children
         return ast.Kwarg(str(name), value, _span(name))
-
-    def _bin(op):  # noqa: N805 - a small factory for the binary rules
-        def rule(self, meta, children):
-            left, right = children
-            return ast.BinOp(op, left, right, _span(meta))
-        return rule
 
     union, intersect = _bin("|"), _bin("&")
     add, sub, mul, div, pow = _bin("+"), _bin("-"), _bin("*"), _bin("/"), _bin("^")
@@ -152,7 +154,8 @@ def _syntax_error(err: UnexpectedInput, source: Source) -> DslError:
             what = f"unexpected {_describe(token)}"
         exp = ""
         if expected:
-            exp = "; expected " + (", ".join(expected[:-1]) + " or " + expected[-1] if len(expected) > 1 else expected[0])
+            exp = "; expected " + (", ".join(expected[:-1]) + " or " + expected[-1] if len(expected) > 1
+                                   else expected[0])
         width = len(str(token)) if token is not None and token.type != "$END" else 1
         return DslError(what + exp, source, Span(line, col, line, col + width))
     return DslError("syntax error", source, Span(line, col, line, col + 1))

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from .. import ir
 from ..errors import DslError, did_you_mean
+from ..ir.evaluate import evaluate
+from ..ir.funcs import CONSTANTS, COORDS, FUNCS
 from ..shapes import registry
 from ..span import Source, Span
 from . import ast
-from ..ir.evaluate import evaluate
-from ..ir.funcs import CONSTANTS, COORDS, FUNCS
 
 # A level costs the recursive passes (resolver, printer, codegen) about 5 Python frames: 100 levels
 # take about half of the default recursion limit, the rest is left to the caller (pytest, click).
@@ -94,7 +95,8 @@ class Resolver:
             if not self.in_formula:
                 raise self.error(f"the coordinate '{n.name}' can only be used inside gauge(...)", n.span)
             if i >= self.dim:
-                raise self.error(f"'{n.name}' is not a coordinate in {self.dim}D (use {', '.join(COORDS[:self.dim])})", n.span)
+                raise self.error(f"'{n.name}' is not a coordinate in {self.dim}D "
+                                 f"(use {', '.join(COORDS[:self.dim])})", n.span)
             return _Val(ir.Coord(i, n.span), None, n.span)
         if registry.lookup(n.name):  # a shape with all-default arguments may be written bare: sphere
             return self.map_Call(ast.Call(n.name, (), (), n.span, n.span))
@@ -116,12 +118,13 @@ class Resolver:
             kind = "union" if n.op == "|" else "intersect"
             word = "union" if n.op == "|" else "intersection"
             # a | b | c parses as ((a | b) | c): walk that left spine in a loop, one level however long
-            operands, chain = [], n
+            operands: list[ast.Node] = []
+            chain: ast.Node = n
             while isinstance(chain, ast.BinOp) and chain.op == n.op:
                 operands.append(chain.right)
                 chain = chain.left
             operands.append(chain)
-            kids = []
+            kids: list[ir.Shape] = []
             for operand in reversed(operands):
                 side = self.node(operand)
                 if side.shape is None:
@@ -180,7 +183,7 @@ class Resolver:
     # -- binding a shape call to its registry signature -------------------------------------------
     def bind(self, n: ast.Call, prim: registry.Primitive) -> ir.Shape:
         specs = prim.params_for(self.dim)
-        bound: dict[str, object] = {}
+        bound: dict[str, Any] = {}  # an ast.Node, or a list of them for a 'shapes' parameter
         spans: dict[str, Span] = {}
         positional = list(n.args)
         i = 0

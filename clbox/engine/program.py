@@ -22,10 +22,10 @@ import numpy as np
 from ..codegen import assemble, emit_shapes
 from ..codegen.shapes import SlotLayout
 from ..dsl import CheckedShape, compile_shape
-from ..ir.evaluate import evaluate
 from ..dsl.parser import parse
 from ..dsl.resolve import Resolver
 from ..errors import DslError, RenderError, SceneError
+from ..ir.evaluate import evaluate
 from ..scene.model import Scene, vector_for_dim
 from ..span import Source
 
@@ -156,7 +156,8 @@ def _shape_signature(shape) -> str:
 
 def compile_scene_shapes(scene: Scene) -> tuple[CheckedShape, CheckedShape]:
     dim = scene.fractal.dim
-    return _compiled(scene.fractal.shape, "fractal.shape", dim), _compiled(scene.fractal.min_shape, "fractal.min_shape", dim)
+    return (_compiled(scene.fractal.shape, "fractal.shape", dim),
+            _compiled(scene.fractal.min_shape, "fractal.min_shape", dim))
 
 
 @functools.lru_cache(maxsize=256)
@@ -358,7 +359,8 @@ def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
     rotate = dim in (2, 3) and f.rotation_angle % 360.0 != 0.0
     put("ROTATE", 1.0 if rotate else 0.0)
     if rotate:
-        put("ROT", rotation_matrix2(f.rotation_angle) if dim == 2 else rotation_matrix3(f.rotation_axis, f.rotation_angle))
+        put("ROT", rotation_matrix2(f.rotation_angle) if dim == 2
+            else rotation_matrix3(f.rotation_axis, f.rotation_angle))
     if dim == 4:
         R = slice_matrix(scene.slice)
         # P4 = x*R[:,0] + y*R[:,1] + z*R[:,2] + w*R[:,3]

@@ -13,15 +13,16 @@ tiles are kept between frames of the same size; programs are built once per stru
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any
 
 import numpy as np
 
-from ..config import Settings
+from ..config import Settings, SettingsError
 from ..errors import RenderError, SceneError
-from ..scene.model import Scene
 from ..output.colour import srgb_decode
+from ..scene.model import Scene
 from . import program as prog_mod
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 
@@ -76,7 +77,7 @@ class Frame:
         except OSError as err:
             raise RenderError(f"cannot create the folder {path.parent}: {err.strerror}") from None
 
-        meta = {"clbox_version": __version__, "kernel_hash": self.kernel_hash}
+        meta: dict[str, Any] = {"clbox_version": __version__, "kernel_hash": self.kernel_hash}
         if self.scene is not None:
             meta = {"scene": self.scene.to_dict(), **meta}
         return write_image(path, self.passes, meta, bits=bits)
@@ -166,7 +167,10 @@ class Renderer:
         from ..runtime import get_runtime
 
         # explicit arguments beat the settings object, which the CLI builds from flags and CLBOX_*
-        settings = (settings or Settings()).with_(device=device, kernel=kernel, lanes=lanes)
+        try:
+            settings = (settings or Settings()).with_(device=device, kernel=kernel, lanes=lanes)
+        except SettingsError as err:
+            raise RenderError(str(err)) from None
         self.settings = settings
         self.runtime = get_runtime(settings.device)
         self.tile_size = (tile_size, tile_size) if isinstance(tile_size, int) else tuple(tile_size)
@@ -272,7 +276,7 @@ class Renderer:
         W, H = int(scene.render.width), int(scene.render.height)
         rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
         if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
-            raise RenderError(f"region {tuple(region)} is not inside the {W}x{H} image")
+            raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
         dtype = self._dtype(scene)
         values = prog_mod.fill_values(ep, scene, dtype)
         rt = self.runtime

@@ -20,10 +20,9 @@ The caller's ``on_done(item, result, outcome)`` records a finished item (and may
 """
 from __future__ import annotations
 
-import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from ..errors import ClboxError, RenderError
 

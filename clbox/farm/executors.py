@@ -26,7 +26,8 @@ import signal
 import threading
 import time
 import uuid
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 from ..config import Settings
 from ..errors import ClboxError
@@ -158,6 +159,7 @@ class SerialExecutor(Executor):
         if self._pending is not None:  # the frame rendered last time: its write starts now
             key, finish, payload, partial = self._pending
             self._pending = None
+            assert self._writer is not None  # made by _start(): only a started executor has a frame pending
             self._writing = (key, self._writer.submit(finish, payload, partial))
         if not self._queue:
             return self._settle()
@@ -327,7 +329,7 @@ class DaskExecutor(Executor):
                 self._submit(t)
 
     def wait(self, timeout: float) -> list:
-        out = []
+        out: list[tuple] = []
         try:
             fut = self._done.get(timeout=timeout)
         except queue.Empty:
@@ -377,7 +379,7 @@ class DaskExecutor(Executor):
         """On interruption: what has finished is kept, what has not is cancelled (a frame being
         written still lands atomically, or not at all)."""
         self._cancel_all()
-        out = []
+        out: list[tuple] = []
         while True:
             try:
                 fut = self._done.get_nowait()
@@ -417,7 +419,7 @@ class LocalExecutor(DaskExecutor):
         if self.n_workers < 1:
             raise ClboxError(f"--workers {workers}: need at least 1 worker")
         self.pocl_threads = pocl_threads or max(1, cores // self.n_workers)
-        self.cluster = None
+        self.cluster: Any = None  # a distributed.LocalCluster (untyped), once started
 
     def _start(self) -> None:
         try:
@@ -496,7 +498,7 @@ def make_executor(kind: str | None = None, *, workers: int | None = None, schedu
     if scheduler and kind != "dask":
         raise ClboxError(f"--scheduler needs --executor dask (got --executor {kind})")
     if workers and kind != "local":
-        raise ClboxError(f"--workers is for --executor local (the dask executor uses the cluster's workers)")
+        raise ClboxError("--workers is for --executor local (the dask executor uses the cluster's workers)")
     if kind == "serial":
         return SerialExecutor(settings, renderer=renderer)
     if kind == "local":

@@ -155,7 +155,7 @@ def _failure(err: BaseException, kind: str = "render") -> list:
 
 # ----------------------------------------------------------------------------------- frame tasks
 
-def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float, kernel_hash: str) -> dict:
+def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float | None, kernel_hash: str) -> dict:
     """The provenance stored in every frame file (key order is part of the file's bytes)."""
     from ..version import __version__
 
@@ -166,8 +166,8 @@ def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: floa
 def _check_same_code(frame: dict) -> None:
     """The frame hash covers clbox's version and kernel sources: a worker whose installation
     differs from the client's would write frames the manifest cannot vouch for."""
-    from ..version import __version__
     from ..anim.frames import frame_hash
+    from ..version import __version__
 
     if frame_hash(frame["scene"], Path(frame["path"])) != frame["hash"]:
         raise ClboxError(f"this worker's clbox (version {__version__}, kernels in "
@@ -210,7 +210,7 @@ def write_phase(payload: dict, partial: dict) -> dict:
 
     done, failed = {}, dict(partial["failed"])
     builds = 0
-    for frame, out, seconds, builds in partial["rendered"]:
+    for frame, out, seconds, builds in partial["rendered"]:  # noqa: B007  (the last frame's count is returned)
         index = frame["index"]
         try:
             meta = frame_metadata(frame["scene"], index, payload["animation"], frame["hash"], payload["fps"],
@@ -232,7 +232,9 @@ def run_frames(payload: dict) -> dict:
     return write_phase(payload, render_phase(payload))
 
 
-run_frames.phases = (render_phase, write_phase)  # the serial executor overlaps the two
+# the serial executor overlaps the two. A function attribute is plain Python, but mypy does not model
+# attributes set on functions (and ruff's B010 rejects setattr with a constant name).
+run_frames.phases = (render_phase, write_phase)  # type: ignore[attr-defined]
 
 
 # ------------------------------------------------------------------------------------ tile tasks
@@ -246,7 +248,8 @@ def run_tiles(payload: dict, renderer=None) -> dict:
     done, failed = {}, {}
     scene = payload["scene"]
     for tile in payload["tiles"]:
-        tid, x0, y0, w, h = tile["id"], *tile["region"]
+        tid = tile["id"]
+        x0, y0, w, h = tile["region"]
         try:
             _fault(tid, tile.get("attempt", 1))
             r = renderer or renderer_for(payload.get("settings"))

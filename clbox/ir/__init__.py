@@ -8,7 +8,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
-from typing import Union
+from typing import TypeAlias
 
 from ..span import Span
 
@@ -55,7 +55,7 @@ class Func:
     span: Span | None = field(default=None, compare=False)
 
 
-Scalar = Union[Const, Param, Coord, Unary, Binary, Func]
+Scalar: TypeAlias = Const | Param | Coord | Unary | Binary | Func
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Host-side evaluation of scalar IR in float64: shape arguments per frame, gauge formulas for checks."""
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

@@ -6,8 +6,8 @@ with ``rad`` is converted to degrees by the parser.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

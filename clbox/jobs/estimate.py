@@ -94,7 +94,7 @@ def estimate_job(anim, indices: list[int], extra: dict | None = None, *, rendere
     cells = _probe_cells(W, H)
     probe_px = sum(w * h for _, _, w, h in cells)
 
-    host = []
+    host: list[float] = []
 
     def probe_seconds(i) -> float:
         scene = anim.scene_at(i, {**(extra or {}), "render.aa": 1})

@@ -12,8 +12,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..fsutil import make_public
 from ..errors import RenderError
+from ..fsutil import make_public
 
 NAME = "manifest.json"
 VERSION = 1

@@ -5,8 +5,8 @@ sRGB files), provenance metadata and atomic writes are the same for every comman
 """
 from .colour import srgb_decode, srgb_encode, to_display, to_display_uint8
 from .images import (
-    check_output,
     SUPPORTED_EXTENSIONS,
+    check_output,
     file_checksum,
     image_info,
     read_display,

@@ -18,15 +18,17 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping
+from typing import Any
 
 import numpy as np
 
-from ..fsutil import make_public
 from ..errors import RenderError
+from ..fsutil import make_public
 from .colour import dequantise, quantise, srgb_decode, srgb_encode, to_display
 
+oiio: Any  # the OpenImageIO module (untyped here, see pyproject.toml), or None where it is missing
 try:  # tolerate a missing OIIO at import time so the CLI can report it as a RenderError
     import OpenImageIO as oiio
 except ImportError:  # pragma: no cover - exercised only on broken installs
@@ -221,6 +223,7 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
         )
     params, software = _metadata_json(metadata, path)
 
+    names: Sequence[str]
     if fmt == "exr":
         data = _data_passes(passes, height, width, path)
         names = list(_BEAUTY)

@@ -9,12 +9,14 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import RenderError
 from .images import read_image, write_image
 
+oiio: Any  # the OpenImageIO module (untyped here, see pyproject.toml), or None where it is missing
 try:
     import OpenImageIO as oiio
 except ImportError:  # pragma: no cover
@@ -134,7 +136,8 @@ def contact_sheet(
     return write_image(output, {"RGBA": canvas}, metadata)
 
 
-def tile_origin(index: int, *, columns: int, thumb_width: int, cell_height: int, label: bool = False) -> tuple[int, int]:
+def tile_origin(index: int, *, columns: int, thumb_width: int, cell_height: int,
+                label: bool = False) -> tuple[int, int]:
     """(x, y) of thumbnail ``index``'s top-left corner: the layout rule, for callers and tests."""
     row, col = divmod(index, columns)
     strip = _LABEL_HEIGHT if label else 0

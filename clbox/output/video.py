@@ -130,7 +130,7 @@ def _output_args(codec: str, ext: str, crf: int, deep: bool, width: int, height:
 
 def _stderr_tail(path: Path) -> str:
     try:
-        with open(path, "r", errors="replace") as handle:
+        with open(path, errors="replace") as handle:
             lines = deque((line.rstrip() for line in handle), maxlen=_STDERR_TAIL)
     except OSError:
         return "(no ffmpeg output)"
@@ -210,9 +210,10 @@ def encode_video(
     try:
         with os.fdopen(log_fd, "wb") as log_handle:
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log_handle)
+            assert proc.stdin is not None  # stdin=PIPE
             broken = False
             try:
-                for index, frame_path in enumerate(paths):
+                for frame_path in paths:
                     pixels = read_display(frame_path, dtype=dtype)
                     if pixels.shape[:2] != (height, width):
                         raise RenderError(

@@ -2,8 +2,8 @@
 
 A PoCL CPU device is chosen by default with no environment needed; a device spec (``--device``,
 ``CLBOX_DEVICE`` or pyopencl's own ``PYOPENCL_CTX``, read into clbox.config.Settings at the edge)
-chooses another as ``platform[:device]`` by index or by a case-insensitive piece of the name. Everything is created lazily so ``clbox --help`` stays fast and
-each farm worker builds its own context.
+chooses another as ``platform[:device]`` by index or by a case-insensitive piece of the name.
+Everything is created lazily so ``clbox --help`` stays fast and each farm worker builds its own context.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from ..errors import DeviceError, KernelBuildError
 
@@ -119,9 +120,9 @@ class Runtime:
     Programs are memoised by sha256(source + options + device), kernels by (program, name), so a
     process builds each kernel structure once however many frames it renders (``builds`` counts)."""
 
-    device: object
-    context: object = None
-    queue: object = None
+    device: Any  # pyopencl objects (untyped)
+    context: Any = None
+    queue: Any = None
     builds: int = 0
     _programs: dict = field(default_factory=dict)
     _kernels: dict = field(default_factory=dict)

@@ -16,8 +16,9 @@ unspecified default to the scene's dimension (`vector_for_dim`).
 import dataclasses
 import hashlib
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 
 def _f(default, **meta):
@@ -158,7 +159,9 @@ class Scene:
     shading: Shading = _sub(Shading)
     shading2d: Shading2D = _sub(Shading2D)
 
-    __hash__ = None  # params is a dict; use scene_hash() for a stable identity
+    # params is a dict; use scene_hash() for a stable identity. Setting __hash__ = None is how the data
+    # model marks a class unhashable; typeshed types object.__hash__ as a method, so mypy rejects it.
+    __hash__ = None  # type: ignore[assignment]
 
     def to_dict(self) -> dict[str, Any]:
         """Every resolved value, JSON-ready (tuples become lists), in TOML layout."""

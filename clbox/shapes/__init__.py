@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import registry
+# Importing these modules registers their shapes, in this order (the order of REGISTRY).
+# isort: off
 from . import generic, combinators  # noqa: F401  (registration)
 from . import planar, solid, four  # noqa: F401  (registration)
+# isort: on
 from .registry import REGISTRY, all_names, lookup
 
 
@@ -48,7 +50,10 @@ def _maker(name: str):
         parts = [_arg(a) for a in args] + [f"{k}={_arg(v)}" for k, v in kwargs.items()]
         return ShapeExpr(f"{name}({', '.join(parts)})")
     make.__name__ = name
-    prim, _ = lookup(name)
+    found = lookup(name)
+    if found is None:
+        raise AttributeError(name)
+    prim, _ = found
     make.__doc__ = prim.doc
     return make
 

@@ -74,7 +74,7 @@ def _rotate_params(dim: int):
 def rotation_matrix(dim: int, angles) -> np.ndarray:
     """Matrix M with q_shape = M q: the plane rotations applied in PLANES order (float64)."""
     m = np.eye(dim)
-    for (name, (i, j)), deg in zip(PLANES[dim], angles):
+    for (_name, (i, j)), deg in zip(PLANES[dim], angles):
         c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
         r = np.eye(dim)
         r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
@@ -93,7 +93,7 @@ def _rotate_emit(c) -> str:
 def _rotate_ref(q, v, kids, dim, **_):
     # Independent of rotation_matrix: rotate the points plane by plane.
     p = q.copy()
-    for (name, (i, j)), deg in zip(PLANES[dim], v):
+    for (_name, (i, j)), deg in zip(PLANES[dim], v):
         c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
         pi, pj = p[:, i].copy(), p[:, j].copy()
         p[:, i] = c * pi - s * pj

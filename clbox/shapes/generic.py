@@ -1,11 +1,13 @@
 """Shapes defined in every dimension: ball, cube, cross (L1 ball), p-norm ball and the gauge escape hatch."""
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .registry import ParamSpec, Primitive, l1, linf, norm, register
 
-_POS = dict(lo=0.0, lo_open=True)
+_POS: dict[str, Any] = dict(lo=0.0, lo_open=True)
 
 register(Primitive(
     name="ball", params=[ParamSpec("r", default=1.0, **_POS, doc="radius")],
@@ -24,7 +26,8 @@ register(Primitive(
 ))
 
 register(Primitive(
-    name="cross", params=[ParamSpec("h", default=1.0, **_POS, doc="vertex radius (vertices at distance h on the axes)")],
+    name="cross",
+    params=[ParamSpec("h", default=1.0, **_POS, doc="vertex radius (vertices at distance h on the axes)")],
     emit=lambda c: f"return {c.slot(0)} * v_len(q) / clbox_l1(q);",
     reference=lambda q, v, kids, dim, **_: v[0] * norm(q) / l1(q),
     doc="L1 ball |x|_1 <= h: diamond / octahedron / 16-cell with vertices on the axes at distance h "
@@ -45,7 +48,8 @@ register(Primitive(
     name="pnorm",
     params=[ParamSpec("r", default=1.0, **_POS, doc="radius on the axes"),
             ParamSpec("p", default=2.0, lo=0.05, hi=1e4, doc="exponent: 2 ball, 1 cross, large -> cube")],
-    emit=lambda c: (f"vec_t a = v_abs(q); lane_t m = clbox_linf(q); vec_t t = v_pow(v_divs(a, m), {c.lane(c.slot(1))}); "
+    emit=lambda c: (f"vec_t a = v_abs(q); lane_t m = clbox_linf(q); "
+                    f"vec_t t = v_pow(v_divs(a, m), {c.lane(c.slot(1))}); "
                     f"return {c.slot(0)} * v_len(q) / (m * L_POW(v_hsum(t), L((real)1 / {c.slot(1)})));"),
     reference=_pnorm_ref,
     doc="p-norm ball |x|_p <= r: p = 2 is the ball, p -> infinity the cube (the sphere-to-cube morph)",

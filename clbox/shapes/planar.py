@@ -9,6 +9,7 @@ intersection or log-domain formulas) so the two can check each other.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -18,12 +19,12 @@ TWO_D = frozenset({2})
 
 # Sizes (semi-axes, radii) are kept inside [1e-6, 1e6]: every intermediate (q / a, rho^2) then stays
 # well inside float32's range, and no fractal has a use for a wider span.
-SIZE = dict(lo=1e-6, hi=1e6)
+SIZE: dict[str, Any] = dict(lo=1e-6, hi=1e6)
 
 # Gielis radii can overflow or underflow for large exponents (|cos|^1000, S^(-1/0.001)); they are
 # clamped to [SUPER_MIN, SUPER_MAX] so every direction gets a finite positive radius. Exponents are
 # kept >= 1e-6 (not merely > 0) so no float32 slot can become a denormal or zero.
-EXPONENT = dict(lo=1e-6, hi=1000.0)
+EXPONENT: dict[str, Any] = dict(lo=1e-6, hi=1000.0)
 SUPER_MIN, SUPER_MAX = 1e-6, 1e6
 LOG_SUPER_MAX = math.log(SUPER_MAX)
 

@@ -1,7 +1,7 @@
 """Float64 NumPy evaluation of a whole shape tree: the oracle the OpenCL code is tested against."""
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

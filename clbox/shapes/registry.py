@@ -6,8 +6,9 @@ Python API, documentation and tests all read from here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence, Set
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -53,7 +54,9 @@ class ParamSpec:
         if self.lo is not None or self.hi is not None:
             lo = "-inf" if self.lo is None else _fmt(self.lo)
             hi = "inf" if self.hi is None else _fmt(self.hi)
-            rng = f" in {'(' if self.lo_open or self.lo is None else '['}{lo}, {hi}{')' if self.hi_open or self.hi is None else ']'}"
+            opening = "(" if self.lo_open or self.lo is None else "["
+            closing = ")" if self.hi_open or self.hi is None else "]"
+            rng = f" in {opening}{lo}, {hi}{closing}"
         dflt = "" if self.default is None else f" = {_fmt(self.default)}"
         return f"{self.name}{dflt}{rng}"
 
@@ -103,7 +106,7 @@ class Primitive:
     nslots: Callable[[int], int] | None = None
     doc: str = ""
     category: str = "primitive"  # primitive | combinator | transform
-    aliases: dict[str, frozenset[int]] = field(default_factory=dict)  # name -> dims it is valid in
+    aliases: dict[str, Set[int]] = field(default_factory=dict)  # name -> dims it is valid in
 
     def params_for(self, dim: int) -> tuple[ParamSpec, ...]:
         return tuple(self.params(dim) if callable(self.params) else self.params)

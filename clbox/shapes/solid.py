@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -108,7 +109,8 @@ _ABC = [ParamSpec("a", default=1.0, **SIZE, doc="half-extent along x"),
 
 register(Primitive(
     name="box", dims=THREE_D, params=_ABC,
-    emit=lambda c: (f"vec_t d = v_div(v_abs(q), v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
+    emit=lambda c: (f"vec_t d = v_div(v_abs(q), "
+                    f"v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
                     f"return v_len(q) / v_hmax(d);"),
     reference=_box_ref,
     doc="axis-aligned box with half-extents a, b, c along x, y, z (box(h, h, h) is cube(h))",
@@ -223,8 +225,8 @@ def _ss3_ref(q, v, kids, dim, **_):
     return np.sqrt(i2)
 
 
-_M = dict(lo=-20.0, hi=20.0)
-_ANGLE = dict(lo=-360.0, hi=360.0)
+_M: dict[str, Any] = dict(lo=-20.0, hi=20.0)
+_ANGLE: dict[str, Any] = dict(lo=-360.0, hi=360.0)
 
 register(Primitive(
     name="supershape3", dims=THREE_D,
