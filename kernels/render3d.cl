@@ -7,6 +7,7 @@
  * the last valid pixel and are not written. The march, the normal, AO, shadows and shading run lane-wise
  * with masks, so every pixel gets exactly the operations of the scalar kernel.
  *
+ * Depth of field (camera.aperture > 0): each sub-sample's ray starts on a thin lens (clbox_thin_lens).
  * aa x aa stratified sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their
  * pre-tone-map colours averaged in a fixed order, then tone map, CSB and 1/gamma: RGBA is the DISPLAY
  * colour. The other passes come from the sub-sample with the nearest hit (the first sub-sample if all
@@ -46,15 +47,18 @@ typedef struct {
     clbox_trap_t trap;
 } clbox_sample3d_t;
 
-/* One ray per lane from the eye along (dx, dy, dz); (cx, cy) the screen coordinate (background gradient). */
-static void clbox_trace(lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy, mask_t valid,
+typedef struct {
+    lane_t x, y, z;
+} clbox_lanes3_t;
+
+/* One ray per lane from `from` along (dx, dy, dz); (cx, cy) the screen coordinate (background gradient). */
+static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy, mask_t valid,
                         const clbox_frac_t *F, __global const real *restrict P, clbox_sample3d_t *out,
                         clbox_work_t *work) {
     const int max_steps = (int)P[CLBOX_SL_MAX_STEPS];
     const real detail = P[CLBOX_SL_DETAIL];
     const real fudge = P[CLBOX_SL_FUDGE];
     const real max_dist = P[CLBOX_SL_MAX_DIST];
-    const real3 from = clbox_load3(P, CLBOX_SL_EYE);
     clbox_trap_t trap = clbox_trap_start();
     lane_t total = L(0), eps = L(0), steps = L(0);
     mask_t act = valid, hit = MASK_FALSE;
@@ -209,6 +213,49 @@ static void clbox_trace(lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy, m
     out->trap = clbox_trap_sel(hit, t, out->trap);
 }
 
+/* A hash of a pixel's image coordinates to [0, 1) (Wang-style integer mixing; 24 bits, exact in float):
+ * the per-pixel rotation of the lens samples, so neighbouring pixels decorrelate and a tile, a region or
+ * a farm task gives the pixel the same samples as the whole frame. */
+CLBOX_FN real clbox_pixel_hash(uint x, uint y, uint salt) {
+    uint h = x * 0x8da6b343u ^ y * 0xd8163841u ^ salt * 0xcb1ab31fu;
+    h ^= h >> 16;
+    h *= 0x7feb352du;
+    h ^= h >> 15;
+    h *= 0x846ca68bu;
+    h ^= h >> 16;
+    return (real)(h >> 8) * (real)(1.0 / 16777216.0);
+}
+
+/* The thin lens (math as pbrt's perspective camera): the lens point of sample k, a point of the disc of
+ * radius `aperture` (Shirley-Chiu concentric mapping of the k-th point of the R2 sequence, rotated per
+ * pixel), in the camera's right/up plane; the ray goes from there through the point where the pinhole ray
+ * meets the plane at `focus` along the view axis, so that plane stays sharp. */
+static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, real focus, real3 eye, real3 fwd,
+                            real3 right, real3 up, lane_t *dx, lane_t *dy, lane_t *dz, clbox_lanes3_t *from) {
+    /* the sample's R2 point is computed once for all lanes (the same scalar code in every build, so
+     * no lane can get it through a fused multiply-add that another build does not use) */
+    real uk = (real)k * (real)0.7548776662466927, vk = (real)k * (real)0.5698402909980532;
+    uk -= floor(uk);
+    vk -= floor(vk);
+    lane_t u = ru + uk, v = rv + vk;
+    u = (real)2 * (u - L_FLOOR(u)) - (real)1;
+    v = (real)2 * (v - L_FLOOR(v)) - (real)1;
+    const mask_t wide = L_ABS(u) > L_ABS(v);
+    lane_t r = L_SEL(wide, u, v);
+    lane_t phi = L_SEL(wide, (real)M_PI_4 * (v / u), (real)M_PI_2 - (real)M_PI_4 * (u / v));
+    phi = L_SEL(r == (real)0, L(0), phi);
+    const lane_t lu = aperture * r * L_COS(phi), lv = aperture * r * L_SIN(phi);
+    from->x = eye.x + lu * right.x + lv * up.x;
+    from->y = eye.y + lu * right.y + lv * up.y;
+    from->z = eye.z + lu * right.z + lv * up.z;
+    const lane_t t = focus / (*dx * fwd.x + *dy * fwd.y + *dz * fwd.z);
+    lane_t ex = eye.x + t * *dx - from->x, ey = eye.y + t * *dy - from->y, ez = eye.z + t * *dz - from->z;
+    const lane_t el = L_SQRT(ex * ex + ey * ey + ez * ez);
+    *dx = ex / el;
+    *dy = ey / el;
+    *dz = ez / el;
+}
+
 __kernel void clbox_render3d(__global const real *restrict P, const int x0, const int y0, const int tw,
                              const int th, const int W, const int H, const int passmask,
                              __global float *restrict rgba, __global float *restrict zbuf,
@@ -221,6 +268,16 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
     const real3 up = clbox_load3(P, CLBOX_SL_UP);
     const real fov = P[CLBOX_SL_FOV];
     const real aspect = (real)W / (real)H;
+    const real3 eye = clbox_load3(P, CLBOX_SL_EYE);
+    const real aperture = P[CLBOX_SL_APERTURE], focus = P[CLBOX_SL_FOCUS];
+    lane_t ru = L(0), rv = L(0);
+    if (aperture > (real)0) {
+        for (int k = 0; k < CLBOX_W; k++) {
+            const uint ix = (uint)L_LANE(px, k), iy = (uint)L_LANE(py, k);
+            L_SETLANE(ru, k, clbox_pixel_hash(ix, iy, 1u));
+            L_SETLANE(rv, k, clbox_pixel_hash(ix, iy, 2u));
+        }
+    }
     col_t acc = c_make(L(0), L(0), L(0));
     clbox_sample3d_t best, s;
     /* every field set: the first sample always replaces it, but a select still reads it */
@@ -238,7 +295,13 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
             lane_t dy = fwd.y + cx * right.y + cy * up.y;
             lane_t dz = fwd.z + cx * right.z + cy * up.z;
             lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
-            clbox_trace(dx / dl, dy / dl, dz / dl, cx, cy, valid, &F, P, &s, &work);
+            dx = dx / dl;
+            dy = dy / dl;
+            dz = dz / dl;
+            clbox_lanes3_t from = {L(eye.x), L(eye.y), L(eye.z)};
+            if (aperture > (real)0)
+                clbox_thin_lens(sy * n + sx, ru, rv, aperture, focus, eye, fwd, right, up, &dx, &dy, &dz, &from);
+            clbox_trace(from, dx, dy, dz, cx, cy, valid, &F, P, &s, &work);
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             mask_t better = (best.z < (real)0) | (s.z < best.z);
             best.z = L_SEL(better, s.z, best.z);

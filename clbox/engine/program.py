@@ -4,7 +4,9 @@ The structure (and so the source) depends only on the dimension, the two shape e
 the fractal kind, whether min_scale is "ratio", the precision, and the kernel configuration (scalar or
 packet execution, lanes, packet shape, normal stencil). Every number (fractal, camera, shading,
 $params) is written into the parameter buffer P, whose engine part has the fixed layout
-``ENGINE_SLOTS`` (offsets reach the kernel as ``CLBOX_SL_<NAME>`` defines); shape slots follow it.
+``engine_slots()`` (offsets reach the kernel as ``CLBOX_SL_<NAME>`` defines); shape slots follow it. A
+scene field declares its own slot (clbox.scene.model, ``slot=``); slots computed from several values
+are ``DERIVED_SLOTS``.
 
 Packet execution: each work-item renders a packet of ``lanes`` neighbouring pixels (a ``pw`` x ``ph``
 tile) in ``floatN`` lanes with masks; scalar execution (``lanes`` = 1) is the one-pixel-per-work-item
@@ -15,7 +17,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -29,29 +33,136 @@ from ..ir.evaluate import evaluate
 from ..scene.model import Scene, vector_for_dim
 from ..span import Source
 
-# (name, count): the engine's fixed part of P. The order is arbitrary but fixed.
-ENGINE_SLOTS: tuple[tuple[str, int], ...] = (
+# The order of the engine's part of P as the first wave laid it out, kept so that the generated
+# source (and the kernel hash every frame records) stays what it was; a slot declared later (a scene
+# field with metadata ``slot=``, or an entry of DERIVED_SLOTS) follows these, in declaration order.
+LAYOUT_ORDER: tuple[str, ...] = (
     # fractal
-    ("FOLD", 1), ("SCALE", 1), ("BAILOUT", 1), ("BAIL2", 1), ("MIN_SCALE", 1), ("MIN_FACTOR", 1),
-    ("ABS_SM1", 1), ("DE_TAIL", 1), ("Z1", 1), ("Z2", 1), ("SHAPE_C", 4), ("MIN_C", 4), ("JULIA", 4),
-    ("ITERS", 1), ("COLOR_ITERS", 1), ("ROTATE", 1), ("ROT", 9), ("SLICE", 16),
+    "FOLD", "SCALE", "BAILOUT", "BAIL2", "MIN_SCALE", "MIN_FACTOR", "ABS_SM1", "DE_TAIL", "Z1", "Z2",
+    "SHAPE_C", "MIN_C", "JULIA", "ITERS", "COLOR_ITERS", "ROTATE", "ROT", "SLICE",
     # 2D view and look
-    ("VIEW_C", 2), ("VIEW_W", 1), ("PRE_ITERS", 1), ("COLORING", 1), ("COLOR_FACTOR", 1), ("COLOR_C", 1),
-    ("PHASE", 3), ("GRAYSCALE", 1), ("FADE", 1), ("FLATTEN", 1), ("ESCAPE_COLOR", 3), ("EXPOSURE2D", 1),
-    ("GAMMA2D", 1), ("BRIGHTNESS2D", 1), ("CONTRAST2D", 1), ("SATURATION2D", 1),
+    "VIEW_C", "VIEW_W", "PRE_ITERS", "COLORING", "COLOR_FACTOR", "COLOR_C", "PHASE", "GRAYSCALE", "FADE",
+    "FLATTEN", "ESCAPE_COLOR", "EXPOSURE2D", "GAMMA2D", "BRIGHTNESS2D", "CONTRAST2D", "SATURATION2D",
     # render
-    ("AA", 1), ("MAX_STEPS", 1), ("DETAIL", 1), ("FUDGE", 1), ("MAX_DIST", 1),
+    "AA", "MAX_STEPS", "DETAIL", "FUDGE", "MAX_DIST",
     # camera
-    ("EYE", 3), ("DIR", 3), ("RIGHT", 3), ("UP", 3), ("FOV", 1),
+    "EYE", "DIR", "RIGHT", "UP", "FOV",
     # 3D look
-    ("BASE_COLOR", 3), ("ORBIT_STRENGTH", 1), ("TRAP_X", 4), ("TRAP_Y", 4), ("TRAP_Z", 4), ("TRAP_R", 4),
-    ("CYCLE", 1), ("CYCLES", 1), ("AO", 1), ("AO_COLOR", 3), ("AO_DETAIL", 1), ("SPOT_LIGHT", 4),
-    ("SPOT_L", 3), ("CAM_LIGHT", 4), ("CAM_LIGHT_MIN", 1), ("SPECULAR", 1), ("SPEC_EXP", 1), ("SPEC_MAX", 1),
-    ("SHADOWS", 1), ("SHADOW_SOFT", 1), ("FOG", 1), ("BACKGROUND", 3), ("GRADIENT", 1), ("TONE", 1),
-    ("EXPOSURE", 1), ("GAMMA", 1), ("BRIGHTNESS", 1), ("CONTRAST", 1), ("SATURATION", 1),
+    "BASE_COLOR", "ORBIT_STRENGTH", "TRAP_X", "TRAP_Y", "TRAP_Z", "TRAP_R", "CYCLE", "CYCLES", "AO",
+    "AO_COLOR", "AO_DETAIL", "SPOT_LIGHT", "SPOT_L", "CAM_LIGHT", "CAM_LIGHT_MIN", "SPECULAR", "SPEC_EXP",
+    "SPEC_MAX", "SHADOWS", "SHADOW_SOFT", "FOG", "BACKGROUND", "GRADIENT", "TONE", "EXPOSURE", "GAMMA",
+    "BRIGHTNESS", "CONTRAST", "SATURATION",
 )
 
+
 TONES = {"linear": 0, "reinhard": 1, "filmic": 2, "exponential": 3}
+
+
+@dataclass(frozen=True)
+class DeclaredSlot:
+    """A scene field the kernel reads as it is (clbox.scene.model, metadata ``slot=``)."""
+
+    name: str
+    section: str
+    field: str
+    count: int
+    by_dim: bool  # a "dim"-length vector: padded or cut to the scene's dimension, 4 slots
+    flag: bool  # a boolean, written as 0 or 1
+
+
+@functools.lru_cache(maxsize=1)
+def declared_slots() -> tuple[DeclaredSlot, ...]:
+    """Every ``slot=`` declaration of the scene model, in declaration order."""
+    import dataclasses as dc
+    import typing
+
+    from ..scene.model import SECTIONS
+
+    out = []
+    for section, cls in SECTIONS.items():
+        hints = typing.get_type_hints(cls)
+        for f in dc.fields(cls):
+            name = f.metadata.get("slot")
+            if name is None:
+                continue
+            length = f.metadata.get("len")
+            count = 4 if length == "dim" else int(length) if length else 1
+            out.append(DeclaredSlot(name, section, f.name, count, length == "dim", hints[f.name] is bool))
+    return tuple(out)
+
+
+def _camera(scene: Scene, k: int):
+    return camera_frame(scene.camera)[k] if scene.fractal.dim >= 3 else None
+
+
+def _rotate(scene: Scene) -> bool:
+    f = scene.fractal
+    return f.dim in (2, 3) and f.rotation_angle % 360.0 != 0.0
+
+
+def _rotation(scene: Scene):
+    f = scene.fractal
+    if not _rotate(scene):
+        return None
+    return rotation_matrix2(f.rotation_angle) if f.dim == 2 else rotation_matrix3(f.rotation_axis, f.rotation_angle)
+
+
+def _slice(scene: Scene):
+    if scene.fractal.dim != 4:
+        return None
+    R = slice_matrix(scene.slice)  # P4 = x*R[:,0] + y*R[:,1] + z*R[:,2] + w*R[:,3]
+    return np.concatenate([R[:, 0], R[:, 1], R[:, 2], scene.slice.w * R[:, 3]])
+
+
+def _de_tail(scene: Scene) -> float:
+    S = float(scene.fractal.scale)
+    return abs(S) ** (1 - scene.fractal.iterations) if S != 0 else 0.0
+
+
+#: Slots computed from several scene values (name -> (count, value; None leaves the slot 0)).
+DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
+    "BAIL2": (1, lambda s: s.fractal.bailout * s.fractal.bailout),
+    "MIN_SCALE": (1, lambda s: _ms if (_ms := min_scale_value(s)) is not None else 1.0),
+    "ABS_SM1": (1, lambda s: abs(float(s.fractal.scale) - 1.0)),
+    "DE_TAIL": (1, _de_tail),
+    "Z1": (1, lambda s: math.copysign(s.fractal.z1 * s.fractal.z1, s.fractal.z1)),
+    "Z2": (1, lambda s: math.copysign(s.fractal.z2 * s.fractal.z2, s.fractal.z2)),
+    "ROTATE": (1, lambda s: 1.0 if _rotate(s) else 0.0),
+    "ROT": (9, _rotation),
+    "SLICE": (16, _slice),
+    "EYE": (3, lambda s: _camera(s, 0)),
+    "DIR": (3, lambda s: _camera(s, 1)),
+    "RIGHT": (3, lambda s: _camera(s, 2)),
+    "UP": (3, lambda s: _camera(s, 3)),
+    "FOV": (1, lambda s: math.tan(math.radians(s.camera.fov) / 2) if s.fractal.dim >= 3 else None),
+    "SPOT_L": (3, lambda s: spot_direction(s.shading.spot_dir)),
+    "TONE": (1, lambda s: TONES[s.shading.tone]),
+    "FOCUS": (1, lambda s: _focus(s)),
+}
+
+
+def _focus(scene: Scene) -> float | None:
+    """camera.focus_distance, or (0) the target's distance: the plane a thin lens keeps sharp."""
+    if scene.fractal.dim < 3:
+        return None
+    cam = scene.camera
+    if cam.focus_distance > 0:
+        return cam.focus_distance
+    return float(np.linalg.norm(np.subtract(cam.target, cam.eye)))
+
+
+@functools.lru_cache(maxsize=1)
+def engine_slots() -> tuple[tuple[str, int], ...]:
+    """(name, count) of the engine's part of P: LAYOUT_ORDER first, then later declarations."""
+    counts = {d.name: d.count for d in declared_slots()}
+    for name, (count, _) in DERIVED_SLOTS.items():
+        if name in counts:
+            raise AssertionError(f"slot {name} is declared by a scene field and derived")
+        counts[name] = count
+    order = [n for n in LAYOUT_ORDER if n in counts] + [n for n in counts if n not in LAYOUT_ORDER]
+    return tuple((n, counts[n]) for n in order)
+
+
 PASSES_2D = ("RGBA", "iterations")
 PASSES_3D = ("RGBA", "Z", "N", "steps", "trap")
 
@@ -127,7 +238,7 @@ class EngineProgram:
 
 def _engine_layout() -> SlotLayout:
     layout = SlotLayout()
-    for name, count in ENGINE_SLOTS:
+    for name, count in engine_slots():
         layout.reserve(name, count)
     return layout
 
@@ -337,94 +448,15 @@ def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
             raise AssertionError(f"slot {name} holds {count} values, got {len(v)}")
         buf[off:off + len(v)] = v
 
-    f, dim = scene.fractal, scene.fractal.dim
-    S = float(f.scale)
-    ms = min_scale_value(scene)
-    _check_range(scene, ms, limit)
-    put("FOLD", f.fold)
-    put("SCALE", S)
-    put("BAILOUT", f.bailout)
-    put("BAIL2", f.bailout * f.bailout)
-    put("MIN_SCALE", 1.0 if ms is None else ms)
-    put("MIN_FACTOR", f.min_factor)
-    put("ABS_SM1", abs(S - 1.0))
-    put("DE_TAIL", abs(S) ** (1 - f.iterations) if S != 0 else 0.0)
-    put("Z1", math.copysign(f.z1 * f.z1, f.z1))
-    put("Z2", math.copysign(f.z2 * f.z2, f.z2))
-    put("SHAPE_C", vector_for_dim(f.shape_center, dim))
-    put("MIN_C", vector_for_dim(f.min_center, dim))
-    put("JULIA", vector_for_dim(f.julia, dim))
-    put("ITERS", f.iterations)
-    put("COLOR_ITERS", scene.shading.color_iterations)
-    rotate = dim in (2, 3) and f.rotation_angle % 360.0 != 0.0
-    put("ROTATE", 1.0 if rotate else 0.0)
-    if rotate:
-        put("ROT", rotation_matrix2(f.rotation_angle) if dim == 2
-            else rotation_matrix3(f.rotation_axis, f.rotation_angle))
-    if dim == 4:
-        R = slice_matrix(scene.slice)
-        # P4 = x*R[:,0] + y*R[:,1] + z*R[:,2] + w*R[:,3]
-        put("SLICE", np.concatenate([R[:, 0], R[:, 1], R[:, 2], scene.slice.w * R[:, 3]]))
-    v, s2 = scene.view, scene.shading2d
-    put("VIEW_C", v.center)
-    put("VIEW_W", v.width)
-    put("PRE_ITERS", s2.pre_iterations)
-    put("COLORING", s2.coloring)
-    put("COLOR_FACTOR", s2.color_factor)
-    put("COLOR_C", s2.color_c)
-    put("PHASE", s2.phase)
-    put("GRAYSCALE", float(s2.grayscale))
-    put("FADE", s2.fade)
-    put("FLATTEN", float(s2.flatten_escape))
-    put("ESCAPE_COLOR", s2.escape_color)
-    put("EXPOSURE2D", s2.exposure)
-    put("GAMMA2D", s2.gamma)
-    put("BRIGHTNESS2D", s2.brightness)
-    put("CONTRAST2D", s2.contrast)
-    put("SATURATION2D", s2.saturation)
-    r = scene.render
-    put("AA", r.aa)
-    put("MAX_STEPS", r.max_steps)
-    put("DETAIL", r.detail)
-    put("FUDGE", r.fudge)
-    put("MAX_DIST", r.max_distance)
-    if dim >= 3:
-        eye, fwd, right, up = camera_frame(scene.camera)
-        put("EYE", eye)
-        put("DIR", fwd)
-        put("RIGHT", right)
-        put("UP", up)
-        put("FOV", math.tan(math.radians(scene.camera.fov) / 2))
-    sh = scene.shading
-    put("BASE_COLOR", sh.base_color)
-    put("ORBIT_STRENGTH", sh.orbit_strength)
-    put("TRAP_X", sh.trap_x)
-    put("TRAP_Y", sh.trap_y)
-    put("TRAP_Z", sh.trap_z)
-    put("TRAP_R", sh.trap_r)
-    put("CYCLE", float(sh.cycle_colors))
-    put("CYCLES", sh.cycles)
-    put("AO", sh.ao)
-    put("AO_COLOR", sh.ao_color)
-    put("AO_DETAIL", sh.ao_detail)
-    put("SPOT_LIGHT", sh.spot_light)
-    put("SPOT_L", spot_direction(sh.spot_dir))
-    put("CAM_LIGHT", sh.cam_light)
-    put("CAM_LIGHT_MIN", sh.cam_light_min)
-    put("SPECULAR", sh.specular)
-    put("SPEC_EXP", sh.specular_exp)
-    put("SPEC_MAX", sh.specular_max)
-    put("SHADOWS", sh.shadows)
-    put("SHADOW_SOFT", sh.shadow_soft)
-    put("FOG", sh.fog)
-    put("BACKGROUND", sh.background)
-    put("GRADIENT", sh.gradient_background)
-    put("TONE", TONES[sh.tone])
-    put("EXPOSURE", sh.exposure)
-    put("GAMMA", sh.gamma)
-    put("BRIGHTNESS", sh.brightness)
-    put("CONTRAST", sh.contrast)
-    put("SATURATION", sh.saturation)
+    dim = scene.fractal.dim
+    _check_range(scene, min_scale_value(scene), limit)
+    for d in declared_slots():
+        value = getattr(getattr(scene, d.section), d.field)
+        put(d.name, vector_for_dim(value, dim) if d.by_dim else float(value) if d.flag else value)
+    for name, (_, derive) in DERIVED_SLOTS.items():
+        value = derive(scene)
+        if value is not None:
+            put(name, value)
     layout.fill(buf, scene.params, limit)
     if not np.all(np.isfinite(buf)):
         raise RenderError("a scene value is not finite (check the fractal, camera and shading numbers)")

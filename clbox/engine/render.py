@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from ..config import Settings, SettingsError
-from ..errors import RenderError, SceneError
+from ..errors import RenderError
 from ..output.colour import srgb_decode
-from ..scene.model import Scene
+from ..scene.model import Scene, check_values
 from . import program as prog_mod
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 
@@ -95,29 +95,9 @@ class Frame:
 
 
 def validate_scene(scene: Scene) -> None:
-    """Checks the engine relies on (the loader checks files more thoroughly)."""
-    f, r = scene.fractal, scene.render
-    if f.dim not in (2, 3, 4):
-        raise SceneError(f"fractal.dim must be 2, 3 or 4, got {f.dim!r}")
-    if f.kind not in ("mandelbox", "juliabox"):
-        raise SceneError(f"fractal.kind must be \"mandelbox\" or \"juliabox\", got {f.kind!r}")
-    for name in ("julia", "shape_center", "min_center"):
-        v = getattr(f, name)
-        if len(v) not in (f.dim, 3):
-            raise SceneError(f"fractal.{name} needs {f.dim} components for a {f.dim}D scene, got {len(v)}")
-    if r.precision not in ("float", "double"):
-        raise SceneError(f"render.precision must be \"float\" or \"double\", got {r.precision!r}")
-    if scene.shading.tone not in prog_mod.TONES:
-        raise SceneError(f"shading.tone must be one of {', '.join(prog_mod.TONES)}, got {scene.shading.tone!r}")
-    for name, lo in (("width", 1), ("height", 1), ("aa", 1), ("max_steps", 1)):
-        if int(getattr(r, name)) < lo:
-            raise SceneError(f"render.{name} must be at least {lo}, got {getattr(r, name)}")
-    if f.iterations < 1:
-        raise SceneError(f"fractal.iterations must be at least 1, got {f.iterations}")
-    if f.bailout <= 0:
-        raise SceneError(f"fractal.bailout must be positive, got {f.bailout}")
-    if scene.shading2d.coloring not in (0, 1, 2):
-        raise SceneError(f"shading2d.coloring must be 0, 1 or 2, got {scene.shading2d.coloring}")
+    """The scene's values against the model's declared rules (a Scene built in Python has not been
+    through the loader): one set of rules and messages, clbox.scene.model.check_values."""
+    check_values(scene)
 
 
 def device_lanes(device, precision: str = "float") -> int:

@@ -8,6 +8,12 @@ check a value:
     "len"           a vector's length: an int, or "dim" (the scene's fractal.dim)
     "required"      the key must be present in a file (only fractal.dim)
     "number_ok"     a str field that also accepts a TOML number (min_scale)
+    "slot"          the kernel reads the value as it is from this slot of the parameter buffer
+                    (``CLBOX_SL_<slot>`` in kernels/; vectors of "dim" length take 4 values, booleans
+                    are 0/1). Slots derived from several values are packed in clbox.engine.program.
+
+Adding a scene parameter is one declaration here (type, default, range, slot) plus its use in the
+kernel; docs/scenes.md's table is checked against these defaults by tests/test_scene_params.py.
 
 Vectors are tuples of floats. A "dim"-length default is written for 3D; the engine pads/truncates an
 unspecified default to the scene's dimension (`vector_for_dim`).
@@ -16,6 +22,7 @@ unspecified default to the scene's dimension (`vector_for_dim`).
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,17 +47,17 @@ _RGBW = {"len": 4}
 class Fractal:
     dim: int = _f(3, choices=(2, 3, 4), required=True)
     kind: str = _f("mandelbox", choices=("mandelbox", "juliabox"))
-    julia: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
-    iterations: int = _f(17, min=1, max=100000)
-    bailout: float = _f(31.6227766, min=_POS)
-    fold: float = _f(1.0, min=0.0)
-    scale: float = _f(1.913828)
+    julia: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim", slot="JULIA")
+    iterations: int = _f(17, min=1, max=100000, slot="ITERS")
+    bailout: float = _f(31.6227766, min=_POS, slot="BAILOUT")
+    fold: float = _f(1.0, min=0.0, slot="FOLD")
+    scale: float = _f(1.913828, slot="SCALE")
     shape: str = _f("cube(2.528)")
     min_shape: str = _f("ball(1.502137)")
     min_scale: str | float = _f("ratio", number_ok=True)
-    min_factor: float = _f(1.0)
-    shape_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
-    min_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim")
+    min_factor: float = _f(1.0, slot="MIN_FACTOR")
+    shape_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim", slot="SHAPE_C")
+    min_center: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim", slot="MIN_C")
     rotation_axis: tuple[float, ...] = _f((1.0, 1.0, 1.0), len=3)
     rotation_angle: float = _f(0.0)
     z1: float = _f(0.0)
@@ -59,8 +66,8 @@ class Fractal:
 
 @dataclass(frozen=True)
 class View:
-    center: tuple[float, ...] = _f((0.0, 0.0), len=2)
-    width: float = _f(4.0, min=_POS)
+    center: tuple[float, ...] = _f((0.0, 0.0), len=2, slot="VIEW_C")
+    width: float = _f(4.0, min=_POS, slot="VIEW_W")
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,8 @@ class Camera:
     target: tuple[float, ...] = _f((2.902178, 7.246194, 5.644637), len=3)
     up: tuple[float, ...] = _f((0.0126848, -0.8704981, 0.4920039), len=3)
     fov: float = _f(43.6028, min=0.01, max=179.0)
+    aperture: float = _f(0.0, min=0.0, slot="APERTURE")
+    focus_distance: float = _f(0.0, min=0.0)
 
 
 @dataclass(frozen=True)
@@ -83,64 +92,64 @@ class Slice:
 class RenderSettings:
     width: int = _f(320, min=1, max=65536)
     height: int = _f(180, min=1, max=65536)
-    aa: int = _f(1, min=1, max=16)
+    aa: int = _f(1, min=1, max=16, slot="AA")
     precision: str = _f("float", choices=("float", "double"))
-    max_steps: int = _f(474, min=1, max=1000000)
-    detail: float = _f(2.44e-4, min=_POS)
-    fudge: float = _f(0.373102, min=_POS, max=10.0)
-    max_distance: float = _f(100.0, min=_POS)
+    max_steps: int = _f(474, min=1, max=1000000, slot="MAX_STEPS")
+    detail: float = _f(2.44e-4, min=_POS, slot="DETAIL")
+    fudge: float = _f(0.373102, min=_POS, max=10.0, slot="FUDGE")
+    max_distance: float = _f(100.0, min=_POS, slot="MAX_DIST")
 
 
 @dataclass(frozen=True)
 class Shading:
-    color_iterations: int = _f(3, min=0)
-    orbit_strength: float = _f(1.0, min=0.0, max=1.0)
-    base_color: tuple[float, ...] = _f((1.0, 1.0, 1.0), **_RGB)
-    trap_x: tuple[float, ...] = _f((0.6667, 0.6667, 0.498, 1.0), **_RGBW)
-    trap_y: tuple[float, ...] = _f((1.0, 0.6, 0.0, 0.4175153), **_RGBW)
-    trap_z: tuple[float, ...] = _f((0.8, 0.78, 1.0, 0.209776), **_RGBW)
-    trap_r: tuple[float, ...] = _f((0.4, 0.7, 1.0, 0.0509165), **_RGBW)
-    cycle_colors: bool = _f(True)
-    cycles: float = _f(18.14254)
-    ao: float = _f(0.8482759, min=0.0)
-    ao_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
-    ao_detail: float = _f(0.316228, min=0.0)
-    spot_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.7714286), **_RGBW)
+    color_iterations: int = _f(3, min=0, slot="COLOR_ITERS")
+    orbit_strength: float = _f(1.0, min=0.0, max=1.0, slot="ORBIT_STRENGTH")
+    base_color: tuple[float, ...] = _f((1.0, 1.0, 1.0), **_RGB, slot="BASE_COLOR")
+    trap_x: tuple[float, ...] = _f((0.6667, 0.6667, 0.498, 1.0), **_RGBW, slot="TRAP_X")
+    trap_y: tuple[float, ...] = _f((1.0, 0.6, 0.0, 0.4175153), **_RGBW, slot="TRAP_Y")
+    trap_z: tuple[float, ...] = _f((0.8, 0.78, 1.0, 0.209776), **_RGBW, slot="TRAP_Z")
+    trap_r: tuple[float, ...] = _f((0.4, 0.7, 1.0, 0.0509165), **_RGBW, slot="TRAP_R")
+    cycle_colors: bool = _f(True, slot="CYCLE")
+    cycles: float = _f(18.14254, slot="CYCLES")
+    ao: float = _f(0.8482759, min=0.0, slot="AO")
+    ao_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB, slot="AO_COLOR")
+    ao_detail: float = _f(0.316228, min=0.0, slot="AO_DETAIL")
+    spot_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.7714286), **_RGBW, slot="SPOT_LIGHT")
     spot_dir: tuple[float, ...] = _f((1.0, 0.6892779), len=2)
-    cam_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.8952381), **_RGBW)
-    cam_light_min: float = _f(0.0, min=0.0, max=1.0)
-    specular: float = _f(0.4084507, min=0.0)
-    specular_exp: float = _f(16.0, min=0.0)
-    specular_max: float = _f(10.0, min=0.0)
-    shadows: float = _f(0.0, min=0.0)
-    shadow_soft: float = _f(16.0, min=0.0)
-    fog: float = _f(3.116371, min=0.0)
-    background: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
-    gradient_background: float = _f(0.04)
+    cam_light: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.8952381), **_RGBW, slot="CAM_LIGHT")
+    cam_light_min: float = _f(0.0, min=0.0, max=1.0, slot="CAM_LIGHT_MIN")
+    specular: float = _f(0.4084507, min=0.0, slot="SPECULAR")
+    specular_exp: float = _f(16.0, min=0.0, slot="SPEC_EXP")
+    specular_max: float = _f(10.0, min=0.0, slot="SPEC_MAX")
+    shadows: float = _f(0.0, min=0.0, slot="SHADOWS")
+    shadow_soft: float = _f(16.0, min=0.0, slot="SHADOW_SOFT")
+    fog: float = _f(3.116371, min=0.0, slot="FOG")
+    background: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB, slot="BACKGROUND")
+    gradient_background: float = _f(0.04, slot="GRADIENT")
     tone: str = _f("reinhard", choices=("linear", "reinhard", "filmic", "exponential"))
-    exposure: float = _f(0.7625, min=0.0)
-    gamma: float = _f(1.659836, min=_POS)
-    brightness: float = _f(1.652542, min=0.0)
-    contrast: float = _f(1.136364, min=0.0)
-    saturation: float = _f(1.0, min=0.0)
+    exposure: float = _f(0.7625, min=0.0, slot="EXPOSURE")
+    gamma: float = _f(1.659836, min=_POS, slot="GAMMA")
+    brightness: float = _f(1.652542, min=0.0, slot="BRIGHTNESS")
+    contrast: float = _f(1.136364, min=0.0, slot="CONTRAST")
+    saturation: float = _f(1.0, min=0.0, slot="SATURATION")
 
 
 @dataclass(frozen=True)
 class Shading2D:
-    coloring: int = _f(1, choices=(0, 1, 2))
-    color_factor: float = _f(0.15)
-    color_c: float = _f(0.1485714)
-    pre_iterations: int = _f(1, min=0)
-    phase: tuple[float, ...] = _f((0.13235, 0.55807, 1.0), len=3)
-    grayscale: bool = _f(False)
-    fade: float = _f(1.0)
-    flatten_escape: bool = _f(True)
-    escape_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB)
-    exposure: float = _f(1.0, min=0.0)
-    gamma: float = _f(1.2, min=_POS)
-    brightness: float = _f(1.184669, min=0.0)
-    contrast: float = _f(0.9966777, min=0.0)
-    saturation: float = _f(0.8333, min=0.0)
+    coloring: int = _f(1, choices=(0, 1, 2), slot="COLORING")
+    color_factor: float = _f(0.15, slot="COLOR_FACTOR")
+    color_c: float = _f(0.1485714, slot="COLOR_C")
+    pre_iterations: int = _f(1, min=0, slot="PRE_ITERS")
+    phase: tuple[float, ...] = _f((0.13235, 0.55807, 1.0), len=3, slot="PHASE")
+    grayscale: bool = _f(False, slot="GRAYSCALE")
+    fade: float = _f(1.0, slot="FADE")
+    flatten_escape: bool = _f(True, slot="FLATTEN")
+    escape_color: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB, slot="ESCAPE_COLOR")
+    exposure: float = _f(1.0, min=0.0, slot="EXPOSURE2D")
+    gamma: float = _f(1.2, min=_POS, slot="GAMMA2D")
+    brightness: float = _f(1.184669, min=0.0, slot="BRIGHTNESS2D")
+    contrast: float = _f(0.9966777, min=0.0, slot="CONTRAST2D")
+    saturation: float = _f(0.8333, min=0.0, slot="SATURATION2D")
 
 
 SECTIONS = {"fractal": Fractal, "view": View, "camera": Camera, "slice": Slice, "render": RenderSettings,
@@ -200,6 +209,55 @@ class Scene:
         if params_changed:
             top["params"] = {**top.get("params", {}), **params} if "params" in top else params
         return dataclasses.replace(self, **top)
+
+
+def show_value(v) -> str:
+    """A value as messages print it: floats by repr (nan, inf, -inf spelt out), others by str."""
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    return str(v)
+
+
+def value_error(key: str, v, meta: Mapping[str, Any]) -> str | None:
+    """What is wrong with a number or choice under a field's rules (``min``/``max``/``choices``), as
+    the message says it, or None: the one wording of these rules (files, --set, Python-built scenes)."""
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None and v < lo:
+        if 0 < lo <= 1e-9:
+            return f"{key} must be > 0, got {show_value(v)}"
+        return f"{key} must be >= {show_value(lo)}, got {show_value(v)}"
+    if hi is not None and v > hi:
+        return f"{key} must be <= {show_value(hi)}, got {show_value(v)}"
+    choices = meta.get("choices")
+    if choices is not None and v not in choices:
+        return f"{key} must be one of {', '.join(show_value(c) for c in choices)}, got {show_value(v)}"
+    return None
+
+
+def check_values(scene: "Scene") -> None:
+    """Every field of a Scene (built in Python, or changed with replace()) against its declared rules;
+    files are checked by the loader with the same rules and positions. Raises SceneError."""
+    from ..errors import SceneError
+
+    dim = scene.fractal.dim
+    for section, cls in SECTIONS.items():
+        obj = getattr(scene, section)
+        for f in dataclasses.fields(cls):
+            key, v, meta = f"{section}.{f.name}", getattr(obj, f.name), f.metadata
+            length = meta.get("len")
+            if isinstance(v, tuple):
+                allowed = (dim, 3) if length == "dim" else (length,) if length else None
+                if allowed and len(v) not in allowed:
+                    raise SceneError(f"{key} needs {allowed[0]} components for a {dim}D scene, got {len(v)}")
+                continue
+            if isinstance(v, (int, float)) and not isinstance(v, bool) or "choices" in meta:
+                message = value_error(key, v, meta)
+                if message:
+                    raise SceneError(message)
 
 
 def vector_for_dim(values, dim: int) -> tuple[float, ...]:

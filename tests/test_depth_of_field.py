@@ -1,0 +1,70 @@
+"""Depth of field: a thin lens (camera.aperture, camera.focus_distance). Aperture 0 is the pinhole's
+bits; the packet and scalar kernels, tiles and regions give the same bits with a lens; the plane at
+the focus distance stays sharp while planes far from it blur; bad values are located errors."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from clbox.cli import cli
+from clbox.engine import Renderer
+from clbox.scene.loader import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "animations" / "paper"
+
+
+def _scene(name: str, **changes):
+    return load_scene(PAPER / f"{name}.toml").replace(**{"render.width": 48, "render.height": 27, **changes})
+
+
+def _same(a: dict, b: dict) -> bool:
+    return set(a) == set(b) and all(np.array_equal(a[p], b[p], equal_nan=True) for p in a)
+
+
+def test_aperture_zero_is_the_pinhole(renderer):
+    s = _scene("fig3d", **{"render.aa": 2})
+    lensless = s.replace(**{"camera.aperture": 0.0, "camera.focus_distance": 3.0})
+    assert _same(renderer.render(s).passes, renderer.render(lensless).passes)
+
+
+@pytest.mark.parametrize("name", ["fig3c", "fig5a"])
+def test_a_lens_gives_the_same_bits_in_every_kernel_and_tile(name):
+    s = _scene(name, **{"render.aa": 2, "camera.aperture": 0.05})
+    whole = Renderer(kernel="packet").render(s).passes
+    assert _same(whole, Renderer(kernel="scalar").render(s).passes)
+    assert _same(whole, Renderer(kernel="packet", lanes=8).render(s).passes)
+    assert _same(whole, Renderer(kernel="packet", tile_size=(13, 7)).render(s).passes)
+    part = Renderer().render(s, region=(9, 5, 20, 11)).passes
+    assert _same(part, {p: v[5:16, 9:29] for p, v in whole.items()})
+
+
+@pytest.mark.parametrize("name", ["fig1a", "fig3c"])
+def test_the_focus_plane_stays_sharp_and_other_planes_blur(renderer, name):
+    """Pixels whose surface lies at the focus distance look like the pinhole render; the same pixels
+    with the focus 4x farther or nearer differ from it clearly more."""
+    s = _scene(name, **{"render.width": 96, "render.height": 54, "render.aa": 3})
+    pin = renderer.render(s).passes
+    z = pin["Z"]
+    hit = np.isfinite(z)
+    focus = float(np.median(z[hit]))
+    near = hit & (np.abs(z - focus) / focus < 0.05)
+    assert near.sum() > 30
+
+    def error(focus_distance: float) -> float:
+        lens = s.replace(**{"camera.aperture": 0.03 * focus, "camera.focus_distance": focus_distance})
+        d = renderer.render(lens).passes["RGBA"][..., :3] - pin["RGBA"][..., :3]
+        return float(np.abs(d).mean(-1)[near].mean())
+
+    at = error(focus)
+    assert at < 0.75 * error(4 * focus) and at < 0.75 * error(0.25 * focus)
+
+
+def test_a_bad_lens_is_a_located_error(tmp_path):
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3d.toml"), "--set", "camera.aperture=-0.5",
+                                 "-o", str(tmp_path / "x.png")])
+    assert r.exit_code == 1 and "camera.aperture must be >= 0.0, got -0.5" in r.output
+    assert not (tmp_path / "x.png").exists()
