@@ -335,7 +335,9 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
 @click.argument("animation", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", default=None, metavar="PATTERN",
               help="Frame files, e.g. out/frame.%04d.exr. Default: renders/<name>/frame.%04d.png")
-@click.option("--frames", "frame_ranges", default=None, metavar="RANGES", help="Frames to render: 1-30,47,50-60:2")
+@click.option("--frames", "frame_ranges", default=None, metavar="RANGES",
+              help="Frames to render, in fileseq/Nuke syntax and order: 1-30,47,50-60x2 (x: step, y: fill, "
+                   "10-1 counts down). ':' (fileseq's stagger, once clbox's step) is refused.")
 @_SIZE
 @_AA
 @_SCENE_SET

@@ -1,69 +1,127 @@
-"""Frame-range lists in the render-farm / oiiotool style: ``1-30,47,50-60:5``.
+"""Frame-range lists in the VFX (fileseq / Nuke) syntax: ``1-100x2,120,130-140``.
 
-Used to pick which frames of an animation to (re-)render, so mistakes must be loud: a frame
-outside the animation or a malformed item is an error naming the item, never silently dropped.
+Used to pick which frames of an animation to (re-)render, so mistakes must be loud: a frame outside
+the animation or a malformed item is an error naming the item, never silently dropped.
+
+The ranges are read by `fileseq <https://github.com/justinfx/fileseq>`_ (``FrameSet``), the library
+pipelines use for exactly this (its syntax is Nuke's and most studio tools'). It is well kept: MIT,
+pure Python with no dependencies of its own (its ANTLR runtime is vendored), typed (``py.typed``),
+at major version 3 with Go and C++ ports sharing one grammar. So clbox's ``--frames`` means what the
+same text means everywhere else in a pipeline, not a dialect of our own. What clbox adds is the
+checking: every item is read on its own, so an error names the item, and the frames must lie in the
+animation.
+
+The syntax (fileseq's): items joined by commas, each ``N``, ``A-B`` (inclusive; ``10-1`` counts
+down), ``A-BxS`` (every S-th frame from A), ``A-ByS`` (fill: the frames of A-B that A-BxS skips).
+Negative frames are read as fileseq reads them (``-5``, ``3--5``, ``-10--5``) and are accepted only
+where the range allows them (``first < 0``); for an animation (frames 0..N-1) they are an error.
+The result is in fileseq's order, each frame once (the first time it is named): ``9,3-5`` is
+``[9, 3, 4, 5]`` and renders in that order.
+
+``:`` is refused, in every item. In fileseq ``A-B:S`` means *staggered* (A-BxS, then A-Bx(S-1), ...
+then A-B, each frame once), but clbox used to read ``50-60:2`` as "every 2nd frame". Both readings
+are valid text, so accepting it would silently turn a scripted ``--frames 1-100:10`` (10 frames) into
+all 100 frames in a different order. Refusing it costs nothing: the error says ``A-BxS`` for the step,
+and the stagger is exactly the x-chain ``A-BxS,A-Bx(S-1),...,A-B`` (duplicates are dropped keeping
+the first, as fileseq does), which this parser accepts and which means the same in both readings.
+Subframes (``1-3x0.5``, fileseq's ``allow_subframes``) are not frames clbox renders and are refused.
 """
 from __future__ import annotations
 
 import re
 from collections.abc import Iterable
 
+from fileseq import FrameSet, ParseException
+
 from clbox.errors import ClboxError
 
 __all__ = ["parse_frame_ranges", "format_frame_ranges"]
 
-_ITEM_RE = re.compile(r"^([0-9]+)(?:\s*-\s*([0-9]+)(?:\s*[:x]\s*([0-9]+))?)?$")
+# One item, checked here so that errors name it; fileseq then expands it (and defines its meaning).
+_ITEM_RE = re.compile(r"^(-?[0-9]+)(?:\s*-\s*(-?[0-9]+)(?:\s*([xy:])\s*(-?[0-9]+))?)?$")
+_EXPECTED = "expected N, A-B, A-BxStep or A-ByStep"
+
+
+def _stagger_chain(a: str, b: str, n: int) -> str:
+    """The x-chain that spells fileseq's A-B:n stagger: 'A-Bxn,...,A-Bx2,A-B'."""
+    steps = [f"{a}-{b}x{s}" for s in range(n, 1, -1)] + [f"{a}-{b}"]
+    if len(steps) > 4:
+        steps = steps[:2] + ["..."] + steps[-1:]
+    return ",".join(steps)
+
+
+def _colon_error(item: str, a: str, b: str, n: int) -> ClboxError:
+    why = (f"frame range item '{item}': ':' is refused, because it now means \"staggered\" (fileseq/Nuke) "
+           f"where clbox used to read it as a step; ")
+    if n == 1:
+        return ClboxError(why + f"write {a}-{b} (every frame, what ':1' means in both readings)")
+    return ClboxError(why + f"write {a}-{b}x{n} for every {_nth(n)} frame, or {_stagger_chain(a, b, n)} "
+                            f"for the staggered order")
+
+
+def _nth(n: int) -> str:
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
 
 
 def parse_frame_ranges(text: str, first: int, last: int) -> list[int]:
-    """The sorted, unique frames named by ``text``, each checked to lie in [first, last].
+    """The frames named by ``text`` in fileseq's order, each once, each checked to lie in [first, last].
 
-    Items are comma-separated: ``N``, ``A-B`` (inclusive), ``A-B:S`` or ``A-BxS`` (every S-th frame
-    from A). Whitespace around items is ignored; negative frames, backwards ranges, zero steps and
-    empty items are errors.
+    Items are comma-separated: ``N``, ``A-B`` (inclusive, ``10-1`` counts down), ``A-BxS`` (every S-th
+    frame from A) or ``A-ByS`` (the frames A-BxS leaves out). Whitespace around items and separators is
+    ignored. Empty items, steps below 1, subframes, ``:`` (see the module docstring), items that name no
+    frame and frames outside [first, last] are errors naming the item.
     """
     if first > last:
         raise ClboxError(f"no frames to choose from ({first}-{last} is empty)")
     if not isinstance(text, str) or not text.strip():
         raise ClboxError("empty frame range")
-    frames: set[int] = set()
+    out: list[int] = []
+    seen: set[int] = set()
     for raw in text.split(","):
         item = raw.strip()
         if not item:
             raise ClboxError(f"empty item in frame range '{text.strip()}'")
-        m = _ITEM_RE.match(item)
-        if not m:
-            compact = item.replace(" ", "")
-            if compact.startswith("-") or any(sep + "-" in compact for sep in ("-", ":", "x")):
-                raise ClboxError(f"negative frames are not allowed: '{item}'")
-            raise ClboxError(f"cannot read frame range item '{item}' (expected N, A-B, A-B:step or A-BxStep)")
-        a = int(m.group(1))
-        b = int(m.group(2)) if m.group(2) is not None else a
-        step = int(m.group(3)) if m.group(3) is not None else 1
-        if b < a:
-            raise ClboxError(f"frame range '{item}' runs backwards")
-        if step < 1:
-            raise ClboxError(f"frame range '{item}' has step {step}; the step must be at least 1")
-        if a < first or b > last:
-            raise ClboxError(f"frame range item '{item}' is outside the valid frames {first}-{last}")
-        frames.update(range(a, b + 1, step))
-    return sorted(frames)
+        for frame in _item_frames(item, first, last):
+            if frame not in seen:
+                seen.add(frame)
+                out.append(frame)
+    return out
+
+
+def _item_frames(item: str, first: int, last: int) -> list[int]:
+    m = _ITEM_RE.match(item)
+    if not m:
+        raise ClboxError(f"cannot read frame range item '{item}' ({_EXPECTED})")
+    a, b, sep, step = m.groups()
+    if step is not None:
+        if int(step) < 1:
+            raise ClboxError(f"frame range '{item}' has step {int(step)}; the step must be at least 1")
+        if sep == ":":
+            raise _colon_error(item, a, b, int(step))
+    compact = re.sub(r"\s+", "", item)
+    try:
+        frames = [int(f) for f in FrameSet(compact)]
+    except ParseException as exc:  # not expected after the check above; keep fileseq's reason
+        raise ClboxError(f"cannot read frame range item '{item}' ({_EXPECTED}): {exc}") from None
+    if not frames:
+        raise ClboxError(f"frame range item '{item}' names no frames")
+    low, high = min(frames), max(frames)
+    if low < 0 <= first:
+        raise ClboxError(f"negative frames are not allowed: '{item}'")
+    if low < first or high > last:
+        raise ClboxError(f"frame range item '{item}' is outside the valid frames {first}-{last}")
+    return frames
 
 
 def format_frame_ranges(frames: Iterable[int]) -> str:
-    """The compact text for a set of frames, runs collapsed: [0,1,2,3,7,9,10,11] -> '0-3,7,9-11'.
+    """fileseq's compact text for a set of frames: [1, 2, 3, 5, 7, 9] -> '1-3,5-9x2'.
 
-    The inverse of parse_frame_ranges (order and duplicates are ignored); an empty set gives ''.
+    The frames are sorted and each taken once (order and duplicates are ignored), so
+    ``parse_frame_ranges(format_frame_ranges(fs), lo, hi) == sorted(set(fs))``; an empty set gives ''.
+    Negative frames are refused: an animation's frames are numbered from 0.
     """
     values = sorted(set(int(f) for f in frames))
     if values and values[0] < 0:
         raise ClboxError(f"negative frames are not allowed: {values[0]}")
-    parts: list[str] = []
-    i = 0
-    while i < len(values):
-        j = i
-        while j + 1 < len(values) and values[j + 1] == values[j] + 1:
-            j += 1
-        parts.append(str(values[i]) if i == j else f"{values[i]}-{values[j]}")
-        i = j + 1
-    return ",".join(parts)
+    return FrameSet.framesToFrameRange(values, sort=False)

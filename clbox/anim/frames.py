@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from fileseq import PAD_STYLE_HASH1, getPaddingNum
+
 from ..errors import ClboxError
 from ..version import __version__
 
@@ -21,16 +23,32 @@ if TYPE_CHECKING:
     from .animation import Animation
 
 _PRINTF = re.compile(r"%0?(\d*)d")
+_HOUDINI = re.compile(r"\$F(\d*)(?!\w)")  # $F4; not $FOO (an environment variable), as Houdini reads it
+
+
+def _longest_run(char: str, pattern: str) -> re.Match[str] | None:
+    runs = list(re.finditer(re.escape(char) + "+", pattern))
+    return max(runs, key=lambda r: len(r.group())) if runs else None
 
 
 def frame_path(pattern: str, index: int) -> Path:
-    """frame.%04d.png / frame.####.png -> the file of one frame."""
-    if _PRINTF.search(pattern):
-        return Path(_PRINTF.sub(lambda m: f"{index:0{int(m.group(1) or 1)}d}", pattern, count=1))
-    if "#" in pattern:
-        run = max(re.findall(r"#+", pattern), key=len)
-        return Path(pattern.replace(run, f"{index:0{len(run)}d}", 1))
-    raise ClboxError(f"output pattern {pattern!r} needs a frame number: write %04d or #### (frame.%04d.png)")
+    """frame.%04d.png / frame.####.png / frame.$F4.png / frame.@@@@.png -> the file of one frame.
+
+    The frame number is the first of: the first printf ``%0Nd`` (``%d``: no padding); the longest run
+    of ``#`` (the first such); the first Houdini ``$FN`` (``$F``: no padding); the longest run of ``@``.
+    That order keeps every pattern that worked before ``$F``/``@`` were read meaning what it meant.
+    The widths are fileseq's (``getPaddingNum``) with ``PAD_STYLE_HASH1``, one digit per ``#`` or
+    ``@``: ``####`` is 4 digits, as clbox's docs and sequence names have always used it, not fileseq's
+    default HASH4 (``#`` = 4 digits, ``####`` = 16), which would silently rename the frames of every
+    ``####`` pattern. A number wider than its padding is written whole.
+    """
+    m = (_PRINTF.search(pattern) or _longest_run("#", pattern) or _HOUDINI.search(pattern)
+         or _longest_run("@", pattern))
+    if m is None:
+        raise ClboxError(f"output pattern {pattern!r} needs a frame number: write %04d, ####, $F4 or @@@@ "
+                         f"(frame.%04d.png)")
+    width = max(1, getPaddingNum(m.group(), pad_style=PAD_STYLE_HASH1))
+    return Path(pattern[:m.start()] + f"{index:0{width}d}" + pattern[m.end():])
 
 
 def default_output(anim: Animation) -> str:
