@@ -8,6 +8,8 @@
  * with masks, so every pixel gets exactly the operations of the scalar kernel.
  *
  * Depth of field (camera.aperture > 0): each sub-sample's ray starts on a thin lens (clbox_thin_lens).
+ * camera.projection: perspective, an equidistant fisheye (a dome master at 180 degrees) or an equirect
+ * 360 x 180 panorama (the pixel -> direction maps are in docs/scenes.md).
  * aa x aa stratified sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their
  * pre-tone-map colours averaged in a fixed order, then tone map, CSB and 1/gamma: RGBA is the DISPLAY
  * colour. The other passes come from the sub-sample with the nearest hit (the first sub-sample if all
@@ -228,10 +230,11 @@ CLBOX_FN real clbox_pixel_hash(uint x, uint y, uint salt) {
 
 /* The thin lens (math as pbrt's perspective camera): the lens point of sample k, a point of the disc of
  * radius `aperture` (Shirley-Chiu concentric mapping of the k-th point of the R2 sequence, rotated per
- * pixel), in the camera's right/up plane; the ray goes from there through the point where the pinhole ray
- * meets the plane at `focus` along the view axis, so that plane stays sharp. */
-static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, real focus, real3 eye, real3 fwd,
-                            real3 right, real3 up, lane_t *dx, lane_t *dy, lane_t *dz, clbox_lanes3_t *from) {
+ * pixel), in the camera's right/up plane; the ray goes from there through the pinhole ray's point at
+ * distance t (perspective: where it meets the plane at the focus distance along the view axis, so that
+ * plane stays sharp; fisheye and equirect: the sphere of that radius). */
+static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, lane_t t, real3 eye, real3 right,
+                            real3 up, lane_t *dx, lane_t *dy, lane_t *dz, clbox_lanes3_t *from) {
     /* the sample's R2 point is computed once for all lanes (the same scalar code in every build, so
      * no lane can get it through a fused multiply-add that another build does not use) */
     real uk = (real)k * (real)0.7548776662466927, vk = (real)k * (real)0.5698402909980532;
@@ -248,7 +251,6 @@ static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, real foc
     from->x = eye.x + lu * right.x + lv * up.x;
     from->y = eye.y + lu * right.y + lv * up.y;
     from->z = eye.z + lu * right.z + lv * up.z;
-    const lane_t t = focus / (*dx * fwd.x + *dy * fwd.y + *dz * fwd.z);
     lane_t ex = eye.x + t * *dx - from->x, ey = eye.y + t * *dy - from->y, ez = eye.z + t * *dz - from->z;
     const lane_t el = L_SQRT(ex * ex + ey * ey + ez * ez);
     *dx = ex / el;
@@ -270,6 +272,8 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
     const real aspect = (real)W / (real)H;
     const real3 eye = clbox_load3(P, CLBOX_SL_EYE);
     const real aperture = P[CLBOX_SL_APERTURE], focus = P[CLBOX_SL_FOCUS];
+    const int projection = (int)P[CLBOX_SL_PROJECTION];
+    const real half_angle = P[CLBOX_SL_FISHEYE_HALF];
     lane_t ru = L(0), rv = L(0);
     if (aperture > (real)0) {
         for (int k = 0; k < CLBOX_W; k++) {
@@ -288,20 +292,54 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
         for (int sx = 0; sx < n; sx++) {
             lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;
             lane_t fy = (py + ((real)sy + (real)0.5) / (real)n) / (real)H;
-            /* screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
-            lane_t cx = (((real)2 * fx - (real)1) * aspect) * fov;
-            lane_t cy = ((real)1 - (real)2 * fy) * fov;
-            lane_t dx = fwd.x + cx * right.x + cy * up.x;
-            lane_t dy = fwd.y + cx * right.y + cy * up.y;
-            lane_t dz = fwd.z + cx * right.z + cy * up.z;
-            lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
-            dx = dx / dl;
-            dy = dy / dl;
-            dz = dz / dl;
+            lane_t cx, cy, dx, dy, dz;
+            mask_t inside = valid;
+            if (projection == 0) {
+                /* perspective: screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
+                cx = (((real)2 * fx - (real)1) * aspect) * fov;
+                cy = ((real)1 - (real)2 * fy) * fov;
+                dx = fwd.x + cx * right.x + cy * up.x;
+                dy = fwd.y + cx * right.y + cy * up.y;
+                dz = fwd.z + cx * right.z + cy * up.z;
+                lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
+                dx = dx / dl;
+                dy = dy / dl;
+                dz = dz / dl;
+            } else {
+                /* fisheye (equidistant: the angle from the view axis grows with the distance from the centre
+                 * of the inscribed circle, fisheye_angle/2 at its rim) or equirect (longitude across the
+                 * width, -180..180 degrees, latitude down the height, 90..-90, the view axis at the centre) */
+                cx = ((real)2 * fx - (real)1) * L_MAX(L(aspect), L(1));
+                cy = ((real)1 - (real)2 * fy) * L_MAX(L((real)1 / aspect), L(1));
+                lane_t a, b, c;  /* the direction's right, up and forward components */
+                if (projection == 1) {
+                    const lane_t r = L_SQRT(cx * cx + cy * cy);
+                    inside = inside & (r <= (real)1);
+                    const lane_t theta = r * half_angle;
+                    const lane_t rs = L_SEL(r > (real)0, L_SIN(theta) / r, L(0));
+                    a = cx * rs;
+                    b = cy * rs;
+                    c = L_COS(theta);
+                } else {
+                    const lane_t lon = ((real)2 * fx - (real)1) * (real)M_PI, lat = ((real)0.5 - fy) * (real)M_PI;
+                    const lane_t cl = L_COS(lat);
+                    a = cl * L_SIN(lon);
+                    b = L_SIN(lat);
+                    c = cl * L_COS(lon);
+                }
+                dx = c * fwd.x + a * right.x + b * up.x;
+                dy = c * fwd.y + a * right.y + b * up.y;
+                dz = c * fwd.z + a * right.z + b * up.z;
+            }
             clbox_lanes3_t from = {L(eye.x), L(eye.y), L(eye.z)};
-            if (aperture > (real)0)
-                clbox_thin_lens(sy * n + sx, ru, rv, aperture, focus, eye, fwd, right, up, &dx, &dy, &dz, &from);
-            clbox_trace(from, dx, dy, dz, cx, cy, valid, &F, P, &s, &work);
+            if (aperture > (real)0) {
+                const lane_t t = projection == 0 ? focus / (dx * fwd.x + dy * fwd.y + dz * fwd.z) : L(focus);
+                clbox_thin_lens(sy * n + sx, ru, rv, aperture, t, eye, right, up, &dx, &dy, &dz, &from);
+            }
+            clbox_trace(from, dx, dy, dz, cx, cy, inside, &F, P, &s, &work);
+            if (projection == 1) {  /* beyond the fisheye's circle: black, nothing hit */
+                s.colour = c_sel(inside, s.colour, c_make(L(0), L(0), L(0)));
+            }
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             mask_t better = (best.z < (real)0) | (s.z < best.z);
             best.z = L_SEL(better, s.z, best.z);

@@ -56,6 +56,7 @@ LAYOUT_ORDER: tuple[str, ...] = (
 
 
 TONES = {"linear": 0, "reinhard": 1, "filmic": 2, "exponential": 3}
+PROJECTIONS = {"perspective": 0, "fisheye": 1, "equirect": 2}
 
 
 @dataclass(frozen=True)
@@ -138,6 +139,8 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "SPOT_L": (3, lambda s: spot_direction(s.shading.spot_dir)),
     "TONE": (1, lambda s: TONES[s.shading.tone]),
     "FOCUS": (1, lambda s: _focus(s)),
+    "PROJECTION": (1, lambda s: PROJECTIONS[s.camera.projection]),
+    "FISHEYE_HALF": (1, lambda s: math.radians(s.camera.fisheye_angle) / 2),
 }
 
 

@@ -78,6 +78,8 @@ class Camera:
     fov: float = _f(43.6028, min=0.01, max=179.0)
     aperture: float = _f(0.0, min=0.0, slot="APERTURE")
     focus_distance: float = _f(0.0, min=0.0)
+    projection: str = _f("perspective", choices=("perspective", "fisheye", "equirect"))
+    fisheye_angle: float = _f(180.0, min=1.0, max=360.0)
 
 
 @dataclass(frozen=True)
@@ -258,6 +260,18 @@ def check_values(scene: "Scene") -> None:
                 message = value_error(key, v, meta)
                 if message:
                     raise SceneError(message)
+    message = combination_error(scene)
+    if message:
+        raise SceneError(message)
+
+
+def combination_error(scene: "Scene") -> str | None:
+    """A rule between values (each fine alone), as the message says it, or None."""
+    r = scene.render
+    if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and r.width != 2 * r.height:
+        return (f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
+                f"render.height, got {r.width}x{r.height} (e.g. {2 * r.height}x{r.height})")
+    return None
 
 
 def vector_for_dim(values, dim: int) -> tuple[float, ...]:
