@@ -1,10 +1,28 @@
-"""Text -> syntax tree, with lark's LALR parser; syntax errors become DslError with a caret."""
+"""Text -> syntax tree, with lark's LALR parser; syntax errors become DslError with a caret.
+
+Building the LALR tables from grammar.lark takes tens of milliseconds, every process, so the built
+parser is kept in the user's cache folder ($XDG_CACHE_HOME/clbox, else ~/.cache/clbox) under a key of
+the grammar, the parser options, lark's version and Python's: a later process loads it instead of
+building it. The file holds plain data only (no objects) and is read with an unpickler that refuses
+every class; one that is missing, foreign, stale, corrupt or unreadable is rebuilt, and an unwritable
+folder leaves the cache out, silently: the cache only ever changes how fast the parser starts.
+"""
 from __future__ import annotations
 
+import hashlib
+import io
+import logging
 import math
+import os
+import pickle
+import stat
+import sys
+import tempfile
 from functools import lru_cache
 from importlib import resources
+from pathlib import Path
 
+import lark
 from lark import Lark, Token, Transformer_NonRecursive, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
@@ -20,10 +38,119 @@ _FRIENDLY = {
 }
 
 
+log = logging.getLogger(__name__)
+
+_OPTIONS = {"parser": "lalr", "propagate_positions": True, "maybe_placeholders": False}
+_CACHE_FORMAT = b"clbox-dsl-parser 1"
+_CACHE_MAX_BYTES = 1 << 22  # a real one is ~16 KB; anything far larger is not ours
+
+# How this process got its parser ("built" or "cache"), and why no cache was used: for tests and debugging.
+parser_origin: str | None = None
+cache_note: str | None = None
+
+
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
+    global parser_origin, cache_note
     grammar = resources.files(__package__).joinpath("grammar.lark").read_text()
-    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=False)
+    path = cache_path(grammar)
+    cached, cache_note = _load_cached(path, _cache_key(grammar)) if path is not None else (None, "no cache folder")
+    if cached is not None:
+        parser_origin = "cache"
+        return cached
+    parser = Lark(grammar, **_OPTIONS)
+    parser_origin = "built"
+    if path is not None:
+        _save_cached(parser, path, _cache_key(grammar))
+    return parser
+
+
+def _cache_key(grammar: str) -> bytes:
+    python = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    ident = "\0".join([grammar, repr(sorted(_OPTIONS.items())), lark.__version__, python])
+    return hashlib.sha256(ident.encode()).hexdigest().encode()
+
+
+def cache_path(grammar: str | None = None) -> Path | None:
+    """The parser cache file for this grammar (the shipped one by default), or None without a usable
+    home for it."""
+    if grammar is None:
+        grammar = resources.files(__package__).joinpath("grammar.lark").read_text()
+    base = os.environ.get("XDG_CACHE_HOME") or ""
+    if not os.path.isabs(base):  # the XDG rule: a relative value is ignored
+        home = os.path.expanduser("~")
+        if not os.path.isabs(home):
+            return None
+        base = os.path.join(home, ".cache")
+    return Path(base) / "clbox" / f"dsl-parser-{_cache_key(grammar)[:24].decode()}.pickle"
+
+
+class _DataOnly(pickle.Unpickler):
+    """Plain data (dicts, lists, tuples, strings, numbers) and nothing else: no class, no callable."""
+
+    def find_class(self, module, name):
+        raise pickle.UnpicklingError(f"refused {module}.{name}")
+
+
+def _load_cached(path: Path, key: bytes) -> tuple[Lark | None, str | None]:
+    """(the cached parser, None), or (None, why not)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        return None, "no cache file yet"
+    except OSError as err:
+        return None, f"cannot open the cache: {err.strerror}"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return None, "the cache path is not a file"
+        if hasattr(os, "getuid"):  # POSIX: only a file of ours that nobody else may write
+            if st.st_uid != os.getuid():
+                return None, "the cache file belongs to another user"
+            if st.st_mode & 0o022:
+                return None, "the cache file is writable by others"
+        if st.st_size > _CACHE_MAX_BYTES:
+            return None, "the cache file is too large"
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(_CACHE_MAX_BYTES + 1)
+    except OSError as err:
+        return None, f"cannot read the cache: {err.strerror}"
+    finally:
+        os.close(fd)
+    header, _, body = data.partition(b"\n")
+    if header != _CACHE_FORMAT + b" " + key:
+        return None, "the cache file is for another grammar, lark or Python"
+    try:
+        saved = _DataOnly(io.BytesIO(body)).load()
+        parser = Lark.load(saved)  # lark's own deserialisation of what Lark.save wrote
+        if parser.options.parser != "lalr" or not parser.options.propagate_positions:
+            return None, "the cache file holds another parser"
+        return parser, None
+    except Exception as err:  # corrupt or from an incompatible lark: build instead
+        return None, f"the cache file is unusable ({type(err).__name__})"
+
+
+def _save_cached(parser: Lark, path: Path, key: bytes) -> None:
+    """Write the cache file atomically (a private temporary file renamed over it); any failure only
+    leaves the cache out."""
+    tmp = None
+    try:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        body = io.BytesIO()
+        parser.save(body)
+        fd, tmp = tempfile.mkstemp(prefix=".dsl-parser-", dir=path.parent)  # mode 0600
+        with os.fdopen(fd, "wb") as f:
+            f.write(_CACHE_FORMAT + b" " + key + b"\n" + body.getvalue())
+        os.replace(tmp, path)
+        tmp = None
+    except Exception as err:  # read-only home, full disk, a file where the folder should be...
+        log.debug("DSL parser cache not written to %s: %s", path, err)
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def _span(meta_or_token) -> Span:

@@ -12,7 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-__all__ = ["srgb_encode", "srgb_decode", "to_display", "to_display_uint8", "quantise", "dequantise"]
+__all__ = ["srgb_encode", "srgb_decode", "to_display", "to_display_uint8", "quantise", "quantise_rgba",
+           "dequantise"]
 
 # IEC 61966-2-1 constants.
 _A = 0.055
@@ -26,12 +27,13 @@ _ENCODED_CUT = 0.04045  # the same point, encoded
 # thread per core (NumPy releases the GIL), so a 1024x1024 decode takes ~30 ms instead of ~120 ms.
 _BLOCK = 1 << 16
 _POOL: ThreadPoolExecutor | None = None
+THREAD_NAME = "clbox-colour"
 
 
 def _pool() -> ThreadPoolExecutor:
     global _POOL
     if _POOL is None:
-        _POOL = ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8)), thread_name_prefix="clbox-colour")
+        _POOL = ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8)), thread_name_prefix=THREAD_NAME)
     return _POOL
 
 
@@ -66,9 +68,25 @@ def _blockwise(curve, values, out) -> np.ndarray:
 
 
 def _encode_curve(linear) -> np.ndarray:
-    x = np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(x <= _LINEAR_CUT, x * 12.92, (1.0 + _A) * np.power(x, 1.0 / _GAMMA) - _A)
+    """The float64 sRGB encode of linear values (NaN -> 0, clamped to [0, 1]), computed in place in one
+    float64 temporary and a mask: the arithmetic of
+    ``np.where(x <= cut, x * 12.92, (1 + a) * x ** (1 / 2.4) - a)`` without its other whole-array copies."""
+    x = np.array(linear, dtype=np.float64)  # a copy: the input is never written
+    if x.ndim == 0:
+        return _encode_in_place(x.reshape(1)).reshape(())
+    return _encode_in_place(x)
+
+
+def _encode_in_place(x: np.ndarray) -> np.ndarray:
+    np.nan_to_num(x, copy=False, nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(x, 0.0, 1.0, out=x)
+    low = x <= _LINEAR_CUT
+    linear_part = x[low] * 12.92
+    np.power(x, 1.0 / _GAMMA, out=x)
+    x *= 1.0 + _A
+    x -= _A
+    x[low] = linear_part
+    return x
 
 
 def _decode_curve(encoded) -> np.ndarray:
@@ -95,9 +113,42 @@ def quantise(values01, dtype) -> np.ndarray:
     """[0, 1] floats -> uint8/uint16 with round-to-nearest (OIIO's own conversion would truncate
     differently per plugin; doing it here keeps files bit-identical across formats)."""
     dtype = np.dtype(dtype)
-    top = float(np.iinfo(dtype).max)
-    x = np.clip(np.nan_to_num(np.asarray(values01, dtype=np.float64), nan=0.0), 0.0, 1.0)
-    return np.rint(x * top).astype(dtype)
+    x = np.array(values01, dtype=np.float64)
+    out = np.empty(x.shape, dtype=dtype)
+    _quantise_into(x, out)
+    return out[()] if out.ndim == 0 else out
+
+
+def _quantise_into(x: np.ndarray, out: np.ndarray) -> None:
+    """``out[...] = rint(clip(nan_to_num(x), 0, 1) * top)`` for an integer ``out``, overwriting the float64
+    temporary ``x`` instead of allocating more (infinities become 0 or top, as nan_to_num's extremes do)."""
+    top = float(np.iinfo(out.dtype).max)
+    np.nan_to_num(x, copy=False, nan=0.0)
+    np.clip(x, 0.0, 1.0, out=x)
+    x *= top
+    np.rint(x, out=x)
+    out[...] = x  # exact: whole numbers in [0, top]
+
+
+def quantise_rgba(rgba: np.ndarray, out: np.ndarray, start: int = 0, stop: int | None = None) -> None:
+    """Rows ``start:stop`` of linear straight RGBA (H, W, 4) -> integer RGBA in ``out`` (the same shape,
+    uint8 or uint16): ``quantise(srgb_encode(rgb))`` and ``quantise(alpha)`` (coverage, never
+    gamma-encoded), the same bits, computed on the calling thread in cache-sized row blocks with no
+    whole-frame temporaries (so callers can run strips of one frame on several threads)."""
+    stop = len(rgba) if stop is None else stop
+    width = rgba.shape[1] if rgba.ndim > 1 else 1
+    rows = max(1, _BLOCK // max(1, 3 * width))
+    for y0 in range(start, stop, rows):
+        y1 = min(stop, y0 + rows)
+        encoded = _encode_in_place(np.array(rgba[y0:y1, :, :3], dtype=np.float64))
+        # srgb_encode returns float32: the same rounding, then quantise's float64 arithmetic
+        _quantise_into(encoded.astype(np.float32).astype(np.float64), out[y0:y1, :, :3])
+        _quantise_into(np.array(rgba[y0:y1, :, 3], dtype=np.float64), out[y0:y1, :, 3])
+
+
+def pool() -> ThreadPoolExecutor:
+    """The colour transforms' thread pool (one thread per core, at most 8), for work split in strips."""
+    return _pool()
 
 
 def dequantise(values) -> np.ndarray:

@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import tempfile
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,9 @@ import numpy as np
 
 from ..errors import RenderError
 from ..fsutil import make_public
-from .colour import dequantise, quantise, srgb_decode, srgb_encode, to_display
+from .colour import THREAD_NAME as COLOUR_THREAD
+from .colour import dequantise, quantise_rgba, srgb_decode, to_display
+from .colour import pool as colour_pool
 
 oiio: Any  # the OpenImageIO module (untyped here, see pyproject.toml), or None where it is missing
 try:  # tolerate a missing OIIO at import time so the CLI can report it as a RenderError
@@ -192,25 +195,66 @@ def _metadata_json(metadata: Mapping | None, path: Path) -> tuple[str, str]:
     return text, f"clbox {version}"
 
 
-_STRIP_PIXELS = 1 << 20  # pixels converted at a time: float64 temporaries stay ~50 MB at any size
+# zlib level of PNG files: 4, chosen over OIIO's (and zlib's) default 6 for the write time of a still
+# (the largest host cost after imports) at a few per cent of size. Measured on 1280x720 renders (OIIO
+# 3.2, min of 9, every row filter tried per row as OIIO does by default): level 6 -> 4 encodes Fig. 3c
+# diffuse in 114 ms instead of 274 (+4.4% bytes), Fig. 3d full shading 80 instead of 117 (+0.7%),
+# Fig. 3b 2D 107 instead of 165 (+0.3%); level 1 93 / 70 / 94 ms (+11.7 / +5.3 / +4.4%). One filter
+# for every row (png:filter) is faster still but costs +13% bytes on the gallery's frames.
+_PNG_LEVEL = 4
+
+_STRIP_PIXELS = 1 << 20  # a bound on one conversion strip (jobs.preflight budgets memory for strips this large)
+_PIPE_PIXELS = (1 << 16) // 3  # pixels per strip handed to the encoder: one colour block of RGB values
+
+
+def _strips(height: int, width: int) -> list[tuple[int, int]]:
+    rows = max(1, min(_STRIP_PIXELS, _PIPE_PIXELS) // max(width, 1))
+    return [(y0, min(height, y0 + rows)) for y0 in range(0, height, rows)]
 
 
 def _encode_integer(rgba: np.ndarray, dtype) -> np.ndarray:
     """Linear float RGBA -> sRGB-encoded integer RGBA (alpha is coverage, never gamma-encoded), in
-    row strips, so a 7680x4320 still needs the integer image and one strip's temporaries, not four
-    float64 copies of the whole frame. Element-wise, so the result is the same as in one piece."""
-    height, width = rgba.shape[:2]
-    out = np.empty((height, width, 4), dtype=dtype)
-    rows = max(1, _STRIP_PIXELS // max(width, 1))
-    for y0 in range(0, height, rows):
-        strip = rgba[y0:y0 + rows]
-        out[y0:y0 + rows, :, :3] = quantise(srgb_encode(strip[..., :3]), dtype)
-        out[y0:y0 + rows, :, 3:] = quantise(strip[..., 3:4], dtype)
-    return out
+    row strips shared by the colour threads, written straight into the integer image: a 7680x4320
+    still needs the integer image and a few cache-sized temporaries, not float64 copies of the
+    frame. Element-wise, so the result is the same as in one piece."""
+    pixels = _IntegerPixels(rgba, dtype)
+    for _ in pixels.strips():
+        pass
+    return pixels.out
+
+
+class _IntegerPixels:
+    """A PNG/TIFF image's integer pixels, converted strip by strip on the colour threads ahead of the
+    encoder (which releases the GIL), so the conversion overlaps the compression of earlier strips."""
+
+    def __init__(self, rgba: np.ndarray, dtype):
+        self.rgba = rgba
+        self.out = np.empty(rgba.shape[:2] + (4,), dtype=dtype)
+        self.shape = self.out.shape
+        self.dtype = self.out.dtype
+
+    def strips(self):
+        """(y0, y1, out[y0:y1]) in order, each once its conversion is done."""
+        strips = _strips(*self.shape[:2])
+        if threading.current_thread().name.startswith(COLOUR_THREAD):  # never wait on the pool from inside it
+            for y0, y1 in strips:
+                quantise_rgba(self.rgba, self.out, y0, y1)
+                yield y0, y1, self.out[y0:y1]
+            return
+        pool = colour_pool()
+        futures = [pool.submit(quantise_rgba, self.rgba, self.out, y0, y1) for y0, y1 in strips]
+        try:
+            for (y0, y1), fut in zip(strips, futures):
+                fut.result()
+                yield y0, y1, self.out[y0:y1]
+        finally:  # an encoder that stopped early leaves no strip queued behind it
+            for fut in futures:
+                fut.cancel()
 
 
 def _build(path: Path, fmt: str, passes, metadata, bits, compression):
-    """(ImageSpec, C-contiguous (H, W, C) pixels) for one file; all validation happens here."""
+    """(ImageSpec, pixels) for one file: a C-contiguous (H, W, C) array, or for PNG/TIFF the
+    _IntegerPixels that _encode converts while it writes. All validation happens here."""
     io = _require_oiio()
     rgba = _as_beauty(passes, path)
     height, width = rgba.shape[:2]
@@ -224,6 +268,7 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
     params, software = _metadata_json(metadata, path)
 
     names: Sequence[str]
+    pixels: np.ndarray | _IntegerPixels
     if fmt == "exr":
         data = _data_passes(passes, height, width, path)
         names = list(_BEAUTY)
@@ -245,12 +290,11 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
         dtype = np.uint8 if bits == 8 else np.uint16
         if fmt == "jpeg":
             # No alpha in JPEG: composite over black like videos and sheets, so previews agree.
-            pixels = to_display(rgba, dtype=dtype)
+            pixels = np.ascontiguousarray(to_display(rgba, dtype=dtype))
             names = ("R", "G", "B")
         else:
-            pixels = _encode_integer(rgba, dtype)
+            pixels = _IntegerPixels(rgba, dtype)  # converted while the file is encoded
             names = _BEAUTY
-        pixels = np.ascontiguousarray(pixels)
         spec = io.ImageSpec(width, height, len(names), "uint8" if bits == 8 else "uint16")
         spec.channelnames = tuple(names)
         if len(names) == 4:
@@ -260,6 +304,8 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
         spec.attribute("oiio:ColorSpace", _SRGB_CS)
         if compression:
             spec.attribute("compression", compression)
+        if fmt == "png":
+            spec.attribute("png:compressionLevel", _PNG_LEVEL)
         if fmt in ("tiff", "jpeg"):
             spec.attribute("ImageDescription", params)  # TIFF drops custom attributes
     spec.attribute(_PARAMS_ATTR, params)
@@ -271,9 +317,10 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
     return spec, pixels
 
 
-def _encode(tmp: Path, target: str, spec, pixels: np.ndarray) -> None:
+def _encode(tmp: Path, target: str, spec, pixels) -> None:
     """Encode one complete file to ``target`` with OIIO (the plugin chosen by ``tmp``'s extension),
-    checking every step (OIIO reports failure by return value).
+    checking every step (OIIO reports failure by return value). ``pixels``: a C-contiguous array, or
+    _IntegerPixels, written in row strips as they are converted (the same bytes as one write).
 
     Messages name no path: the caller prefixes the final one, which is what the user asked for."""
     io = _require_oiio()
@@ -283,7 +330,11 @@ def _encode(tmp: Path, target: str, spec, pixels: np.ndarray) -> None:
     if not out.open(target, spec):
         raise RenderError(f"could not open for writing: {_oiio_error(out)}")
     try:
-        if not out.write_image(pixels):
+        if isinstance(pixels, _IntegerPixels):
+            for y0, y1, strip in pixels.strips():
+                if not out.write_scanlines(y0, y1, 0, strip):
+                    raise RenderError(f"could not write pixels: {_oiio_error(out)}")
+        elif not out.write_image(pixels):
             raise RenderError(f"could not write pixels: {_oiio_error(out)}")
     finally:
         closed = out.close()
@@ -306,7 +357,7 @@ def _memory_file():
         os.close(fd)
 
 
-def _write_pixels(tmp: Path, spec, pixels: np.ndarray) -> None:
+def _write_pixels(tmp: Path, spec, pixels) -> None:
     """Write one complete file to ``tmp``.
 
     OIIO's buffered writes ignore a full disk (write and close still succeed and leave a truncated

@@ -88,7 +88,13 @@ def _match(items, spec: str, what: str):
 
 
 def choose_device(spec: str | None = None):
-    """The device for spec, or else the first PoCL CPU device."""
+    """The device for spec, or else the first PoCL CPU device.
+
+    Start-up cost, measured (2 cores, PoCL and Oclgrind registered): importing pyopencl ~40-100 ms,
+    get_platforms ~15-25 ms (the ICD loader opens every vendor library; it holds the GIL, so it cannot
+    overlap other start-up work), get_devices ~0.01-0.07 ms a platform, a context and queue 0.5 ms.
+    So nothing is cached on disk (live platform handles are needed anyway) and only platforms that
+    could still give the best device are asked for their devices."""
     cl = _cl()
     platforms = _platforms()
     if not platforms:
@@ -100,17 +106,24 @@ def choose_device(spec: str | None = None):
         if not devices:
             raise DeviceError(f"OpenCL platform {platform.name!r} has no devices")
         return _match(devices, dspec, "device") if dspec else devices[0]
-    # Prefer PoCL's CPU device, never a simulator such as Oclgrind that may be listed first.
-    candidates = []
-    for p in platforms:
-        for d in p.get_devices():
-            score = (("portable computing language" in p.name.lower()) * 2
-                     + bool(d.type & cl.device_type.CPU) - ("oclgrind" in p.name.lower()) * 4)
-            candidates.append((score, d))
-    if not candidates:
+    # Prefer PoCL's CPU device, never a simulator such as Oclgrind that may be listed first: the
+    # highest score wins, the first in platform and device order among equals.
+    def platform_score(p) -> int:
+        name = p.name.lower()
+        return ("portable computing language" in name) * 2 - ("oclgrind" in name) * 4
+
+    best = None  # (score, -platform index, -device index, device)
+    for pi, p in sorted(enumerate(platforms), key=lambda ip: -platform_score(ip[1])):
+        base = platform_score(p)
+        if best is not None and base + 1 < best[0]:
+            break  # neither this platform's devices nor later ones can score higher or tie
+        for di, d in enumerate(p.get_devices()):
+            cand = (base + bool(d.type & cl.device_type.CPU), -pi, -di)
+            if best is None or cand > best[:3]:
+                best = (*cand, d)
+    if best is None:
         raise DeviceError(NO_PLATFORM)
-    candidates.sort(key=lambda sd: -sd[0])
-    return candidates[0][1]
+    return best[3]
 
 
 @dataclass
