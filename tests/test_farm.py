@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -408,3 +409,253 @@ def test_client_rejects_a_frame_it_cannot_see(tmp_path):
     with pytest.raises(Rejected, match="5 bytes, tcp://10.0.0.7:4000 wrote 10"):
         _check_visible(p, {"size": 10}, "tcp://10.0.0.7:4000", wait=0)
     _check_visible(p, {"size": 5}, "w", wait=0)
+
+
+# ------------------------------------------------------------------------------ a lost scheduler
+
+def _dask_env(**extra) -> dict:
+    """The environment of a `dask` or `clbox` process of a test: this one's, less any fault or
+    scheduler setting, plus ``extra``."""
+    drop = ("CLBOX_FARM_FAULT", "CLBOX_FARM_FAULT_DIR", "CLBOX_SCHEDULER")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    return {**env, "PYTHONPATH": str(ROOT), **extra}
+
+
+def _start_scheduler(folder: Path, env: dict) -> tuple[subprocess.Popen, str]:
+    """A `dask scheduler` process on a free loopback port, and its address."""
+    folder.mkdir(parents=True, exist_ok=True)
+    sched_file = folder / "scheduler.json"
+    proc = subprocess.Popen([str(Path(sys.executable).parent / "dask"), "scheduler", "--scheduler-file",
+                             str(sched_file), "--port", "0", "--no-dashboard", "--host", "127.0.0.1"], env=env,
+                            cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            return proc, json.loads(sched_file.read_text())["address"]
+        except (OSError, ValueError, KeyError):  # not written yet, or half-written
+            assert proc.poll() is None, "dask scheduler exited"
+            time.sleep(0.1)
+    raise AssertionError("dask scheduler did not start in 60 s")
+
+
+def _start_worker(address: str, env: dict, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([str(Path(sys.executable).parent / "dask"), "worker", address, "--nworkers", "1",
+                             "--nthreads", "1", "--no-dashboard"], env=env, cwd=cwd,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _stop(procs: list) -> None:
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.terminate()
+    for p in reversed(procs):
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:  # pragma: no cover
+            p.kill()
+            p.wait()
+
+
+def _recorded(folder: Path) -> dict:
+    try:
+        return json.loads((folder / "manifest.json").read_text())["frames"]
+    except (OSError, ValueError, KeyError):
+        return {}
+
+
+def test_lost_scheduler_is_one_error_and_a_new_scheduler_renders_the_rest(tmp_path):
+    """`clbox animate --scheduler` whose `dask scheduler` is SIGKILLed mid-job exits 5 at once with one
+    line naming the address and the frames done, leaving a manifest that tells the truth; the same
+    command against a new scheduler (a new address) renders only the rest."""
+    env = _dask_env()
+    anim = _tiny_anim(tmp_path, 8)
+    out = tmp_path / "farm"
+    cmd = [str(Path(sys.executable).parent / "clbox"), "animate", str(anim), "-o", str(out / "f.%04d.png"), "-q"]
+    procs: list = []
+    try:
+        sched, address = _start_scheduler(tmp_path / "s1", env)
+        procs.append(sched)
+        # every frame sleeps 1.5 s on this worker first: the job is mid-way when the scheduler dies
+        worker = _start_worker(address, _dask_env(CLBOX_FARM_FAULT="sleep:*:1.5"), tmp_path)
+        procs.append(worker)
+        client = subprocess.Popen(cmd + ["--scheduler", address], env=_dask_env(CLBOX_WORKER_WAIT="60"),
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(client)
+        deadline = time.time() + 90
+        while time.time() < deadline and client.poll() is None and not _recorded(out):
+            time.sleep(0.05)
+        assert client.poll() is None, client.communicate()
+        assert _recorded(out), "no frame recorded in 90 s"
+        sched.kill()
+        killed = time.time()
+        try:
+            _, err = client.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # pragma: no cover - the bug this test is about
+            client.kill()
+            raise AssertionError("the client hung after its scheduler died") from None
+        took = time.time() - killed
+        assert client.returncode == 5, err
+        assert took < 30, took
+        # one line says it all: no traceback, none of Dask's reports of the lost connection (a loaded
+        # machine may add Dask's unrelated "event loop was unresponsive" warnings)
+        lines = err.strip().splitlines()
+        pattern = (rf"error: lost the Dask scheduler at {re.escape(address)} after (\d) of 8 frames: the manifest "
+                   r"records the finished frames; start a scheduler and run the same command again to render the rest")
+        assert re.fullmatch(pattern, lines[-1]), err
+        assert len([line for line in lines if "error" in line.lower()]) == 1, err
+        for noise in ("Traceback", "CommClosedError", "reconnect", "Batched Comm"):
+            assert noise not in err, err
+        done = int(re.fullmatch(pattern, lines[-1]).group(1))
+        # the manifest records exactly the frames the message counts, each with its file and checksum;
+        # every frame file there is complete (the worker may have finished one more, unrecorded)
+        recorded = _recorded(out)
+        assert 1 <= done < 8 and len(recorded) == done
+        for entry in recorded.values():
+            assert file_checksum(out / entry["file"]) == entry["sha256"]
+        for p in out.glob("f.*.png"):
+            assert np.isfinite(read_image(p)["RGBA"]).all()
+        _stop([worker])  # the old worker, still trying to reach its scheduler
+
+        sched2, address2 = _start_scheduler(tmp_path / "s2", env)
+        procs.append(sched2)
+        procs.append(_start_worker(address2, env, tmp_path))
+        res = CliRunner().invoke(cli, cmd[1:] + ["--scheduler", address2], env={"CLBOX_WORKER_WAIT": "60"})
+        assert res.exit_code == 0, res.output
+        assert f"{8 - done} rendered, {done} skipped (up to date), 0 failed" in res.stderr, res.stderr
+        _assert_consistent(out, 8)
+    finally:
+        _stop(procs)
+    run(_job(anim, tmp_path / "serial"), progress=False)
+    assert _frame_bytes(out) == _frame_bytes(tmp_path / "serial")
+
+
+def test_local_cluster_losing_its_scheduler_is_one_error(tmp_path):
+    """The local executor's scheduler (in this process) closing mid-job: SchedulerLost at once, the
+    finished frames recorded, the cluster closed in bounded time, its worker process gone."""
+    from clbox.farm.executors import SchedulerLost
+
+    ex = LocalExecutor(workers=1)
+    ex.start()
+    try:
+        pids = set(ex.client.run(os.getpid).values())
+        _set_worker_env(ex, {"CLBOX_FARM_FAULT": "sleep:*:1"})
+        out = tmp_path / "o"
+        job = _job(_tiny_anim(tmp_path, 6), out)
+        result = {}
+
+        def go():
+            try:
+                result["summary"] = run(job, progress=False, executor=ex)
+            except BaseException as err:
+                result["error"] = err
+
+        t = threading.Thread(target=go)
+        t.start()
+        deadline = time.time() + 60
+        while time.time() < deadline and t.is_alive() and not list(out.glob("f.*.png")):
+            time.sleep(0.05)
+        ex.cluster.sync(ex.cluster.scheduler.close)
+        t.join(timeout=30)
+        assert not t.is_alive(), "the job hung after its scheduler closed"
+        err = result.get("error")
+        assert isinstance(err, SchedulerLost) and err.exit_code == 5, result
+        m = re.fullmatch(rf"lost the local Dask cluster's scheduler at {re.escape(ex.address)} after (\d) of 6 "
+                         r"frames: the manifest records the finished frames; run the same command again to render "
+                         r"the rest", str(err))
+        assert m, str(err)
+        recorded = _recorded(out)
+        assert len(recorded) == int(m.group(1)) < 6
+        for entry in recorded.values():
+            assert file_checksum(out / entry["file"]) == entry["sha256"]
+    finally:
+        t0 = time.time()
+        ex.close()
+        assert time.time() - t0 < 20
+    deadline = time.time() + 20
+    while pids and time.time() < deadline:
+        pids = {p for p in pids if _alive(p)}
+        time.sleep(0.1)
+    assert not pids, f"worker processes left running: {pids}"
+    # the same job on a fresh (serial) executor renders the rest
+    s = run(job, progress=False)
+    assert (s.rendered, s.skipped) == (6 - len(recorded), len(recorded))
+    _assert_consistent(out, 6)
+
+
+class _FakeClient:
+    """Just enough of a distributed.Client for DaskExecutor's health checks."""
+
+    def __init__(self, status="running", answers=True):
+        self.status, self.answers, self.closed = status, answers, False
+
+    def wait_for_workers(self, n, timeout=None):
+        pass
+
+    def nthreads(self, callback_timeout=None):
+        if not self.answers:
+            raise TimeoutError("no answer")
+        return {"tcp://10.0.0.7:4000": 1}
+
+    def close(self, timeout=None):
+        self.closed = True
+
+
+def test_scheduler_gone_silent_or_disconnected_is_noticed_in_bounded_time():
+    from clbox.farm import Dispatcher
+    from clbox.farm.executors import SchedulerLost
+
+    # a connection that closed: at the next wait, and submit refuses too
+    client = _FakeClient()
+    ex = DaskExecutor("tcp://10.0.0.9:8786", client=client)
+    ex.start()
+    assert ex.wait(0.01) == []
+    client.status = "connecting"  # what the Client does when its scheduler's connection closes
+    with pytest.raises(SchedulerLost, match=r"^lost the Dask scheduler at tcp://10.0.0.9:8786: start a scheduler"):
+        ex.wait(0.01)
+    with pytest.raises(SchedulerLost):
+        ex.submit(len, {}, key="x")
+    ex.close()
+    # a scheduler that stops answering (its machine or the network gone silent): after connect_timeout
+    client = _FakeClient()
+    ex = DaskExecutor("tcp://10.0.0.9:8786", client=client, connect_timeout=0.5)
+    ex.start()
+    client.answers = False
+    t0 = time.monotonic()
+    with pytest.raises(SchedulerLost) as info:
+        while time.monotonic() - t0 < 10:
+            ex.wait(0.25)
+    assert 0.4 < time.monotonic() - t0 < 5 and info.value.exit_code == 5
+    assert "no answer" in info.value.reason
+    # ... even while a finished task's result is being fetched through it (the fetch is abandoned)
+    from clbox.farm.executors import _DaskTask
+
+    class SlowFuture:
+        key, status = "frame-0000-a1-x-1", "finished"
+
+        def result(self, timeout=None):
+            time.sleep(30)
+
+        def release(self):
+            pass
+
+    client = _FakeClient()
+    ex = DaskExecutor("tcp://10.0.0.9:8786", client=client, connect_timeout=0.5)
+    ex.start()
+    ex._futures[SlowFuture.key] = _DaskTask("frame-0000-a1", len, {}, 0, frozenset())
+    ex._done.put(SlowFuture())
+    client.answers = False
+    t0 = time.monotonic()
+    assert ex.wait(0.25) == []  # not a task failure: nothing to retry
+    with pytest.raises(SchedulerLost):
+        ex.wait(0.25)
+    assert time.monotonic() - t0 < 5
+    # the driver says how far the job got
+    client = _FakeClient()
+    ex = DaskExecutor("tcp://10.0.0.9:8786", client=client)
+    ex.start()
+    client.status = "closed"
+    disp = Dispatcher(ex, len, [0, 1, 2], lambda items, attempts: {}, label="tile")
+    with pytest.raises(SchedulerLost, match=r"at tcp://10.0.0.9:8786 after 0 of 3 tiles: start a scheduler"):
+        disp.run()
+    ex.close()
+    assert not client.closed  # a client it was given is the caller's to close

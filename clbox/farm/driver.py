@@ -11,6 +11,8 @@
 * A worker lost mid-task is Dask's to handle: the task runs again on another worker (and comes back
   as a failure, retried like any other, only if every worker that ran it died).
 * Each item is completed once: a result for an item already done is ignored.
+* A lost Dask scheduler (``SchedulerLost``, raised by the executor within a bounded time) stops the
+  job: the items that finished are kept, the message says how many of how many.
 * Where every worker writes into this machine's output folder (serial, local), a failure to write
   there (disk full, read-only, no permission) stops the job with that error: every later frame
   would fail the same way. On a cluster it is one worker's failure (its mount may be the broken one).
@@ -25,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..errors import ClboxError, RenderError
+from .executors import SchedulerLost
 
 DEFAULT_RETRIES = 3
 DEFAULT_MAX_WORKER_FAILURES = 3
@@ -89,7 +92,7 @@ class Dispatcher:
                 for key, outcome in self.executor.wait(timeout=0.25):
                     self._settle(key, outcome, todo)
                 self.on_tick(self)
-        except BaseException:
+        except BaseException as err:
             # Interrupted (or stopped by an error): keep what has finished (the serial executor
             # completes the frame being written), drop the rest; the caller saves, and re-raises.
             try:
@@ -97,6 +100,8 @@ class Dispatcher:
                     self._settle(key, outcome, deque(), final=True)
             except Exception:  # recording failed too (e.g. the manifest's disk is full): the
                 pass           # first error is the one to report
+            if isinstance(err, SchedulerLost) and err.done is None:
+                err.with_progress(len(self.report.done), len(self.items), self.label)
             raise
         return self.report
 

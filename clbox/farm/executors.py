@@ -16,6 +16,10 @@ priority=) -> handle``, ``wait(timeout) -> [(handle, outcome)]`` for finished ta
 interruption, ``slots()`` (how many tasks to keep in flight), ``workers()`` and ``describe()``.
 An outcome is the dict a task function returned, or ``{"worker", "lost": message}`` when the task
 never returned one (its workers died, it was cancelled, it could not be unpickled...).
+
+A Dask executor whose scheduler goes away mid-job (killed, its machine or the network gone) raises
+``SchedulerLost`` from ``submit``/``wait`` within a bounded time (see ``DaskExecutor``), after
+returning every result that had come back; nothing it does afterwards waits on the scheduler.
 """
 from __future__ import annotations
 
@@ -38,6 +42,40 @@ EXECUTORS = ("serial", "local", "dask")
 
 
 RESULT_TIMEOUT = 120.0  # fetching a finished task's small result from its worker
+HEARTBEAT = 1.0         # seconds between the client's questions to the scheduler (its workers)
+
+
+class SchedulerLost(ClboxError):
+    """The Dask scheduler went away mid-job: the tasks in flight went with it. What finished before
+    is kept (a sequence's manifest records it); the job stops, and running it again (against a new
+    scheduler) does the rest. ``with_progress`` adds what was done to the message."""
+
+    exit_code = 5
+
+    def __init__(self, address: str | None, reason: str = "", *, local: bool = False):
+        self.address = address or "?"
+        self.reason = reason
+        self.local = local
+        self.done: int | None = None
+        self.total: int | None = None
+        self.noun = "item"
+        self.hint = ("run the same command again to render the rest" if local else
+                     "start a scheduler and run the same command again")
+        super().__init__(self._message())
+
+    def with_progress(self, done: int, total: int, noun: str, hint: str | None = None) -> "SchedulerLost":
+        self.done, self.total, self.noun = done, total, noun
+        if hint is not None:
+            self.hint = hint
+        self.args = (self._message(),)
+        return self
+
+    def _message(self) -> str:
+        what = "the local Dask cluster's scheduler" if self.local else "the Dask scheduler"
+        after = ""
+        if self.done is not None and self.total is not None:
+            after = f" after {self.done} of {self.total} {self.noun}{'s' if self.total != 1 else ''}"
+        return f"lost {what} at {self.address}{after}: {self.hint}"
 
 
 class Executor:
@@ -190,7 +228,17 @@ class SerialExecutor(Executor):
 # ---------------------------------------------------------------------------------------- dask
 
 class DaskExecutor(Executor):
-    """Tasks run on a Dask cluster: an existing one by scheduler address, or a given Client."""
+    """Tasks run on a Dask cluster: an existing one by scheduler address, or a given Client.
+
+    A lost scheduler is noticed within a bounded time and raised as ``SchedulerLost``: at once when
+    its connection closes (a killed or stopped scheduler: Dask then cancels every future with reason
+    "scheduler-connection-lost" and the client leaves status "running"), or when the scheduler has
+    not answered the client's once-a-second question for its workers (the heartbeat, each question
+    bounded by ``connect_timeout``) for ``connect_timeout`` seconds: a machine or network gone
+    silent, a frozen process. Fetching a result keeps the heartbeat going. A future cancelled by the
+    loss is not a task failure: it is neither returned nor retried. After the loss nothing waits on
+    the scheduler (closing is bounded too).
+    """
 
     name = "dask"
     excludes_workers = True
@@ -212,12 +260,16 @@ class DaskExecutor(Executor):
         self._futures: dict = {}
         self._workers_cache: tuple[float, dict] = (0.0, {})
         self._lock = threading.Lock()
+        self._lost: str | None = None           # why the scheduler is considered gone
+        self._last_contact = time.monotonic()   # the scheduler's last answer
 
     # lifecycle
     def _start(self) -> None:
         if self.client is None:
             self.client = self._connect()
+        _QUIET.install()
         self._await_workers()
+        self._last_contact = time.monotonic()
 
     def _connect(self):
         from distributed import Client
@@ -256,10 +308,41 @@ class DaskExecutor(Executor):
         self._cancel_all()
         if self.client is not None and self._own_client:
             try:
-                self.client.close()
+                if self._lost:  # nothing to say goodbye to: a short bound (Dask's is twice its timeout)
+                    self.client.close(timeout=min(self.connect_timeout, 5.0))
+                else:
+                    self.client.close()
             except Exception:  # pragma: no cover - closing a broken connection
                 pass
             self.client = None
+
+    # the scheduler's health
+    def _gone(self) -> bool:
+        """Is the scheduler gone (or known to be)? Never waits on it."""
+        if self._lost is None and self.client is not None and self._started:
+            status = getattr(self.client, "status", "running")
+            if status != "running":
+                self._mark_lost(f"the connection closed (client {status})")
+        return self._lost is not None
+
+    def _mark_lost(self, reason: str) -> None:
+        if self._lost is None:
+            self._lost = reason
+            _QUIET.quiet_for(30.0)  # Dask's own reports of the loss, and of closing after it
+
+    def _check_scheduler(self) -> None:
+        """Raise SchedulerLost if the scheduler is gone (or has not answered for too long)."""
+        if self._started and not self._gone():
+            self._worker_threads(max_age=HEARTBEAT)  # the heartbeat: notes contact, or its absence
+        if self._started and self._gone():
+            raise SchedulerLost(self.address or self._scheduler_address(), self._lost or "",
+                                local=self.name == "local")
+
+    def _scheduler_address(self) -> str | None:
+        try:
+            return self.client.scheduler.address
+        except Exception:
+            return None
 
     def describe(self) -> str:
         info = self._worker_threads(max_age=0)
@@ -271,11 +354,14 @@ class DaskExecutor(Executor):
     # cluster state
     def _worker_threads(self, max_age: float = 1.0) -> dict:
         t, info = self._workers_cache
-        if time.monotonic() - t > max_age:
+        if time.monotonic() - t > max_age and not self._gone():
             try:
-                info = dict(self.client.nthreads())
+                info = dict(self.client.nthreads(callback_timeout=self.connect_timeout))
+                self._last_contact = time.monotonic()
             except Exception:
-                pass
+                silent = time.monotonic() - self._last_contact
+                if self._started and silent >= self.connect_timeout:
+                    self._mark_lost(f"no answer for {silent:.0f} s")
             self._workers_cache = (time.monotonic(), info)
         return info
 
@@ -297,6 +383,8 @@ class DaskExecutor(Executor):
 
     # work
     def submit(self, fn, payload, *, key: str, exclude=frozenset(), priority: int = 0):
+        if self._gone():
+            self._check_scheduler()
         self._submit(_DaskTask(key, fn, payload, priority, frozenset(exclude)))
         return key
 
@@ -329,12 +417,20 @@ class DaskExecutor(Executor):
                 self._submit(t)
 
     def wait(self, timeout: float) -> list:
+        """Finished tasks' outcomes; SchedulerLost once the scheduler is gone (the results that came
+        back before it went are returned first, by the call before)."""
+        self._check_scheduler()
         out: list[tuple] = []
-        try:
-            fut = self._done.get(timeout=timeout)
-        except queue.Empty:
-            self._reroute()
-            return out
+        deadline = time.monotonic() + timeout
+        while True:  # in slices, so that a closed connection is seen within 0.25 s
+            try:
+                fut = self._done.get(timeout=max(0.0, min(0.25, deadline - time.monotonic())))
+                break
+            except queue.Empty:
+                if self._gone() or time.monotonic() >= deadline:
+                    if not self._gone():
+                        self._reroute()
+                    return out
         while True:
             got = self._outcome(fut)
             if got is not None:
@@ -351,8 +447,13 @@ class DaskExecutor(Executor):
             fut.release()
             return None
         try:
-            result = fut.result(timeout=RESULT_TIMEOUT)
+            if self._gone():  # its result went with the scheduler
+                return None
+            result = self._fetch(fut)
         except Exception as err:
+            if getattr(err, "reason", None) == "scheduler-connection-lost" or self._gone():
+                self._mark_lost("the connection closed")
+                return None  # not the task's failure: the job stops (SchedulerLost)
             worker = getattr(getattr(err, "last_worker", None), "address", None) or "?"
             name = type(err).__name__
             if name == "KilledWorker":
@@ -366,10 +467,36 @@ class DaskExecutor(Executor):
             fut.release()
         return task.key, result
 
+    def _fetch(self, fut: Any) -> Any:
+        """A finished future's result (fetched through the scheduler), waiting at most RESULT_TIMEOUT
+        and no longer than the scheduler answers the heartbeat: fetched in a daemon thread while this
+        one keeps asking. A scheduler lost meanwhile raises SchedulerLost (the fetch is abandoned)."""
+        if fut.status != "finished":  # an error or a cancellation: nothing to fetch
+            return fut.result(timeout=RESULT_TIMEOUT)
+        box: dict = {}
+        got = threading.Event()
+
+        def fetch() -> None:
+            try:
+                box["result"] = fut.result(timeout=RESULT_TIMEOUT)
+            except BaseException as err:
+                box["error"] = err
+            finally:
+                got.set()
+
+        threading.Thread(target=fetch, name="clbox-result", daemon=True).start()
+        while not got.wait(0.25):
+            self._worker_threads(max_age=HEARTBEAT)
+            if self._gone():
+                raise SchedulerLost(self.address, self._lost or "", local=self.name == "local")
+        if "error" in box:
+            raise box["error"]
+        return box["result"]
+
     def _cancel_all(self) -> None:
         with self._lock:
             futs = [t.future for t in self._futures.values()]
-        if futs and self.client is not None:
+        if futs and self.client is not None and not self._gone():
             try:
                 self.client.cancel(futs)
             except Exception:
@@ -391,6 +518,49 @@ class DaskExecutor(Executor):
                 got = self._outcome(fut)
                 if got is not None:
                     out.append(got)
+
+
+class _ConnectionLossFilter(logging.Filter):
+    """Drops Dask's log records (below CRITICAL) about a client's connection to its scheduler
+    closing, and, for a while after an executor has lost its scheduler, every record of the loggers
+    that report the loss and the closing after it: SchedulerLost says it in one line. Installed once,
+    on those loggers; everything else passes."""
+
+    LOGGERS = ("distributed.client", "distributed.batched", "distributed.core", "distributed.comm",
+               "distributed.comm.core", "distributed.comm.tcp", "distributed.utils", "distributed.deploy.spec")
+    _WORDS = ("comm closed", "reconnect", "stream closed", "connection to the scheduler", "closing client")
+    _ERRORS = ("CommClosedError", "StreamClosedError")
+
+    def __init__(self):
+        super().__init__()
+        self._until = 0.0
+        self._installed = False
+
+    def install(self) -> None:
+        if not self._installed:
+            self._installed = True
+            for name in self.LOGGERS:
+                logging.getLogger(name).addFilter(self)
+
+    def quiet_for(self, seconds: float) -> None:
+        self._until = max(self._until, time.monotonic() + seconds)
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno >= logging.CRITICAL:
+            return True
+        if time.monotonic() < self._until:
+            return False
+        exc = record.exc_info[1] if record.exc_info else None
+        if exc is not None and type(exc).__name__ in self._ERRORS:
+            return False
+        try:
+            text = record.getMessage().lower()
+        except Exception:  # pragma: no cover - a malformed record: let logging report it
+            return True
+        return not any(w in text for w in self._WORDS)
+
+
+_QUIET = _ConnectionLossFilter()
 
 
 class _DaskTask:
@@ -426,6 +596,7 @@ class LocalExecutor(DaskExecutor):
             from distributed import Client, LocalCluster
         except ImportError:  # pragma: no cover
             raise ClboxError("the local and dask executors need Dask: pip install distributed") from None
+        _QUIET.install()
         try:
             with _sigint_ignored():  # the worker processes inherit it
                 self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1, processes=True,
@@ -445,10 +616,17 @@ class LocalExecutor(DaskExecutor):
         self._await_workers()
 
     def _close(self) -> None:
+        lost = self._lost is not None
         super()._close()
         if self.cluster is not None:
             try:
-                self.cluster.close()
+                if lost:  # its workers are stopped without asking the dead scheduler (30 s per try)
+                    import dask
+
+                    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+                        self.cluster.close(timeout=max(10.0, self.connect_timeout))
+                else:
+                    self.cluster.close()
             except Exception:  # pragma: no cover
                 pass
             self.cluster = None
