@@ -2,7 +2,6 @@
 message on stderr and a non-zero exit in one place; anything else is a bug and keeps its traceback."""
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -73,6 +72,8 @@ def devices(as_json):
     for r in rows:
         r["default"] = r["device"] == default.name and r["platform"] == default.platform.name
     if as_json:
+        import json
+
         click.echo(json.dumps(rows, indent=2))
         return
     for r in rows:
@@ -160,6 +161,8 @@ def shape_compile(expr, dim, double):
 @click.pass_context
 def shape_sample(ctx, expr, dim, count, seed, sets, double):
     """Evaluate rho on the OpenCL device for COUNT random unit directions (JSON lines)."""
+    import json
+
     from .sampling import device_rho, random_directions
 
     checked = _shape_arg(expr, dim)
@@ -212,8 +215,9 @@ def shape_list(dim):
 
 
 # ------------------------------------------------------------------------------------------------
-def _size_overrides(size: str | None, aa: int | None) -> dict:
-    out = {}
+def _size_overrides(size: str | None, aa: int | None, noise: float | None = None,
+                    samples: int | None = None) -> dict:
+    out: dict = {}
     if size:
         w, x, h = size.lower().partition("x")
         if not x or not w.strip().isdigit() or not h.strip().isdigit() or int(w) < 1 or int(h) < 1:
@@ -221,6 +225,10 @@ def _size_overrides(size: str | None, aa: int | None) -> dict:
         out["render.width"], out["render.height"] = int(w), int(h)
     if aa is not None:
         out["render.aa"] = aa
+    if noise is not None:
+        out["render.noise"] = noise
+    if samples is not None:
+        out["render.max_samples"] = samples
     return out
 
 
@@ -251,6 +259,11 @@ def _took_over(message: str | None) -> None:
     if message:
         click.echo(f"note: {message}", err=True)
 _AA = click.option("--aa", type=click.IntRange(1, 16), default=None, help="Samples per pixel per axis (2 = 2x2).")
+_NOISE = click.option("--noise", type=click.FloatRange(min=0), default=None, metavar="T",
+                      help="Adaptive sampling (3D/4D): samples per pixel until the estimated standard error of "
+                           "its display value is below T, e.g. 0.01 (render.noise).")
+_SAMPLES = click.option("--samples", type=click.IntRange(1, 65536), default=None, metavar="MAX",
+                        help="The most samples a pixel takes with --noise (render.max_samples).")
 _SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
                           help="Override any scene key (fractal.scale=2.1, camera.eye=[1,2,3]) or $param (spin=30).")
 
@@ -294,6 +307,8 @@ def _make_executor(ctx, executor, workers, scheduler):
               help="Image file (.exr, .png, .tif, .jpg). Default: renders/<scene name>.png")
 @_SIZE
 @_AA
+@_NOISE
+@_SAMPLES
 @_SCENE_SET
 @click.option("--from", "from_file", type=click.Path(exists=False, dir_okay=False, path_type=Path), default=None,
               help="Re-render from the provenance stored in a clbox image instead of a scene file.")
@@ -305,8 +320,8 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor, workers, scheduler, chunk, retries,
-           max_worker_failures, wait, quiet):
+def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, tiles, executor, workers, scheduler,
+           chunk, retries, max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -316,7 +331,7 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
     if (scene is None) == (from_file is None):
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
     grid = parse_tiles(tiles)
-    overrides = _as_sets(_size_overrides(size, aa)) + list(sets)
+    overrides = _as_sets(_size_overrides(size, aa, noise, samples)) + list(sets)
     ex = _make_executor(ctx, executor, workers, scheduler)
     farm = ex.name != "serial"
     try:
@@ -327,6 +342,8 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
     finally:
         ex.close()
     _took_over(result.get("took_over"))
+    for note in result.get("notes", ()):
+        click.echo(f"note: {note}", err=True)
     click.echo(str(result["path"]))
     click.echo(f"{result['width']}x{result['height']} in {result['seconds']:.2f} s on {result['device']}", err=True)
 
@@ -340,6 +357,8 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
                    "10-1 counts down). ':' (fileseq's stagger, once clbox's step) is refused.")
 @_SIZE
 @_AA
+@_NOISE
+@_SAMPLES
 @_SCENE_SET
 @click.option("--preview", is_flag=True, help="First render every Nth frame at quarter size into <out>/preview/.")
 @click.option("--dry-run", is_flag=True, help="Print every track's value at every frame and an estimate of the "
@@ -350,6 +369,9 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
               help="Also encode the sequence to this video file. Default with no -o and no --frames: "
                    "renders/<name>/<name>.mp4 beside the frames.")
 @click.option("--no-video", is_flag=True, help="Do not encode the default video.")
+@click.option("--export-camera", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
+              help="Also write the camera of every frame to FILE: .chan (Nuke, Blender's importer; Euler XYZ) "
+                   "or .jsonl (with the camera-to-world matrix). Works with --dry-run.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Video frame rate (default: the animation's fps).")
 @click.option("--order", default="linear", help="Render order: linear, bisect or every:N (the whole motion first).")
@@ -359,9 +381,9 @@ def render(ctx, scene, output, size, aa, sets, from_file, bits, tiles, executor,
               "free space (measured before rendering).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_run, estimate, as_json, video,
-            no_video, fps, order, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, force,
-            quiet):
+def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets, preview, dry_run, estimate, as_json,
+            video, no_video, export_camera, fps, order, executor, workers, scheduler, chunk, retries,
+            max_worker_failures, wait, force, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -370,7 +392,12 @@ def animate(ctx, animation, output, frame_ranges, size, aa, sets, preview, dry_r
 
     anim = load_animation(animation, sets)
     frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
-    extra = _size_overrides(size, aa)
+    extra = _size_overrides(size, aa, noise, samples)
+    if export_camera is not None:
+        from .jobs.camera_export import export_camera as write_camera
+
+        picked = frames if frames is not None else list(range(anim.frames))
+        click.echo(f"camera: {write_camera(anim, export_camera, picked, extra)} ({len(picked)} frames)", err=True)
     if dry_run:
         _dry_run(anim, frames, extra, as_json)
         if estimate:
@@ -436,6 +463,8 @@ def _dry_run(anim, frames, extra, as_json):
         vals = anim.values_at(i)
         rows.append((i, vals))
     if as_json:
+        import json
+
         for i, vals in rows:
             click.echo(json.dumps({"frame": i, "time": i / anim.fps, **vals}))
         return
@@ -474,6 +503,8 @@ def encode(frames, output, fps, codec, crf):
 
 
 def _manifest_fps(folder: Path) -> float | None:
+    import json
+
     try:
         return float(json.loads((folder / "manifest.json").read_text())["info"]["fps"])
     except Exception:

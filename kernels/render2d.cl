@@ -89,26 +89,35 @@ static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __glo
     return it;
 }
 
-__kernel void clbox_render2d(__global const real *restrict P, const int x0, const int y0, const int tw,
+__kernel void clbox_render2d(__global const real *restrict P, const int nt, const int stride,
+                             const int x0, const int y0, const int tw,
                              const int th, const int W, const int H, const int passmask,
                              __global float *restrict rgba, __global float *restrict iters_out,
                              __global float *restrict counters) {
     CLBOX_PACKET_BEGIN
     const int n = (int)P[CLBOX_SL_AA];
     const real gamma = P[CLBOX_SL_GAMMA2D];
-    const real cx0 = P[CLBOX_SL_VIEW_C], cy0 = P[CLBOX_SL_VIEW_C + 1];
-    const real width = P[CLBOX_SL_VIEW_W];
+    real cx0 = P[CLBOX_SL_VIEW_C], cy0 = P[CLBOX_SL_VIEW_C + 1];
+    real width = P[CLBOX_SL_VIEW_W];
     const real aspect = (real)H / (real)W;
     col_t acc = c_make(L(0), L(0), L(0));
     lane_t wsum = L(0);
     lane_t it_keep = L(0);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
+            /* motion blur: sample k sees the scene at its time stratum (see render3d.cl) */
+            __global const real *restrict Pt = P + ((sy * n + sx) * nt / (n * n)) * stride;
+            if (nt > 1) {
+                clbox_load_frac(&F, Pt);
+                cx0 = Pt[CLBOX_SL_VIEW_C];
+                cy0 = Pt[CLBOX_SL_VIEW_C + 1];
+                width = Pt[CLBOX_SL_VIEW_W];
+            }
             lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;
             lane_t fy = (py + ((real)sy + (real)0.5) / (real)n) / (real)H;
             vec_t c0 = v_make(cx0 + width * (fx - (real)0.5), cy0 + width * (((real)0.5 - fy) * aspect));
             col_t col;
-            lane_t it = clbox_sample2d(c0, valid, &F, P, &col, &work);
+            lane_t it = clbox_sample2d(c0, valid, &F, Pt, &col, &work);
             if (sx == n / 2 && sy == n / 2) it_keep = it;
             col = c_pow(col, gamma);
             mask_t ok = L_ISFINITE(col.x) & L_ISFINITE(col.y) & L_ISFINITE(col.z); /* NaN: weight 0 */

@@ -88,6 +88,12 @@ static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, la
     if (grad > 0) back = c_mix(back, c_make(L(0), L(0), L(0)), L_SQRT(cx * cx + cy * cy) * grad);
     out->steps = steps;
     out->colour = back;
+    /* glow (the reference's, DE-Raytracer): rays that miss after many steps passed close to the set */
+    const real4 glow = clbox_load4(P, CLBOX_SL_GLOW);
+    if (glow.w > (real)0) {
+        const lane_t g = glow.w * L_CLAMP(steps / P[CLBOX_SL_GLOW_MAX], L(0), L(1));
+        out->colour = c_make(back.x + glow.x * g, back.y + glow.y * g, back.z + glow.z * g);
+    }
     out->z = L(INFINITY);
     out->nx = out->ny = out->nz = L(0);
     out->trap.x = out->trap.y = out->trap.z = out->trap.w = L(0);
@@ -228,26 +234,45 @@ CLBOX_FN real clbox_pixel_hash(uint x, uint y, uint salt) {
     return (real)(h >> 8) * (real)(1.0 / 16777216.0);
 }
 
-/* The thin lens (math as pbrt's perspective camera): the lens point of sample k, a point of the disc of
- * radius `aperture` (Shirley-Chiu concentric mapping of the k-th point of the R2 sequence, rotated per
- * pixel), in the camera's right/up plane; the ray goes from there through the pinhole ray's point at
+/* The k-th point of a low-discrepancy sequence's dimension with step `a` (Roberts' R_d sequences:
+ * a = 1/phi_d^i), computed once for all lanes: the same scalar code in every build, so no lane can get
+ * it through a fused multiply-add that another build does not use. */
+CLBOX_FN real clbox_rseq(int k, real a) {
+    real u = (real)k * a;
+    return u - floor(u);
+}
+
+/* The thin lens (math as pbrt's perspective camera): the lens point of a sample, a point of the disc of
+ * radius `aperture` (Shirley-Chiu concentric mapping of the sample's lens point (uk, vk), rotated per
+ * pixel by (ru, rv)), in the camera's right/up plane; the ray goes from there through the pinhole ray's point at
  * distance t (perspective: where it meets the plane at the focus distance along the view axis, so that
  * plane stays sharp; fisheye and equirect: the sphere of that radius). */
-static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, lane_t t, real3 eye, real3 right,
-                            real3 up, lane_t *dx, lane_t *dy, lane_t *dz, clbox_lanes3_t *from) {
-    /* the sample's R2 point is computed once for all lanes (the same scalar code in every build, so
-     * no lane can get it through a fused multiply-add that another build does not use) */
-    real uk = (real)k * (real)0.7548776662466927, vk = (real)k * (real)0.5698402909980532;
-    uk -= floor(uk);
-    vk -= floor(vk);
+static void clbox_thin_lens(real uk, real vk, lane_t ru, lane_t rv, real aperture, int blades, real rot, lane_t t,
+                            real3 eye, real3 right, real3 up, lane_t *dx, lane_t *dy, lane_t *dz,
+                            clbox_lanes3_t *from) {
     lane_t u = ru + uk, v = rv + vk;
-    u = (real)2 * (u - L_FLOOR(u)) - (real)1;
-    v = (real)2 * (v - L_FLOOR(v)) - (real)1;
-    const mask_t wide = L_ABS(u) > L_ABS(v);
-    lane_t r = L_SEL(wide, u, v);
-    lane_t phi = L_SEL(wide, (real)M_PI_4 * (v / u), (real)M_PI_2 - (real)M_PI_4 * (u / v));
-    phi = L_SEL(r == (real)0, L(0), phi);
-    const lane_t lu = aperture * r * L_COS(phi), lv = aperture * r * L_SIN(phi);
+    u = u - L_FLOOR(u);
+    v = v - L_FLOOR(v);
+    lane_t lu, lv;
+    if (blades >= 3) {
+        /* a regular polygon of `blades` sides (circumradius `aperture`, a vertex at `rot`): u picks one
+         * of its triangles (centre, vertex k, vertex k+1), (sqrt(u'), v) a point uniform in its area */
+        const lane_t sk = u * (real)blades, k = L_FLOOR(sk), a = L_SQRT(sk - k);
+        const real step = (real)2 * (real)M_PI / (real)blades;
+        const lane_t a0 = rot + k * step, a1 = a0 + step;
+        lu = aperture * a * (((real)1 - v) * L_COS(a0) + v * L_COS(a1));
+        lv = aperture * a * (((real)1 - v) * L_SIN(a0) + v * L_SIN(a1));
+    } else {
+        /* the disc: Shirley-Chiu's concentric map of the square [-1, 1]^2 */
+        u = (real)2 * u - (real)1;
+        v = (real)2 * v - (real)1;
+        const mask_t wide = L_ABS(u) > L_ABS(v);
+        lane_t r = L_SEL(wide, u, v);
+        lane_t phi = L_SEL(wide, (real)M_PI_4 * (v / u), (real)M_PI_2 - (real)M_PI_4 * (u / v));
+        phi = L_SEL(r == (real)0, L(0), phi);
+        lu = aperture * r * L_COS(phi);
+        lv = aperture * r * L_SIN(phi);
+    }
     from->x = eye.x + lu * right.x + lv * up.x;
     from->y = eye.y + lu * right.y + lv * up.y;
     from->z = eye.z + lu * right.z + lv * up.z;
@@ -258,30 +283,122 @@ static void clbox_thin_lens(int k, lane_t ru, lane_t rv, real aperture, lane_t t
     *dz = ez / el;
 }
 
-__kernel void clbox_render3d(__global const real *restrict P, const int x0, const int y0, const int tw,
+/* The camera of one time stratum (its parameter set). */
+typedef struct {
+    real3 eye, fwd, right, up;
+    real fov, aperture, focus, half_angle, blade_rot;
+    int projection, blades;
+} clbox_cam_t;
+
+CLBOX_FN void clbox_load_cam(clbox_cam_t *c, __global const real *restrict P) {
+    c->eye = clbox_load3(P, CLBOX_SL_EYE);
+    c->fwd = clbox_load3(P, CLBOX_SL_DIR);
+    c->right = clbox_load3(P, CLBOX_SL_RIGHT);
+    c->up = clbox_load3(P, CLBOX_SL_UP);
+    c->fov = P[CLBOX_SL_FOV];
+    c->aperture = P[CLBOX_SL_APERTURE];
+    c->focus = P[CLBOX_SL_FOCUS];
+    c->half_angle = P[CLBOX_SL_FISHEYE_HALF];
+    c->projection = (int)P[CLBOX_SL_PROJECTION];
+    c->blades = (int)P[CLBOX_SL_APERTURE_BLADES];
+    c->blade_rot = P[CLBOX_SL_APERTURE_ROT];
+}
+
+/* The per-pixel rotations of a pixel's sample sequences (salt: which sequence), one per lane. */
+CLBOX_FN lane_t clbox_lane_hash(lane_t px, lane_t py, uint salt) {
+    lane_t r = L(0);
+    for (int k = 0; k < CLBOX_W; k++)
+        L_SETLANE(r, k, clbox_pixel_hash((uint)L_LANE(px, k), (uint)L_LANE(py, k), salt));
+    return r;
+}
+
+/* The eye ray of a sample at image point (fx, fy) in [0, 1]^2 with lens point (uk, vk): its origin (the
+ * eye, or a point of the lens), unit direction, screen coordinate (cx, cy) for the background gradient,
+ * and which lanes see the scene at all (a fisheye's circle). (ru, rv): the pixel's lens rotation. */
+static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
+                            lane_t ru, lane_t rv,
+                            mask_t valid, clbox_lanes3_t *from, lane_t *pdx, lane_t *pdy, lane_t *pdz,
+                            lane_t *pcx, lane_t *pcy) {
+    const real3 fwd = cam->fwd, right = cam->right, up = cam->up;
+    lane_t cx, cy, dx, dy, dz;
+    mask_t inside = valid;
+    if (cam->projection == 0) {
+        /* perspective: screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
+        cx = (((real)2 * fx - (real)1) * aspect) * cam->fov;
+        cy = ((real)1 - (real)2 * fy) * cam->fov;
+        dx = fwd.x + cx * right.x + cy * up.x;
+        dy = fwd.y + cx * right.y + cy * up.y;
+        dz = fwd.z + cx * right.z + cy * up.z;
+        lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
+        dx = dx / dl;
+        dy = dy / dl;
+        dz = dz / dl;
+    } else {
+        /* fisheye (equidistant: the angle from the view axis grows with the distance from the centre
+         * of the inscribed circle, fisheye_angle/2 at its rim) or equirect (longitude across the
+         * width, -180..180 degrees, latitude down the height, 90..-90, the view axis at the centre) */
+        cx = ((real)2 * fx - (real)1) * L_MAX(L(aspect), L(1));
+        cy = ((real)1 - (real)2 * fy) * L_MAX(L((real)1 / aspect), L(1));
+        lane_t a, b, c;  /* the direction's right, up and forward components */
+        if (cam->projection == 1) {
+            const lane_t r = L_SQRT(cx * cx + cy * cy);
+            inside = inside & (r <= (real)1);
+            const lane_t theta = r * cam->half_angle;
+            const lane_t rs = L_SEL(r > (real)0, L_SIN(theta) / r, L(0));
+            a = cx * rs;
+            b = cy * rs;
+            c = L_COS(theta);
+        } else {
+            const lane_t lon = ((real)2 * fx - (real)1) * (real)M_PI, lat = ((real)0.5 - fy) * (real)M_PI;
+            const lane_t cl = L_COS(lat);
+            a = cl * L_SIN(lon);
+            b = L_SIN(lat);
+            c = cl * L_COS(lon);
+        }
+        dx = c * fwd.x + a * right.x + b * up.x;
+        dy = c * fwd.y + a * right.y + b * up.y;
+        dz = c * fwd.z + a * right.z + b * up.z;
+    }
+    from->x = L(cam->eye.x);
+    from->y = L(cam->eye.y);
+    from->z = L(cam->eye.z);
+    if (cam->aperture > (real)0) {
+        const lane_t t = cam->projection == 0 ? cam->focus / (dx * fwd.x + dy * fwd.y + dz * fwd.z) : L(cam->focus);
+        clbox_thin_lens(uk, vk, ru, rv, cam->aperture, cam->blades, cam->blade_rot, t, cam->eye, right, up, &dx, &dy,
+                        &dz, from);
+    }
+    *pdx = dx;
+    *pdy = dy;
+    *pdz = dz;
+    *pcx = cx;
+    *pcy = cy;
+    return inside;
+}
+
+/* The trace of one sample: the fisheye's outside is black and hits nothing. */
+static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
+                           lane_t ru, lane_t rv, mask_t valid, const clbox_frac_t *F,
+                           __global const real *restrict Pt, clbox_sample3d_t *s, clbox_work_t *work) {
+    clbox_lanes3_t from;
+    lane_t dx, dy, dz, cx, cy;
+    const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, ru, rv, valid, &from, &dx, &dy, &dz, &cx, &cy);
+    clbox_trace(from, dx, dy, dz, cx, cy, inside, F, Pt, s, work);
+    if (cam->projection == 1) s->colour = c_sel(inside, s->colour, c_make(L(0), L(0), L(0)));
+}
+
+__kernel void clbox_render3d(__global const real *restrict P, const int nt, const int stride,
+                             const int x0, const int y0, const int tw,
                              const int th, const int W, const int H, const int passmask,
                              __global float *restrict rgba, __global float *restrict zbuf,
                              __global float *restrict nbuf, __global float *restrict stepbuf,
                              __global float *restrict trapbuf, __global float *restrict counters) {
     CLBOX_PACKET_BEGIN
     const int n = (int)P[CLBOX_SL_AA];
-    const real3 fwd = clbox_load3(P, CLBOX_SL_DIR);
-    const real3 right = clbox_load3(P, CLBOX_SL_RIGHT);
-    const real3 up = clbox_load3(P, CLBOX_SL_UP);
-    const real fov = P[CLBOX_SL_FOV];
     const real aspect = (real)W / (real)H;
-    const real3 eye = clbox_load3(P, CLBOX_SL_EYE);
-    const real aperture = P[CLBOX_SL_APERTURE], focus = P[CLBOX_SL_FOCUS];
-    const int projection = (int)P[CLBOX_SL_PROJECTION];
-    const real half_angle = P[CLBOX_SL_FISHEYE_HALF];
-    lane_t ru = L(0), rv = L(0);
-    if (aperture > (real)0) {
-        for (int k = 0; k < CLBOX_W; k++) {
-            const uint ix = (uint)L_LANE(px, k), iy = (uint)L_LANE(py, k);
-            L_SETLANE(ru, k, clbox_pixel_hash(ix, iy, 1u));
-            L_SETLANE(rv, k, clbox_pixel_hash(ix, iy, 2u));
-        }
-    }
+    clbox_cam_t cam;
+    clbox_load_cam(&cam, P);
+    const lane_t ru = cam.aperture > (real)0 ? clbox_lane_hash(px, py, 1u) : L(0);
+    const lane_t rv = cam.aperture > (real)0 ? clbox_lane_hash(px, py, 2u) : L(0);
     col_t acc = c_make(L(0), L(0), L(0));
     clbox_sample3d_t best, s;
     /* every field set: the first sample always replaces it, but a select still reads it */
@@ -290,56 +407,19 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
     best.trap.x = best.trap.y = best.trap.z = best.trap.w = L(0);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
+            /* motion blur: sample k sees the scene at its time stratum, parameter set k * nt / n^2 of
+             * the nt uploaded one after another (every value may move; the program is the same) */
+            __global const real *restrict Pt = P + ((sy * n + sx) * nt / (n * n)) * stride;
+            if (nt > 1) {
+                clbox_load_frac(&F, Pt);
+                clbox_load_cam(&cam, Pt);
+            }
             lane_t fx = (px + ((real)sx + (real)0.5) / (real)n) / (real)W;
             lane_t fy = (py + ((real)sy + (real)0.5) / (real)n) / (real)H;
-            lane_t cx, cy, dx, dy, dz;
-            mask_t inside = valid;
-            if (projection == 0) {
-                /* perspective: screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
-                cx = (((real)2 * fx - (real)1) * aspect) * fov;
-                cy = ((real)1 - (real)2 * fy) * fov;
-                dx = fwd.x + cx * right.x + cy * up.x;
-                dy = fwd.y + cx * right.y + cy * up.y;
-                dz = fwd.z + cx * right.z + cy * up.z;
-                lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
-                dx = dx / dl;
-                dy = dy / dl;
-                dz = dz / dl;
-            } else {
-                /* fisheye (equidistant: the angle from the view axis grows with the distance from the centre
-                 * of the inscribed circle, fisheye_angle/2 at its rim) or equirect (longitude across the
-                 * width, -180..180 degrees, latitude down the height, 90..-90, the view axis at the centre) */
-                cx = ((real)2 * fx - (real)1) * L_MAX(L(aspect), L(1));
-                cy = ((real)1 - (real)2 * fy) * L_MAX(L((real)1 / aspect), L(1));
-                lane_t a, b, c;  /* the direction's right, up and forward components */
-                if (projection == 1) {
-                    const lane_t r = L_SQRT(cx * cx + cy * cy);
-                    inside = inside & (r <= (real)1);
-                    const lane_t theta = r * half_angle;
-                    const lane_t rs = L_SEL(r > (real)0, L_SIN(theta) / r, L(0));
-                    a = cx * rs;
-                    b = cy * rs;
-                    c = L_COS(theta);
-                } else {
-                    const lane_t lon = ((real)2 * fx - (real)1) * (real)M_PI, lat = ((real)0.5 - fy) * (real)M_PI;
-                    const lane_t cl = L_COS(lat);
-                    a = cl * L_SIN(lon);
-                    b = L_SIN(lat);
-                    c = cl * L_COS(lon);
-                }
-                dx = c * fwd.x + a * right.x + b * up.x;
-                dy = c * fwd.y + a * right.y + b * up.y;
-                dz = c * fwd.z + a * right.z + b * up.z;
-            }
-            clbox_lanes3_t from = {L(eye.x), L(eye.y), L(eye.z)};
-            if (aperture > (real)0) {
-                const lane_t t = projection == 0 ? focus / (dx * fwd.x + dy * fwd.y + dz * fwd.z) : L(focus);
-                clbox_thin_lens(sy * n + sx, ru, rv, aperture, t, eye, right, up, &dx, &dy, &dz, &from);
-            }
-            clbox_trace(from, dx, dy, dz, cx, cy, inside, &F, P, &s, &work);
-            if (projection == 1) {  /* beyond the fisheye's circle: black, nothing hit */
-                s.colour = c_sel(inside, s.colour, c_make(L(0), L(0), L(0)));
-            }
+            /* the lens point: the R2 sequence (Roberts; 1/phi_2, 1/phi_2^2) at the sample's index */
+            const int k = sy * n + sx;
+            clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(k, (real)0.7548776662466927),
+                           clbox_rseq(k, (real)0.5698402909980532), ru, rv, valid, &F, Pt, &s, &work);
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             mask_t better = (best.z < (real)0) | (s.z < best.z);
             best.z = L_SEL(better, s.z, best.z);
@@ -373,6 +453,127 @@ __kernel void clbox_render3d(__global const real *restrict P, const int x0, cons
         }
     }
     CLBOX_PACKET_END
+}
+
+/* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of each ACTIVE pixel's own sequence,
+ * for the host to add to what earlier rounds gave and to decide which pixels go on. Sample j of a pixel
+ * is the j-th point of Roberts' R2 sequence (the sub-pixel position) and of dimensions 3-4 of R4 (the
+ * lens point), each rotated by a hash of the pixel's image coordinates; time stratum j mod nt. So a pixel's samples
+ * and the decisions made from them depend on nothing but the pixel: tiles, regions and farm tasks give
+ * the same bits. Written per pixel: sums = (sum of pre-tone-map colour x, y, z, sum of the samples'
+ * display luminance, sum of its squares); the other passes from the launch's nearest hit. */
+__kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, const int stride,
+                                 const int x0, const int y0, const int tw, const int W, const int H,
+                                 const int passmask, const int j0, const int count,
+                                 __global const int *restrict pixels, const int npix,
+                                 __global float *restrict sums, __global float *restrict zbuf,
+                                 __global float *restrict nbuf, __global float *restrict stepbuf,
+                                 __global float *restrict trapbuf) {
+    /* a packet of the next CLBOX_W still-active pixels (tile offsets, in packet order), so lanes stay
+     * full as pixels drop out; lanes past the end repeat the last pixel and are not written */
+    const int base = get_global_id(0) * CLBOX_W;
+    if (base >= npix) return;
+    lane_t lx = L(0), ly = L(0), index = L(0);
+    for (int k = 0; k < CLBOX_W; k++) {
+        const int o = pixels[min(base + k, npix - 1)];
+        L_SETLANE(lx, k, (real)(o % tw));
+        L_SETLANE(ly, k, (real)(o / tw));
+        L_SETLANE(index, k, (real)(base + k));
+    }
+    const mask_t live = index < (real)npix;
+    const lane_t px = lx + (real)x0, py = ly + (real)y0;
+    clbox_frac_t F;
+    clbox_load_frac(&F, P);
+    clbox_work_t work;
+    work.fold = work.de = work.steps = L(0);
+    work.trips = work.calls = 0;
+    const real aspect = (real)W / (real)H;
+    clbox_cam_t cam;
+    clbox_load_cam(&cam, P);
+    const lane_t su = clbox_lane_hash(px, py, 3u), sv = clbox_lane_hash(px, py, 4u);
+    const lane_t ru = clbox_lane_hash(px, py, 1u), rv = clbox_lane_hash(px, py, 2u);
+    const int tone = (int)P[CLBOX_SL_TONE];
+    const real exposure = P[CLBOX_SL_EXPOSURE], brightness = P[CLBOX_SL_BRIGHTNESS];
+    const real saturation = P[CLBOX_SL_SATURATION], contrast = P[CLBOX_SL_CONTRAST], gamma = P[CLBOX_SL_GAMMA];
+    col_t acc = c_make(L(0), L(0), L(0));
+    lane_t lum1 = L(0), lum2 = L(0);
+    clbox_sample3d_t best, s;
+    best.z = L(-1);
+    best.nx = best.ny = best.nz = best.steps = L(0);
+    best.trap.x = best.trap.y = best.trap.z = best.trap.w = L(0);
+    for (int j = j0; j < j0 + count; j++) {
+        __global const real *restrict Pt = P + (j % nt) * stride;
+        if (nt > 1) {
+            clbox_load_frac(&F, Pt);
+            clbox_load_cam(&cam, Pt);
+        }
+        /* the sub-pixel position: R2 (steps 1/phi_2, 1/phi_2^2, phi_2 = 1.3247179572447460, the real root of
+         * x^3 = x + 1), whose 2D points spread best; the lens point: dimensions 3-4 of R4 (phi_4 =
+         * 1.1673039782614187, x^5 = x + 1), not a shifted copy of the same lattice */
+        lane_t ox = su + clbox_rseq(j, (real)0.7548776662466927), oy = sv + clbox_rseq(j, (real)0.5698402909980532);
+        ox = ox - L_FLOOR(ox);
+        oy = oy - L_FLOOR(oy);
+        const lane_t fx = (px + ox) / (real)W, fy = (py + oy) / (real)H;
+        clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
+                       clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, &F, Pt, &s, &work);
+        acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
+        const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
+        const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
+        lum1 += lum;
+        lum2 += lum * lum;
+        mask_t better = (best.z < (real)0) | (s.z < best.z);
+        best.z = L_SEL(better, s.z, best.z);
+        best.nx = L_SEL(better, s.nx, best.nx);
+        best.ny = L_SEL(better, s.ny, best.ny);
+        best.nz = L_SEL(better, s.nz, best.nz);
+        best.steps = L_SEL(better, s.steps, best.steps);
+        best.trap = clbox_trap_sel(better, s.trap, best.trap);
+    }
+    for (int k = 0; k < CLBOX_W; k++) {
+        if (base + k >= npix) break;
+        const int o = pixels[base + k];
+        sums[5 * o] = (float)L_LANE(acc.x, k);
+        sums[5 * o + 1] = (float)L_LANE(acc.y, k);
+        sums[5 * o + 2] = (float)L_LANE(acc.z, k);
+        sums[5 * o + 3] = (float)L_LANE(lum1, k);
+        sums[5 * o + 4] = (float)L_LANE(lum2, k);
+        if (passmask & 2) zbuf[o] = (float)L_LANE(best.z, k);
+        if (passmask & 4) {
+            nbuf[3 * o] = (float)L_LANE(best.nx, k);
+            nbuf[3 * o + 1] = (float)L_LANE(best.ny, k);
+            nbuf[3 * o + 2] = (float)L_LANE(best.nz, k);
+        }
+        if (passmask & 8) stepbuf[o] = (float)L_LANE(best.steps, k);
+        if (passmask & 16) {
+            trapbuf[4 * o] = (float)L_LANE(best.trap.x, k);
+            trapbuf[4 * o + 1] = (float)L_LANE(best.trap.y, k);
+            trapbuf[4 * o + 2] = (float)L_LANE(best.trap.z, k);
+            trapbuf[4 * o + 3] = (float)L_LANE(best.trap.w, k);
+        }
+    }
+}
+
+/* The display colour (tone map, CSB, 1/gamma) of n mean colours (x, y, z per pixel), as the render
+ * kernels apply it: the last step of an adaptive render. */
+__kernel void clbox_display3d(__global const real *restrict P, __global const float *restrict mean,
+                              __global float *restrict out, const int count) {
+    const int i0 = get_global_id(0) * CLBOX_W;
+    if (i0 >= count) return;
+    lane_t x = L(0), y = L(0), z = L(0);
+    for (int k = 0; k < CLBOX_W; k++) {
+        const int i = min(i0 + k, count - 1);
+        L_SETLANE(x, k, mean[3 * i]);
+        L_SETLANE(y, k, mean[3 * i + 1]);
+        L_SETLANE(z, k, mean[3 * i + 2]);
+    }
+    const col_t c = clbox_display(c_make(x, y, z), (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE],
+                                  P[CLBOX_SL_BRIGHTNESS], P[CLBOX_SL_SATURATION], P[CLBOX_SL_CONTRAST],
+                                  P[CLBOX_SL_GAMMA]);
+    for (int k = 0; k < CLBOX_W && i0 + k < count; k++) {
+        out[3 * (i0 + k)] = (float)L_LANE(c.x, k);
+        out[3 * (i0 + k) + 1] = (float)L_LANE(c.y, k);
+        out[3 * (i0 + k) + 2] = (float)L_LANE(c.z, k);
+    }
 }
 
 /* Debug/test entry: the raw DE (no fudge), escape iteration and trap at N points of the 3D view space

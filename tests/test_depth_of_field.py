@@ -68,3 +68,14 @@ def test_a_bad_lens_is_a_located_error(tmp_path):
                                  "-o", str(tmp_path / "x.png")])
     assert r.exit_code == 1 and "camera.aperture must be >= 0.0, got -0.5" in r.output
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_polygonal_lens_gives_the_same_bits_everywhere_and_another_picture():
+    s = _scene("fig3c", **{"render.aa": 2, "camera.aperture": 0.05})
+    hexagon = s.replace(**{"camera.aperture_blades": 6, "camera.aperture_rotation": 15.0})
+    a = Renderer(kernel="packet").render(hexagon).passes
+    assert _same(a, Renderer(kernel="scalar").render(hexagon).passes)
+    assert _same(a, Renderer(kernel="packet", tile_size=(13, 7)).render(hexagon).passes)
+    disc = Renderer().render(s).passes
+    turned = Renderer().render(hexagon.replace(**{"camera.aperture_rotation": 45.0})).passes
+    assert not np.array_equal(a["RGBA"], disc["RGBA"]) and not np.array_equal(a["RGBA"], turned["RGBA"])

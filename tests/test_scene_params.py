@@ -56,6 +56,6 @@ def test_python_built_scenes_get_the_declared_rules():
     s = Scene()
     for key, value, message in (("render.height", 0, "render.height must be >= 1, got 0"),
                                 ("camera.aperture", -0.1, "camera.aperture must be >= 0.0, got -0.1"),
-                                ("shading.tone", "sepia", "shading.tone must be one of linear, reinhard")):
+                                ("shading.tone", "sepia", 'shading.tone must be one of "linear", "reinhard"')):
         with pytest.raises(Exception, match=re.escape(message)):
             r.render(s.replace(**{key: value}))

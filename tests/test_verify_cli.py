@@ -182,4 +182,4 @@ def test_verify_of_a_file_with_an_old_time_stamp_is_a_reproduction(tmp_path):
     (out / "manifest.json").write_text(json.dumps(manifest))
     r = CliRunner().invoke(cli, ["verify", str(out), "--all"])
     assert r.exit_code == 0, r.output
-    assert "identical (same pixels and provenance; the file's header differs" in r.output
+    assert "identical (same pixels and provenance; the file's bytes differ" in r.output

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +44,7 @@ class Animation:
     output: str | None = None
     preview_every: int = 8
 
-    def values_at(self, frame: int) -> dict[str, Any]:
+    def values_at(self, frame: float) -> dict[str, Any]:
         """Every track's value at a frame: {"$spin": 12.0, "camera.eye": (..), ...}."""
         out: dict[str, Any] = {}
         for t in self.tracks:
@@ -51,10 +52,11 @@ class Animation:
             out[t.key] = tuple(float(x) for x in v) if hasattr(v, "__len__") else float(v)
         if self.camera is not None:
             eye, target, up = self.camera.at(frame)
-            out["camera.eye"], out["camera.target"], out["camera.up"] = (tuple(map(float, v)) for v in (eye, target, up))
+            out["camera.eye"], out["camera.target"], out["camera.up"] = (tuple(map(float, v))
+                                                                        for v in (eye, target, up))
         return out
 
-    def scene_at(self, frame: int, extra: dict[str, Any] | None = None):
+    def scene_at(self, frame: float, extra: dict[str, Any] | None = None):
         """The validated scene of one frame (track values applied, then `extra` overrides). Its errors
         name the animation file and the frame: the values came from its tracks, not from a scene file."""
         from ..scene.loader import scene_from_dict
@@ -117,12 +119,15 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         if str(err).startswith(("Cannot overwrite", "Cannot declare")):
             parse_toml(text, src)  # the scene loader's "KEY is set twice (first on line N)"
         raise SceneError(f"{path}: not valid TOML: {err}") from None
+    except (RecursionError, ValueError):  # tomllib's own limits: the scene loader locates them
+        data = parse_toml(text, src)
     for k in data:
         if k not in TOP_KEYS:
             fail(f"unknown key '{k}'{did_you_mean(k, TOP_KEYS)}", _key_span(text, k))
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
-        fail("name must be a simple word (letters, digits, - and _): it names the output folder", _key_span(text, "name"))
+        fail("name must be a simple word (letters, digits, - and _): it names the output folder",
+             _key_span(text, "name"))
     fps = data.get("fps", 24)
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (0 < fps <= 1000):
         fail(f"fps must be a number in (0, 1000], got {fps!r}", _key_span(text, "fps"))
@@ -137,10 +142,16 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         if isinstance(dur, bool) or not isinstance(dur, (int, float)) or not (0 < dur < 1e6) or math.isnan(dur):
             fail(f"duration must be a positive number of seconds, got {dur!r}", _key_span(text, "duration"))
         frames = max(1, round(dur * fps))
+        if frames > 1_000_000:  # the limit of frames = N
+            fail(f"duration must give at most 1000000 frames, got {dur!r} s at {fps!r} fps",
+                 _key_span(text, "duration"))
     else:
         fail("an animation needs frames = N or duration = SECONDS")
 
     output = data.get("output")
+    if isinstance(output, str) and ("\x00" in output or _too_wide(output)):
+        fail(f"output must be a usable file pattern (no NUL, a frame number at most 99 digits wide), got {output!r}",
+             _key_span(text, "output"))
     if output is not None and not (isinstance(output, str) and _numbered(output)):
         fail(f"output must be a file pattern with a frame number (%04d or ####), such as \"out/frame.%04d.png\", "
              f"got {output!r}", _key_span(text, "output"))
@@ -173,6 +184,12 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
     return anim
 
 
+def _too_wide(pattern: str) -> bool:
+    """A %0Nd wider than 99 digits: frame_path would build an N-character number (%0999999999d: 1 GB)."""
+    m = re.search(r"%0?(\d*)d", pattern)
+    return m is not None and len(m.group(1)) > 2
+
+
 def _numbered(pattern: str) -> bool:
     """Whether an output pattern has a frame number (the rule frame_path applies when planning)."""
     from .frames import frame_path
@@ -186,6 +203,14 @@ def _numbered(pattern: str) -> bool:
 
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _finite(v) -> bool:
+    """A finite number that fits a float (a TOML integer can be far larger: math.isfinite overflows)."""
+    try:
+        return _is_number(v) and math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _numeric_keys(scene) -> dict[str, int]:
@@ -227,14 +252,15 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
              span)
     keys = t.get("keys")
     if not isinstance(keys, list) or not keys:
-        fail(f"{where} ({key}): keys must be a list of [frame, value] pairs or {{frame|time = .., value = ..}} tables", span)
+        fail(f"{where} ({key}): keys must be a list of [frame, value] pairs or "
+             f"{{frame|time = .., value = ..}} tables", span)
     pairs = []
     for k in keys:
         if isinstance(k, list) and len(k) == 2:
             frame, value = k
         elif isinstance(k, dict) and "value" in k and (("frame" in k) ^ ("time" in k)):
             frame, value = k.get("frame", k.get("time")), k["value"]
-            if "time" in k and _is_number(frame):
+            if "time" in k and _finite(frame):
                 frame *= anim.fps
         else:
             fail(f"{where} ({key}): bad key {k!r}: write [frame, value] or {{ time = 1.5, value = 2 }}", span)
@@ -245,7 +271,8 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
     interp = t.get("interpolation", DEFAULT_SHAPE_INTERPOLATION)
     extend = t.get("extend", "hold")
     if extend not in EXTEND_MODES:
-        fail(f"{where} ({key}): extend must be one of {', '.join(EXTEND_MODES)}{did_you_mean(str(extend), EXTEND_MODES)}", span)
+        fail(f"{where} ({key}): extend must be one of {', '.join(EXTEND_MODES)}"
+             f"{did_you_mean(str(extend), EXTEND_MODES)}", span)
     angle = t.get("angle", False)
     if not isinstance(angle, bool):
         fail(f"{where} ({key}): angle must be true or false, got {angle!r}", span)
@@ -280,11 +307,11 @@ def _scene_param_names(scene) -> set[str]:
 
 def _check_value(value, width: int, where: str, fail, span):
     if width == 0:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not _finite(value):
             fail(f"{where}: values must be finite numbers, got {value!r}", span)
         return float(value)
     if not isinstance(value, list) or len(value) != width or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value):
+            _finite(x) for x in value):
         fail(f"{where}: values must be lists of {width} finite numbers, got {value!r}", span)
     return tuple(float(x) for x in value)
 
@@ -298,7 +325,7 @@ def _camera(spec, fail, anim: Animation, span: Span) -> CameraPath:
         if not isinstance(k, dict) or not {"eye", "target"} <= set(k) or not (("frame" in k) ^ ("time" in k)):
             fail(f"camera_path: bad key {k!r}: each needs frame (or time), eye and target (up optional)", span)
         frame = k.get("frame", k.get("time"))
-        if "time" in k and _is_number(frame):
+        if "time" in k and _finite(frame):
             frame *= anim.fps
         if not _is_number(frame) or not (0 <= frame <= anim.frames - 1):
             fail(f"camera_path: key frame {frame} is outside the animation's frames 0-{anim.frames - 1}", span)

@@ -61,6 +61,7 @@ class FrameTask:
     scene: Scene
     path: Path
     hash: str
+    times: tuple[Scene, ...] | None = None  # the scene at each time stratum of an open shutter
 
     @property
     def passes(self) -> tuple[str, ...] | None:
@@ -76,13 +77,27 @@ class Job:
     overrides: dict = field(default_factory=dict)
 
 
-def frame_hash(scene, path: Path) -> str:
+def shutter_times(scene: Scene, frame: int) -> list[float]:
+    """The frame times (fractional frames) at which the shutter samples frame ``frame``: the centres of
+    its T strata ([] when the shutter is closed: no motion blur)."""
+    r = scene.render
+    s = float(r.shutter)
+    if s <= 0:
+        return []
+    strata = int(r.time_samples) or (int(r.aa) ** 2 if r.noise == 0 else int(r.min_samples))
+    start = {"centered": -s / 2, "start": 0.0, "end": -s}[r.shutter_offset]
+    return [frame + start + s * (j + 0.5) / strata for j in range(strata)]
+
+
+def frame_hash(scene, path: Path, times=None) -> str:
     """sha256 of everything that determines a frame's bytes: the resolved scene (values, size,
     precision), the clbox version, the kernel sources and the output format."""
     from ..runtime.device import kernel_digest
 
     ident = {"scene": scene.to_dict(), "clbox": __version__, "kernels": kernel_digest(),
              "format": path.suffix.lower()}
+    if times:  # motion blur: what the scene is at each time stratum determines the frame too
+        ident["times"] = [t.to_dict() for t in times]
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
 
 
@@ -100,6 +115,7 @@ def plan(anim: Animation, output: str | None = None, frames: list[int] | None = 
     for i in indices:
         scene = anim.scene_at(i, extra)
         path = frame_path(pattern, i)
-        tasks.append(FrameTask(i, scene, path, frame_hash(scene, path)))
+        times = tuple(anim.scene_at(t, extra) for t in shutter_times(scene, i)) or None
+        tasks.append(FrameTask(i, scene, path, frame_hash(scene, path, times), times))
     folder = frame_path(pattern, 0).parent
     return Job(anim, pattern, folder, tasks, dict(extra or {}))

@@ -141,6 +141,7 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "FOCUS": (1, lambda s: _focus(s)),
     "PROJECTION": (1, lambda s: PROJECTIONS[s.camera.projection]),
     "FISHEYE_HALF": (1, lambda s: math.radians(s.camera.fisheye_angle) / 2),
+    "APERTURE_ROT": (1, lambda s: math.radians(s.camera.aperture_rotation)),
 }
 
 

@@ -13,9 +13,7 @@ tiles are kept between frames of the same size; programs are built once per stru
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -24,6 +22,8 @@ from ..errors import RenderError
 from ..output.colour import srgb_decode
 from ..scene.model import Scene, check_values
 from . import program as prog_mod
+from .adaptive import SAMPLES_PASS, render_adaptive
+from .frame import PASS_CHANNELS, Frame
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 
 # (width, height) in pixels: a 640x360 frame in one launch. Each launch ends with a tail where one
@@ -35,63 +35,7 @@ DEFAULT_TILE = (1024, 512)
 LOCAL_SIZE = {"packet": (1, 1), "scalar": (8, 1)}
 _PASS_BITS_2D = {"RGBA": 1, "iterations": 2}
 _PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16}
-_PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4}
-
-
-@dataclass
-class Frame:
-    """One rendered frame: float32 passes, the program's sha256 and the kernels' wall time."""
-
-    passes: dict[str, np.ndarray]
-    kernel_hash: str
-    seconds: float
-    scene: Scene | None = None
-    tiles: int = 1
-    device: str = ""
-    meta: dict = field(default_factory=dict)
-
-    @property
-    def rgba(self) -> np.ndarray:
-        """The beauty, (H, W, 4) linear float32 with straight alpha."""
-        return self.passes["RGBA"]
-
-    def display(self, dtype=np.uint8) -> np.ndarray:
-        """The picture as a PNG of this frame shows it: sRGB (H, W, 3) integers."""
-        from ..output import to_display
-
-        return to_display(self.rgba, dtype=dtype)
-
-    def save(self, path, *, bits: int | None = None):
-        """Write the frame atomically (EXR: every pass; PNG/TIFF/JPEG: the beauty) with its scene as
-        provenance, so ``clbox render --from`` can render it again; the folder is created if needed.
-        Returns the path."""
-        from pathlib import Path
-
-        from ..output import check_output, write_image
-        from ..version import __version__
-
-        path = Path(path)
-        check_output(path, bits)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise RenderError(f"cannot create the folder {path.parent}: {err.strerror}") from None
-
-        meta: dict[str, Any] = {"clbox_version": __version__, "kernel_hash": self.kernel_hash}
-        if self.scene is not None:
-            meta = {"scene": self.scene.to_dict(), **meta}
-        return write_image(path, self.passes, meta, bits=bits)
-
-    def _repr_png_(self) -> bytes:
-        """PNG bytes of the beauty, so a Jupyter notebook shows the frame."""
-        import tempfile
-        from pathlib import Path
-
-        from ..output import write_image
-
-        with tempfile.TemporaryDirectory(prefix="clbox-repr-") as tmp:
-            path = write_image(Path(tmp) / "frame.png", {"RGBA": self.rgba})
-            return path.read_bytes()
+_PASS_CHANNELS = PASS_CHANNELS
 
 
 def validate_scene(scene: Scene) -> None:
@@ -234,17 +178,21 @@ class Renderer:
 
     def render(self, scene: Scene, passes: tuple[str, ...] | None = None,
                progress: Callable[[int, int], None] | None = None,
-               region: tuple[int, int, int, int] | None = None) -> Frame:
+               region: tuple[int, int, int, int] | None = None,
+               times: Sequence[Scene] | None = None) -> Frame:
         """The scene's passes (float32, linear RGBA). ``region`` = (x0, y0, w, h): only that rectangle of
         the image, computed by the same kernel at the same image coordinates, so tiles rendered apart
-        stitch into exactly the whole frame (the farm's tiled stills)."""
+        stitch into exactly the whole frame (the farm's tiled stills). ``times``: motion blur, the
+        scene at each time stratum of the shutter (same structure, other values): the frame's aa x aa
+        samples are shared among them in order, so it costs no extra samples."""
         import pyopencl as cl
 
         t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim
-        known = PASSES_2D if dim == 2 else PASSES_3D
-        bits = _PASS_BITS_2D if dim == 2 else _PASS_BITS_3D
+        adaptive = scene.render.noise > 0
+        known = PASSES_2D if dim == 2 else PASSES_3D + ((SAMPLES_PASS,) if adaptive else ())
+        bits = _PASS_BITS_2D if dim == 2 else {**_PASS_BITS_3D, SAMPLES_PASS: 0}
         wanted = tuple(known) if passes is None else tuple(dict.fromkeys(passes))
         unknown = [p for p in wanted if p not in known]
         if unknown or not wanted:
@@ -257,8 +205,10 @@ class Renderer:
         rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
         if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
             raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+        if adaptive:
+            return render_adaptive(self, scene, ep, built, wanted, mask, (rx, ry, rw, rh), times, progress)
         dtype = self._dtype(scene)
-        values = prog_mod.fill_values(ep, scene, dtype)
+        values, nt, stride = self._values(ep, scene, times, dtype)
         rt = self.runtime
         kernel = rt.kernel(built, ep.kernel_name)
         queue = rt.queue
@@ -282,7 +232,8 @@ class Renderer:
             gsize = (-(-tw // cfg.pw), -(-th // cfg.ph))
             gpad = (-(-gsize[0] // lsize[0]) * lsize[0], -(-gsize[1] // lsize[1]) * lsize[1])
             t0 = time.perf_counter()
-            kernel(queue, gpad, lsize, p_buf, np.int32(x0), np.int32(y0), np.int32(tw), np.int32(th),
+            kernel(queue, gpad, lsize, p_buf, np.int32(nt), np.int32(stride), np.int32(x0), np.int32(y0),
+                   np.int32(tw), np.int32(th),
                    np.int32(W), np.int32(H), np.int32(mask), *dev_bufs,
                    counts[0] if counts else dummy).wait()
             seconds += time.perf_counter() - t0
@@ -312,6 +263,26 @@ class Renderer:
                 ("fold_iterations", "de_evaluations", "march_steps", "fold_trips", "de_calls"),
                 (float(v) for v in count_total)))
         return Frame(out, ep.kernel_hash, seconds, scene, len(tiles), rt.describe(), meta)
+
+    def _values(self, ep: EngineProgram, scene: Scene, times: Sequence[Scene] | None, dtype,
+                any_strata: bool = False):
+        """(P, time strata, stride): one parameter set, or one per time stratum one after another
+        (``any_strata``: adaptive sampling cycles through any number of them)."""
+        values = prog_mod.fill_values(ep, scene, dtype)
+        if not times:
+            return values, 1, len(values)
+        n2 = int(scene.render.aa) ** 2
+        if len(times) > n2 and not any_strata:
+            raise RenderError(f"{len(times)} time strata need at least as many samples per pixel; render.aa "
+                              f"{scene.render.aa} gives {n2}")
+        sets = []
+        for t in times:
+            other, _ = self.program(t)
+            if other.kernel_hash != ep.kernel_hash:
+                raise RenderError("the scene's structure (shapes, dimension, precision) changes within the "
+                                  "shutter; motion blur moves values only")
+            sets.append(prog_mod.fill_values(ep, t, dtype))
+        return np.concatenate(sets), len(sets), len(values)
 
     def de_points(self, scene: Scene, points: np.ndarray) -> np.ndarray:
         """Raw DE (no fudge), escape iteration and trap at (N, 3) points of the 3D view space (4D: lifted

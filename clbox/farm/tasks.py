@@ -155,12 +155,17 @@ def _failure(err: BaseException, kind: str = "render") -> list:
 
 # ----------------------------------------------------------------------------------- frame tasks
 
-def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float | None, kernel_hash: str) -> dict:
-    """The provenance stored in every frame file (key order is part of the file's bytes)."""
+def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float | None, kernel_hash: str,
+                   times=None) -> dict:
+    """The provenance stored in every frame file (key order is part of the file's bytes); with motion
+    blur, the scene at each time stratum too, so the frame can be rendered again from the file alone."""
     from ..version import __version__
 
-    return {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash,
+    meta = {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash,
             "frame": index, "animation": animation, "frame_hash": frame_hash, "fps": fps}
+    if times:
+        meta["times"] = [t.to_dict() for t in times]
+    return meta
 
 
 def _check_same_code(frame: dict) -> None:
@@ -169,7 +174,7 @@ def _check_same_code(frame: dict) -> None:
     from ..anim.frames import frame_hash
     from ..version import __version__
 
-    if frame_hash(frame["scene"], Path(frame["path"])) != frame["hash"]:
+    if frame_hash(frame["scene"], Path(frame["path"]), frame.get("times")) != frame["hash"]:
         raise ClboxError(f"this worker's clbox (version {__version__}, kernels in "
                          f"{_kernels_dir()}) differs from the client's: install the same clbox on every machine")
 
@@ -197,7 +202,7 @@ def render_phase(payload: dict, renderer=None) -> dict:
             r = renderer or renderer_for(payload.get("settings"))
             t0 = time.perf_counter()
             with _RENDER_LOCK:
-                out = r.render(frame["scene"], passes=frame["passes"])
+                out = r.render(frame["scene"], passes=frame["passes"], times=frame.get("times"))
             rendered.append((frame, out, time.perf_counter() - t0, r.builds))
         except Exception as err:  # every failure is reported with its message, none escapes
             failed[index] = _failure(err)
@@ -214,7 +219,7 @@ def write_phase(payload: dict, partial: dict) -> dict:
         index = frame["index"]
         try:
             meta = frame_metadata(frame["scene"], index, payload["animation"], frame["hash"], payload["fps"],
-                                  out.kernel_hash)
+                                  out.kernel_hash, frame.get("times"))
             path = Path(frame["path"])
             if not path.parent.is_dir():
                 raise ClboxError(f"the output folder {path.parent} does not exist on {socket.gethostname()}: "
@@ -255,7 +260,8 @@ def run_tiles(payload: dict, renderer=None) -> dict:
             r = renderer or renderer_for(payload.get("settings"))
             t0 = time.perf_counter()
             with _RENDER_LOCK:
-                passes, kernel_hash = render_region(r, scene, payload["passes"], (x0, y0, w, h))
+                passes, kernel_hash = render_region(r, scene, payload["passes"], (x0, y0, w, h),
+                                                    payload.get("times"))
             done[tid] = {"passes": passes, "kernel_hash": kernel_hash, "seconds": time.perf_counter() - t0,
                          "device": r.describe()}
         except Exception as err:

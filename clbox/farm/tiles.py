@@ -49,7 +49,7 @@ def stitch(width: int, height: int, tiles: list[tuple[tuple[int, int, int, int],
     return out
 
 
-def render_region(renderer, scene, passes, region: tuple[int, int, int, int]):
-    """(passes of region = (x0, y0, w, h) of the scene's image, kernel hash)."""
-    frame = renderer.render(scene, passes=passes, region=tuple(region))
+def render_region(renderer, scene, passes, region: tuple[int, int, int, int], times=None):
+    """(passes of region = (x0, y0, w, h) of the scene's image, kernel hash); ``times``: motion blur."""
+    frame = renderer.render(scene, passes=passes, region=tuple(region), times=times)
     return frame.passes, frame.kernel_hash

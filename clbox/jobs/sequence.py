@@ -177,7 +177,7 @@ def run(job: Job, *, settings: Settings | None = None, progress: bool = True, re
 def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retries, max_worker_failures,
          lock: OutputLock | None, video: bool, force: bool) -> Summary:
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
-    from ..farm.executors import SerialExecutor
+    from ..farm.executors import SchedulerLost, SerialExecutor
     from ..farm.tasks import run_frames
 
     t_start = time.perf_counter()
@@ -226,7 +226,7 @@ def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retr
         for i in indices:
             t = by_index[i]
             frames.append({"index": i, "scene": t.scene, "path": str(t.path.resolve()), "hash": t.hash,
-                           "passes": t.passes, "attempt": attempts[i]})
+                           "passes": t.passes, "times": t.times, "attempt": attempts[i]})
         return {"frames": frames, "animation": job.animation.name, "fps": job.animation.fps,
                 "settings": settings, "pocl_per_host": pocl_per_host}
 
@@ -269,6 +269,12 @@ def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retr
                       on_failed=on_failed, on_tick=on_tick, label="frame")
     try:
         report = disp.run()
+    except SchedulerLost as err:  # the frames that finished are recorded (below); say how many
+        err.with_progress(summary.skipped + summary.rendered, len(job.tasks), "frame",
+                          hint="the manifest records the finished frames; " +
+                          ("" if err.local else "start a scheduler and ") +
+                          "run the same command again to render the rest")
+        raise
     finally:
         # On Ctrl-C the frame being written completes (or its temporary file is removed); the
         # manifest records what finished. Nothing partial is ever left under a final name.

@@ -27,8 +27,24 @@ def scene_from_image(path: Path, overrides=()):
     return scene
 
 
-def still_metadata(scene, kernel_hash: str) -> dict:
-    return {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash}
+def times_from_metadata(meta: dict, path: Path) -> list | None:
+    """The scenes of a motion-blurred frame's time strata, as its file records them (None: no blur)."""
+    from ..scene.loader import scene_from_dict
+    from ..span import Source
+
+    times = meta.get("times")
+    if not times:
+        return None
+    if not isinstance(times, list):
+        raise SceneError(f"{path}: its metadata's motion-blur times are not a list")
+    return [scene_from_dict(t, Source("", f"{path} (metadata, time stratum {k})")) for k, t in enumerate(times)]
+
+
+def still_metadata(scene, kernel_hash: str, times=None) -> dict:
+    meta = {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash}
+    if times:
+        meta["times"] = [t.to_dict() for t in times]
+    return meta
 
 
 class _LateProgress:
@@ -79,6 +95,10 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
 
         tiles = parse_tiles(tiles)
     scene = scene_from_image(from_file, overrides) if from_file else load_scene(scene_path, list(overrides))
+    times = _times_of(from_file, overrides) if from_file else None
+    notes = []
+    if scene.render.shutter > 0 and not times:
+        notes.append("render.shutter has no effect on a still: nothing moves without an animation")
     if output is None:
         output = Path("renders") / f"{scene.name or 'render'}.png"
     output = Path(output)
@@ -105,16 +125,28 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     try:
         result = _render(scene, output, bits=bits, settings=settings, progress=progress, renderer=renderer,
                          tiles=tiles, executor=executor, chunk=chunk, retries=retries,
-                         max_worker_failures=max_worker_failures)
+                         max_worker_failures=max_worker_failures, times=times)
     finally:
         if held is not None:
             held.release()
     result["took_over"] = held.took_over if held is not None else None
+    result["notes"] = notes
     return result
 
 
+def _times_of(path: Path, overrides) -> list | None:
+    """A motion-blurred frame's time strata from its file, with the same overrides as its scene."""
+    from ..output import read_metadata
+    from ..scene.loader import dump_scene_toml, scene_from_text
+
+    times = times_from_metadata(read_metadata(path), path)
+    if times and overrides:
+        times = [scene_from_text(dump_scene_toml(t), f"{path} (metadata)", list(overrides)) for t in times]
+    return times
+
+
 def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,
-            max_worker_failures) -> dict:
+            max_worker_failures, times=None) -> dict:
     from ..engine import Renderer
     from ..output import write_image
 
@@ -122,22 +154,22 @@ def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, e
     if tiles is not None or executor is not None:
         return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, settings=settings, bits=bits,
                              progress=progress, renderer=renderer, chunk=chunk, retries=retries,
-                             max_worker_failures=max_worker_failures)
+                             max_worker_failures=max_worker_failures, times=times)
     renderer = renderer or Renderer(settings=settings)
     bar = _LateProgress(progress)
     t0 = time.perf_counter()
     try:
-        frame = renderer.render(scene, passes=passes, progress=bar)
+        frame = renderer.render(scene, passes=passes, progress=bar, times=times)
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
-    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash), bits=bits)
+    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash, times), bits=bits)
     return {"path": output, "seconds": seconds, "width": scene.render.width, "height": scene.render.height,
             "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": frame.kernel_hash}
 
 
 def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, settings, bits, progress,
-                  renderer, chunk, retries, max_worker_failures) -> dict:
+                  renderer, chunk, retries, max_worker_failures, times=None) -> dict:
     """The still as tile tasks on an executor, stitched here and written once."""
     from ..errors import RenderError
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
@@ -163,7 +195,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
         where = executor.describe()
 
         def payload(ids, attempts):
-            return {"scene": scene, "passes": passes, "settings": settings,
+            return {"scene": scene, "passes": passes, "settings": settings, "times": times,
                     "pocl_per_host": pocl_per_host,
                     "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
 
@@ -189,7 +221,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
     seconds = time.perf_counter() - t0
     kernel_hash = results[0]["kernel_hash"]
     image = stitch(W, H, [(grid[i], results[i]["passes"]) for i in range(len(grid))])
-    write_image(output, image, still_metadata(scene, kernel_hash), bits=bits)
+    write_image(output, image, still_metadata(scene, kernel_hash, times), bits=bits)
     return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,
             "device": f"{where}, {len(grid)} tiles", "tiles": len(grid),
             "attempts": {i: n for i, n in report.attempts.items() if n > 1}}

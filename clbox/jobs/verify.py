@@ -88,7 +88,7 @@ def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, settings: Set
 def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> FrameCheck:
     from ..farm.tasks import frame_metadata, renderer_for
     from ..output import file_checksum, read_image, read_metadata, write_image
-    from .still import scene_from_image
+    from .still import scene_from_image, times_from_metadata
 
     name = entry.get("file", "?")
     path = folder / name
@@ -109,9 +109,10 @@ def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> F
         return fail("its frame hash is not the manifest's")
     r = renderer or renderer_for(settings)
     passes = None if path.suffix.lower() == ".exr" else ("RGBA",)
-    out = r.render(scene, passes=passes)
+    times = times_from_metadata(meta, path)
+    out = r.render(scene, passes=passes, times=times)
     fresh_meta = frame_metadata(scene, int(meta.get("frame", index)), meta.get("animation", ""),
-                                meta["frame_hash"], meta.get("fps"), out.kernel_hash)
+                                meta["frame_hash"], meta.get("fps"), out.kernel_hash, times)
     with tempfile.TemporaryDirectory(prefix="clbox-verify-") as tmp:
         again = Path(tmp) / path.name
         write_image(again, out.passes, fresh_meta)
@@ -126,7 +127,8 @@ def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> F
         # What determines the frame matches; only bytes that do not (the kernel build's hash in the
         # metadata, or a header timestamp of a file written before clbox left it out) differ.
         why = "same pixels from another kernel build" if other_kernel else \
-            "same pixels and provenance; the file's header differs (written by an older clbox?)"
+            "same pixels and provenance; the file's bytes differ (a header time stamp or another compression " \
+            "level: written by an older clbox?)"
         return FrameCheck(index, name, True, why, 0.0)
     if same:
         return fail("same pixels, but the provenance stored in the file is not what a fresh render records", 0.0)

@@ -32,13 +32,15 @@ import re
 import tomllib
 import types
 import typing
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from ..errors import DslError, SceneError, SourceError
 from ..span import Source, Span
 from . import model
+from .model import show_value, value_error
 
 try:
     from numpy import bool_ as np_bool
@@ -480,6 +482,26 @@ def parse_toml(text: str, source: Source) -> dict:
                 raise SceneError(f"TOML syntax error: {'.'.join(path)} is set twice (first on line {first.line})",
                                  source, Span(second.line, second.col, second.line, second.col + 1)) from None
         raise SceneError(f"TOML syntax error: {msg}", source, Span(line, col, line, col + 1)) from None
+    except (RecursionError, ValueError) as err:  # tomllib's own limits, not TOMLDecodeErrors
+        raise _toml_limit_error(text, source, err) from None
+
+
+def _toml_limit_error(text: str, source: Source, err: Exception) -> SceneError:
+    """Values nested deeper than tomllib's recursion allows, or an integer past Python's 4300 digits,
+    located at the first bracket 100 deep / the long run of digits."""
+    if isinstance(err, RecursionError):
+        msg, depth, at = "values nested too deeply", 0, 0
+        for i, c in enumerate(text):
+            depth += (c in "[{") - (c in "]}")
+            if depth > 100:
+                at = i
+                break
+    else:
+        m = re.search(r"\d{4000,}", text)
+        msg, at = ("an integer with too many digits", m.start()) if m else (str(err), 0)
+    line = text.count("\n", 0, at) + 1
+    col = at - (text.rfind("\n", 0, at) + 1) + 1
+    return SceneError(f"TOML syntax error: {msg}", source, Span(line, col, line, col + 1))
 
 
 def _end_position(text: str) -> tuple[int, int]:
@@ -523,10 +545,15 @@ def _ref_layer(lay: _Layout, ref: Any, loc: _Loc, path: Path | None, source: Sou
     here_dir = path.parent if path is not None else Path.cwd()
     ref_display = _display_join(source.name if path is not None and source is not None else "", ref)
     ref_path = here_dir / ref
-    if ref_path.resolve() in [p for p, _ in chain]:
+    try:
+        resolved, is_file = ref_path.resolve(), ref_path.is_file()
+    except (OSError, ValueError) as err:  # a NUL byte, a name too long for the file system
+        raise loc.error(f"scene = {json.dumps(ref)}: not a usable file name "
+                        f"({getattr(err, 'strerror', None) or err})") from None
+    if resolved in [p for p, _ in chain]:
         cycle = " -> ".join([*(d for _, d in chain), ref_display])
         raise loc.error(f"circular scene reference: {cycle}")
-    if not ref_path.is_file():
+    if not is_file:
         raise loc.error(f'scene = "{ref}": no such scene file {ref_display}')
     return _file_layer(lay, ref_path, ref_display, chain)
 
@@ -619,7 +646,7 @@ def _describe(v: Any) -> str:
     if isinstance(v, int):
         return f"an integer ({v})"
     if isinstance(v, float):
-        return f"a number ({_show(v)})"
+        return f"a number ({show_value(v)})"
     if isinstance(v, str):
         return f"a string ({json.dumps(v, ensure_ascii=False)})"
     if isinstance(v, (list, tuple)):
@@ -627,16 +654,6 @@ def _describe(v: Any) -> str:
     if isinstance(v, dict):
         return "a table"
     return f"a date/time ({v})"
-
-
-def _show(v: float | int) -> str:
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    return str(v)
 
 
 def _is_number(v: Any) -> bool:
@@ -652,29 +669,26 @@ def _number(v: Any, key: str, loc: _Loc, meta: Mapping, integer: bool = False) -
     else:
         v = float(v)
         if not math.isfinite(v):
-            raise loc.error(f"{key} must be a finite number, got {_show(v)}")
+            raise loc.error(f"{key} must be a finite number, got {show_value(v)}")
     if integer:
         if isinstance(v, float):
             if not v.is_integer():
-                raise loc.error(f"{key} must be an integer, got {_show(v)}")
+                raise loc.error(f"{key} must be an integer, got {show_value(v)}")
             v = int(v)
     else:
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:  # a TOML integer past 1.8e308
+            raise loc.error(f"{key} must be a finite number, got an integer of {len(str(abs(v)))} digits") from None
     _check_range(v, key, loc, meta)
     return v
 
 
 def _check_range(v: float | int, key: str, loc: _Loc, meta: Mapping) -> None:
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and v < lo:
-        if 0 < lo <= 1e-9:
-            raise loc.error(f"{key} must be > 0, got {_show(v)}")
-        raise loc.error(f"{key} must be >= {_show(lo)}, got {_show(v)}")
-    if hi is not None and v > hi:
-        raise loc.error(f"{key} must be <= {_show(hi)}, got {_show(v)}")
-    choices = meta.get("choices")
-    if choices is not None and v not in choices:
-        raise loc.error(f"{key} must be one of {', '.join(_show(c) for c in choices)}, got {_show(v)}")
+    """The field's declared rules (the model's one wording of them), at the value's position."""
+    message = value_error(key, v, meta)
+    if message:
+        raise loc.error(message)
 
 
 def _convert(kind: tuple, v: Any, key: str, loc: _Loc, meta: Mapping, dim: int | None, default: Any = None) -> Any:
@@ -728,7 +742,8 @@ def _convert(kind: tuple, v: Any, key: str, loc: _Loc, meta: Mapping, dim: int |
 
 
 def _same_vector(v, default: tuple) -> bool:
-    return len(v) == len(default) and all(_is_number(x) and float(x) == float(d) for x, d in zip(v, default))
+    # == rather than float(): no overflow on huge integers
+    return len(v) == len(default) and all(_is_number(x) and x == d for x, d in zip(v, default))
 
 
 def _resize(values, dim: int) -> tuple[float, ...]:
@@ -755,7 +770,7 @@ def _equals_default(v: Any, default: Any) -> bool:
     if isinstance(default, bool) or isinstance(v, bool):
         return v is default
     if _is_number(default) and _is_number(v):
-        return float(v) == float(default)
+        return v == default  # exact, and no float() overflow of a huge integer
     return v == default
 
 
@@ -821,7 +836,7 @@ def _resolve(lay: _Layout, layer: _Layer, top_loc: _Loc, default_name: str | Non
         top[name] = cls(**kw)
     for name in lay.tables:
         top[name] = {p[1]: v for p, v in values.items() if p[0] == name}
-    for name, f in lay.top.items():
+    for name in lay.top:
         if (name,) in values:
             top[name] = values[(name,)]
         elif name == "name" and default_name:
@@ -919,7 +934,7 @@ def _check_expressions(scene, dim: int, layer: _Layer) -> None:
         loc = e.loc if e is not None else _Loc()
         if _is_number(value):
             if not (math.isfinite(value) and value > 0):
-                raise loc.error(f"{key} must be a finite positive number, got {_show(value)}")
+                raise loc.error(f"{key} must be a finite positive number, got {show_value(value)}")
             continue
         if not isinstance(value, str) or value == "ratio":
             continue
@@ -929,10 +944,10 @@ def _check_expressions(scene, dim: int, layer: _Layer) -> None:
 
 
 def _check_scalar_expr(text: str, key: str, dim: int, params, src: Source, loc: _Loc) -> None:
-    from ..ir.evaluate import evaluate
-    from ..ir.funcs import CONSTANTS
     from ..dsl.parser import parse
     from ..dsl.resolve import Resolver
+    from ..ir.evaluate import evaluate
+    from ..ir.funcs import CONSTANTS
 
     word = text.strip()
     if _PARAM_NAME.match(word) and word not in CONSTANTS:
@@ -953,7 +968,7 @@ def _check_scalar_expr(text: str, key: str, dim: int, params, src: Source, loc: 
     with_params = {k: float(v) for k, v in params.items()}
     number = float(evaluate(val.scalar, with_params))
     if not (math.isfinite(number) and number > 0):
-        raise loc.error(f"{key} must be a finite positive number, but {json.dumps(text)} gives {_show(number)}")
+        raise loc.error(f"{key} must be a finite positive number, but {json.dumps(text)} gives {show_value(number)}")
 
 
 def _check_values(checked: Mapping[str, Any], dim: int, params) -> None:
@@ -988,11 +1003,23 @@ def _check_camera(scene, dim: int, layer: _Layer) -> None:
         raise loc("up").error("camera.up must not be zero or parallel to the view direction (target - eye)")
 
 
+def _check_combinations(scene, layer: _Layer, top_loc: _Loc) -> None:
+    """The model's rules between values (clbox.scene.model.combination_error), at the key they name."""
+    from .model import combination_error
+
+    found = combination_error(scene)
+    if found:
+        section, _, key = found[0].partition(".")
+        e = layer.entries.get((section, key))
+        raise (e.loc if e is not None else layer.sections.get(section, top_loc)).error(found[1])
+
+
 def _finish(lay: _Layout, layer: _Layer, top_loc: _Loc, default_name: str | None):
     scene, dim, _ = _resolve(lay, layer, top_loc, default_name)
     if dim is not None:
         _check_expressions(scene, dim, layer)
         _check_camera(scene, dim, layer)
+        _check_combinations(scene, layer, top_loc)
     return scene
 
 

@@ -78,6 +78,8 @@ class Camera:
     fov: float = _f(43.6028, min=0.01, max=179.0)
     aperture: float = _f(0.0, min=0.0, slot="APERTURE")
     focus_distance: float = _f(0.0, min=0.0)
+    aperture_blades: int = _f(0, min=0, max=64, slot="APERTURE_BLADES")
+    aperture_rotation: float = _f(0.0)
     projection: str = _f("perspective", choices=("perspective", "fisheye", "equirect"))
     fisheye_angle: float = _f(180.0, min=1.0, max=360.0)
 
@@ -100,6 +102,12 @@ class RenderSettings:
     detail: float = _f(2.44e-4, min=_POS, slot="DETAIL")
     fudge: float = _f(0.373102, min=_POS, max=10.0, slot="FUDGE")
     max_distance: float = _f(100.0, min=_POS, slot="MAX_DIST")
+    shutter: float = _f(0.0, min=0.0, max=1.0)
+    shutter_offset: str = _f("centered", choices=("centered", "start", "end"))
+    time_samples: int = _f(0, min=0, max=256)
+    noise: float = _f(0.0, min=0.0)
+    min_samples: int = _f(4, min=1, max=65536)
+    max_samples: int = _f(64, min=1, max=65536)
 
 
 @dataclass(frozen=True)
@@ -128,6 +136,8 @@ class Shading:
     fog: float = _f(3.116371, min=0.0, slot="FOG")
     background: tuple[float, ...] = _f((0.0, 0.0, 0.0), **_RGB, slot="BACKGROUND")
     gradient_background: float = _f(0.04, slot="GRADIENT")
+    glow: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.0), len=4, slot="GLOW")
+    glow_max: float = _f(20.0, min=_POS, slot="GLOW_MAX")
     tone: str = _f("reinhard", choices=("linear", "reinhard", "filmic", "exponential"))
     exposure: float = _f(0.7625, min=0.0, slot="EXPOSURE")
     gamma: float = _f(1.659836, min=_POS, slot="GAMMA")
@@ -214,7 +224,10 @@ class Scene:
 
 
 def show_value(v) -> str:
-    """A value as messages print it: floats by repr (nan, inf, -inf spelt out), others by str."""
+    """A value as messages print it: floats by repr (nan, inf, -inf spelt out), strings quoted as in
+    TOML, others by str."""
+    if isinstance(v, str):
+        return f'"{v}"'
     if isinstance(v, float):
         if math.isnan(v):
             return "nan"
@@ -260,17 +273,28 @@ def check_values(scene: "Scene") -> None:
                 message = value_error(key, v, meta)
                 if message:
                     raise SceneError(message)
-    message = combination_error(scene)
-    if message:
-        raise SceneError(message)
+    found = combination_error(scene)
+    if found:
+        raise SceneError(found[1])
 
 
-def combination_error(scene: "Scene") -> str | None:
-    """A rule between values (each fine alone), as the message says it, or None."""
+def combination_error(scene: "Scene") -> tuple[str, str] | None:
+    """A rule between values (each fine alone): (the key to point at, the message), or None. The
+    loader points at the key in the file; check_values says it for a scene built in Python."""
     r = scene.render
+    if r.noise > 0 and scene.fractal.dim == 2:
+        return "render.noise", "render.noise (adaptive sampling) is for 3D and 4D scenes; a 2D frame uses render.aa"
+    if r.noise > 0 and r.min_samples > r.max_samples:
+        return "render.min_samples", (f"render.min_samples ({r.min_samples}) must not exceed render.max_samples "
+                                      f"({r.max_samples})")
+    if r.noise == 0 and r.time_samples > r.aa * r.aa:
+        return "render.time_samples", (
+            f"render.time_samples = {r.time_samples} needs as many samples per pixel: render.aa = {r.aa} "
+            f"gives {r.aa * r.aa} (each sample sees one time; raise aa or lower time_samples)")
     if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and r.width != 2 * r.height:
-        return (f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
-                f"render.height, got {r.width}x{r.height} (e.g. {2 * r.height}x{r.height})")
+        return "camera.projection", (
+            f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
+            f"render.height, got {r.width}x{r.height} (e.g. {2 * r.height}x{r.height})")
     return None
 
 

@@ -1,0 +1,151 @@
+"""Adaptive sampling to a noise level (render.noise > 0): samples go where the picture is still noisy.
+
+Every pixel starts with ``min_samples`` samples of its own low-discrepancy sequence (the kernel
+``clbox_render3d_seq``); after each round the pixels whose estimated error is still above ``noise``
+take ``min_samples`` more, up to ``max_samples``. The error of a pixel is the standard error of the
+mean of its samples' display luminance (the sample standard deviation over sqrt(n)), on the scale a
+viewer sees (display values in [0, 1]). (Two interleaved half-means were tried first: their
+difference is a one-degree-of-freedom estimate, and too many noisy pixels stopped early by chance.)
+A pixel's samples and decisions depend on nothing but the pixel, so the result is deterministic and
+a tile, region or farm task gives the whole frame's bits.
+The mean pre-tone-map colour then gets the display transform on the device (``clbox_display3d``).
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..errors import RenderError
+from ..output.colour import srgb_decode
+from .frame import PASS_CHANNELS, Frame
+
+SAMPLES_PASS = "samples"  # samples taken per pixel (EXR)
+
+
+def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
+    """The standard error of the mean from the sum and the sum of squares of n samples (inf below 2)."""
+    n = np.maximum(taken, 2).astype(np.float64)
+    var = np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)
+    return np.where(taken >= 2, np.sqrt(var / n), np.inf)
+
+
+def packet_order(tw: int, th: int, pw: int, ph: int) -> np.ndarray:
+    """A tile's pixel offsets packet by packet (pw x ph blocks, row-major inside), the order the grid
+    kernel's packets take them: the still-active pixels, listed in it, fill packets with neighbours."""
+    y, x = np.divmod(np.arange(tw * th), tw)
+    return np.lexsort((x % pw, y % ph, x // pw, y // ph)).astype(np.int32)
+
+
+def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: int,
+                    region: tuple[int, int, int, int], times: Sequence | None,
+                    progress: Callable[[int, int], None] | None):
+    """The Frame of an adaptive render of ``region`` (see the module docstring)."""
+    import pyopencl as cl
+
+    r = scene.render
+    lo, hi, noise = int(r.min_samples), int(r.max_samples), float(r.noise)
+    if lo > hi:
+        raise RenderError(f"render.min_samples ({lo}) must not exceed render.max_samples ({hi})")
+    t_start = time.perf_counter()
+    W, H = int(r.width), int(r.height)
+    rx, ry, rw, rh = region
+    dtype = renderer._dtype(scene)
+    values, nt, stride = renderer._values(ep, scene, times, dtype, any_strata=True)
+    rt = renderer.runtime
+    ctx, queue, mf = rt.context, rt.queue, cl.mem_flags
+    kernel = rt.kernel(built, "clbox_render3d_seq")
+    cfg = ep.structure.config
+    tw_max, th_max = min(renderer.tile_size[0], rw), min(renderer.tile_size[1], rh)
+    tile_px = tw_max * th_max
+    p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
+    list_buf = cl.Buffer(ctx, mf.READ_ONLY, tile_px * 4)
+    sum_buf = cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * 5 * 4)
+    data = [p for p in ("Z", "N", "steps", "trap") if p in wanted]
+    dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
+    dev = {p: cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * PASS_CHANNELS[p] * 4) for p in data}
+
+    sums = np.zeros((rh, rw, 5), np.float64)
+    taken = np.zeros((rh, rw), np.int64)
+    best = {p: np.full((rh, rw, PASS_CHANNELS[p]) if PASS_CHANNELS[p] > 1 else (rh, rw),
+                       np.inf if p == "Z" else 0.0, np.float32) for p in data}
+    active = np.ones((rh, rw), bool)
+    tiles = [(x0, y0) for y0 in range(ry, ry + rh, th_max) for x0 in range(rx, rx + rw, tw_max)]
+    seconds, rounds, j0, count = 0.0, 0, 0, lo
+    host_sum = np.empty(tile_px * 5, np.float32)
+    orders: dict[tuple[int, int], np.ndarray] = {}
+    while count > 0 and active.any():
+        rounds += 1
+        for x0, y0 in tiles:
+            tw, th = min(tw_max, rx + rw - x0), min(th_max, ry + rh - y0)
+            ox, oy = x0 - rx, y0 - ry
+            tile_active = active[oy:oy + th, ox:ox + tw]
+            if not tile_active.any():
+                continue
+            order = orders.get((tw, th))
+            if order is None:
+                order = orders[(tw, th)] = packet_order(tw, th, cfg.pw, cfg.ph)
+            pixels = np.ascontiguousarray(order[tile_active.ravel()[order]], dtype=np.int32)
+            cl.enqueue_copy(queue, list_buf, pixels, is_blocking=True)
+            t0 = time.perf_counter()
+            kernel(queue, (-(-len(pixels) // cfg.lanes),), (1,), p_buf, np.int32(nt), np.int32(stride),
+                   np.int32(x0), np.int32(y0), np.int32(tw), np.int32(W), np.int32(H), np.int32(mask),
+                   np.int32(j0), np.int32(count), list_buf, np.int32(len(pixels)), sum_buf,
+                   *(dev.get(p, dummy) for p in ("Z", "N", "steps", "trap"))).wait()
+            seconds += time.perf_counter() - t0
+            cl.enqueue_copy(queue, host_sum[:tw * th * 5], sum_buf, is_blocking=True)
+            block = host_sum[:tw * th * 5].reshape(th, tw, 5)
+            sums[oy:oy + th, ox:ox + tw][tile_active] += block[tile_active]
+            nearer = None
+            if "Z" in data:
+                z = np.empty(tw * th, np.float32)
+                cl.enqueue_copy(queue, z, dev["Z"], is_blocking=True)
+                z = z.reshape(th, tw)
+                old = best["Z"][oy:oy + th, ox:ox + tw]
+                nearer = tile_active & ((z < old) if j0 else True)
+                old[nearer] = z[nearer]
+            for p in data:
+                if p == "Z":
+                    continue
+                ch = PASS_CHANNELS[p]
+                v = np.empty(tw * th * ch, np.float32)
+                cl.enqueue_copy(queue, v, dev[p], is_blocking=True)
+                v = v.reshape((th, tw, ch) if ch > 1 else (th, tw))
+                where = nearer if nearer is not None else (tile_active if not j0 else np.zeros_like(tile_active))
+                best[p][oy:oy + th, ox:ox + tw][where] = v[where]
+        taken[active] += count
+        err = error_estimate(sums[..., 3], sums[..., 4], taken)
+        active &= (err > noise) & (taken < hi)
+        j0 += count
+        count = min(lo, hi - j0)
+        if progress is not None:
+            progress(rounds, rounds + int(active.any()))
+    mean = (sums[..., :3] / np.maximum(taken, 1)[..., None]).astype(np.float32)
+    display = _display(rt, built, p_buf, mean.reshape(-1, 3), cfg.lanes)
+    out: dict[str, np.ndarray] = {}
+    if "RGBA" in wanted:
+        rgba = np.ones((rh, rw, 4), np.float32)
+        srgb_decode(display.reshape(rh, rw, 3), out=rgba[..., :3])
+        out["RGBA"] = rgba
+    out.update({p: best[p] for p in data})
+    if SAMPLES_PASS in wanted:
+        out[SAMPLES_PASS] = taken.astype(np.float32)
+    meta = {"structure": ep.structure, "passes": wanted, "kernel": cfg.mode, "lanes": cfg.lanes,
+            "packet": (cfg.pw, cfg.ph), "wall_seconds": time.perf_counter() - t_start, "rounds": rounds,
+            "mean_samples": float(taken.mean())}
+    return Frame(out, ep.kernel_hash, seconds, scene, len(tiles), rt.describe(), meta)
+
+
+def _display(rt, built, p_buf, mean: np.ndarray, lanes: int) -> np.ndarray:
+    """The display transform of mean colours, by the kernel the grid render applies it with."""
+    import pyopencl as cl
+
+    n = len(mean)
+    mf = cl.mem_flags
+    src = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(mean))
+    dst = cl.Buffer(rt.context, mf.WRITE_ONLY, max(n, 1) * 3 * 4)
+    rt.kernel(built, "clbox_display3d")(rt.queue, (max(-(-n // lanes), 1),), None, p_buf, src, dst, np.int32(n))
+    out = np.empty(n * 3, np.float32)
+    cl.enqueue_copy(rt.queue, out, dst, is_blocking=True)
+    return out

@@ -1,0 +1,96 @@
+"""Adaptive sampling to a noise level (render.noise, min_samples, max_samples; --noise, --samples):
+deterministic, the same bits in every kernel, tile and region; background pixels stop at min_samples
+while edges take more; a samples pass in EXR; bad values are located errors."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from clbox.cli import cli
+from clbox.engine import Renderer
+from clbox.engine.adaptive import error_estimate
+from clbox.output import read_image
+from clbox.scene.loader import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "animations" / "paper"
+
+
+def _scene(name, **changes):
+    return load_scene(PAPER / f"{name}.toml").replace(
+        **{"render.width": 40, "render.height": 24, "render.noise": 0.02, "render.max_samples": 16, **changes})
+
+
+def _same(a, b):
+    return set(a) == set(b) and all(np.array_equal(a[p], b[p], equal_nan=True) for p in a)
+
+
+def test_the_error_estimate_is_the_standard_error_of_the_mean():
+    rng = np.random.default_rng(1)
+    x = rng.normal(0.5, 0.1, size=(3, 400))
+    taken = np.array([400, 400, 1])
+    err = error_estimate(x.sum(1), (x * x).sum(1), taken)
+    assert err[0] == pytest.approx(x[0].std(ddof=1) / 20) and err[1] == pytest.approx(x[1].std(ddof=1) / 20)
+    assert err[2] == np.inf
+
+
+@pytest.mark.parametrize("name, changes", [("fig3c", {}), ("fig5a", {}),
+                                           ("fig3c", {"camera.aperture": 0.02, "camera.projection": "fisheye"})])
+def test_the_same_bits_in_every_kernel_tile_and_region(name, changes):
+    s = _scene(name, **changes)
+    whole = Renderer(kernel="packet").render(s).passes
+    assert "samples" in whole
+    assert _same(whole, Renderer(kernel="scalar").render(s).passes)
+    assert _same(whole, Renderer(kernel="packet", tile_size=(11, 7)).render(s).passes)
+    part = Renderer().render(s, region=(5, 3, 21, 15)).passes
+    assert _same(part, {p: v[3:18, 5:26] for p, v in whole.items()})
+
+
+def test_background_takes_min_samples_and_edges_take_more(renderer):
+    s = _scene("fig1a", **{"render.width": 64, "render.height": 36, "render.max_samples": 32})
+    f = renderer.render(s).passes
+    samples, z = f["samples"], f["Z"]
+    background = np.isinf(z)
+    assert background.mean() > 0.3
+    assert (samples[background] == 4).mean() > 0.95  # the sky is not noisy
+    assert samples.max() == 32 and (samples[~background] > 4).mean() > 0.3
+
+
+def test_a_lower_noise_level_takes_more_samples_and_gets_closer(renderer):
+    ref = renderer.render(_scene("fig3c", **{"render.noise": 0.0, "render.aa": 8})).passes["RGBA"]
+    out = {}
+    for noise in (0.05, 0.01):
+        f = renderer.render(_scene("fig3c", **{"render.noise": noise, "render.max_samples": 64})).passes
+        out[noise] = (f["samples"].mean(), float(np.sqrt(np.mean((f["RGBA"] - ref) ** 2))))
+    assert out[0.01][0] > out[0.05][0] and out[0.01][1] < out[0.05][1]
+
+
+def test_cli_noise_and_samples_write_a_samples_pass(tmp_path):
+    out = tmp_path / "a.exr"
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig1a.toml"), "--size", "32x18", "--noise", "0.01",
+                                 "--samples", "8", "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    samples = read_image(out)["samples"]
+    assert samples.min() == 4 and samples.max() == 8
+
+
+@pytest.mark.parametrize("sets, message", [
+    (["render.noise=0.01", "render.min_samples=9", "render.max_samples=8"],
+     "render.min_samples (9) must not exceed render.max_samples (8)"),
+    (["render.noise=-1"], "render.noise must be >= 0.0, got -1"),
+])
+def test_bad_sampling_values_are_located_errors(tmp_path, sets, message):
+    args = ["render", str(PAPER / "fig3c.toml"), "-o", str(tmp_path / "x.png")]
+    for s in sets:
+        args += ["--set", s]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 1 and message in r.output, r.output
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_noise_is_for_3d_and_4d(tmp_path):
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3a.toml"), "--noise", "0.01", "-o", str(tmp_path / "x.png")])
+    assert r.exit_code == 1 and "render.noise (adaptive sampling) is for 3D and 4D scenes" in r.output
