@@ -33,7 +33,7 @@ from clbox.scene.loader import load_scene  # noqa: E402
 from clbox.scene.model import scene_hash  # noqa: E402
 
 SCENES = ("fig1a", "fig3d", "fig5a")
-NOISE = (0.04, 0.02, 0.01, 0.005)
+NOISE = (0.16, 0.08, 0.04, 0.02, 0.01)
 
 
 def display(frame) -> np.ndarray:

@@ -659,3 +659,26 @@ def test_scheduler_gone_silent_or_disconnected_is_noticed_in_bounded_time():
         disp.run()
     ex.close()
     assert not client.closed  # a client it was given is the caller's to close
+
+
+@pytest.mark.parametrize("ext", ["exr", "tif"])
+def test_frames_rendered_through_a_scheduler_verify(tmp_path, ext):
+    """EXR and TIFF frames written by `dask worker` processes reproduce in `clbox verify` (no header
+    time stamp decides), with no warning on stderr."""
+    env = _dask_env(CLBOX_WORKER_WAIT="60")
+    procs = []
+    try:
+        sched, address = _start_scheduler(tmp_path / "sched", env)
+        procs.append(sched)
+        procs.append(_start_worker(address, env, tmp_path))
+        anim = _tiny_anim(tmp_path, 2)
+        out = tmp_path / "farm"
+        res = subprocess.run([sys.executable, "-m", "clbox", "animate", str(anim), "-o", str(out / f"f.%04d.{ext}"),
+                              "-q", "--scheduler", address], env=env, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+    finally:
+        _stop(procs)
+    check = subprocess.run([sys.executable, "-W", "error", "-m", "clbox", "verify", str(out), "--all"],
+                           env=_dask_env(), capture_output=True, text=True, timeout=300)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert check.stdout.count(": identical\n") == 2 and "Warning" not in check.stderr

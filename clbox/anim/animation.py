@@ -9,9 +9,10 @@ import dataclasses
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from ..errors import ClboxError, SceneError, SourceError, did_you_mean
 from ..span import Source, Span
@@ -25,7 +26,7 @@ TRACK_KEYS = {"key", "interpolation", "extend", "angle", "keys"}
 @dataclass
 class TrackSpec:
     key: str  # "$spin" (a $param) or a dotted scene key ("fractal.scale", "camera.eye")
-    track: Track
+    track: Track | _Rounded
 
     @property
     def is_param(self) -> bool:
@@ -110,7 +111,7 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         raise SceneError(f"cannot read animation file {path}: {err.strerror}") from None
     src = Source(text, str(path))
 
-    def fail(message: str, span: Span | None = None):
+    def fail(message: str, span: Span | None = None) -> NoReturn:
         raise SceneError(message, src, span or Span(1, 1, 1, 2))
 
     try:
@@ -229,7 +230,10 @@ def _numeric_keys(scene) -> dict[str, int]:
     return out
 
 
-def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str, int]) -> TrackSpec:
+_Fail = Callable[..., NoReturn]  # raises the file's located SceneError
+
+
+def _track(t: dict, i: int, span: Span, fail: _Fail, anim: Animation, numeric: dict[str, int]) -> TrackSpec:
     where = f"track {i + 1}"
     for k in t:
         if k not in TRACK_KEYS:
@@ -255,6 +259,8 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
         fail(f"{where} ({key}): keys must be a list of [frame, value] pairs or "
              f"{{frame|time = .., value = ..}} tables", span)
     pairs = []
+    frame: Any
+    value: Any
     for k in keys:
         if isinstance(k, list) and len(k) == 2:
             frame, value = k
@@ -277,7 +283,7 @@ def _track(t: dict, i: int, span: Span, fail, anim: Animation, numeric: dict[str
     if not isinstance(angle, bool):
         fail(f"{where} ({key}): angle must be true or false, got {angle!r}", span)
     try:
-        track = Track(pairs, interp, angle=angle, extend=extend)
+        track: Track | _Rounded = Track(pairs, interp, angle=angle, extend=extend)
     except ClboxError as err:
         fail(f"{where} ({key}): {err}", span)
     if key in ("render.width", "render.height", "render.aa", "render.max_steps", "fractal.iterations",
@@ -305,7 +311,7 @@ def _scene_param_names(scene) -> set[str]:
     return names
 
 
-def _check_value(value, width: int, where: str, fail, span):
+def _check_value(value, width: int, where: str, fail: _Fail, span):
     if width == 0:
         if not _finite(value):
             fail(f"{where}: values must be finite numbers, got {value!r}", span)
@@ -316,7 +322,7 @@ def _check_value(value, width: int, where: str, fail, span):
     return tuple(float(x) for x in value)
 
 
-def _camera(spec, fail, anim: Animation, span: Span) -> CameraPath:
+def _camera(spec, fail: _Fail, anim: Animation, span: Span) -> CameraPath:
     keys = spec.get("keys") if isinstance(spec, dict) else None
     if not isinstance(keys, list) or not keys:
         fail("camera_path needs keys = [{ frame = 0, eye = [..], target = [..], up = [..] }, ...]", span)
@@ -324,7 +330,7 @@ def _camera(spec, fail, anim: Animation, span: Span) -> CameraPath:
     for k in keys:
         if not isinstance(k, dict) or not {"eye", "target"} <= set(k) or not (("frame" in k) ^ ("time" in k)):
             fail(f"camera_path: bad key {k!r}: each needs frame (or time), eye and target (up optional)", span)
-        frame = k.get("frame", k.get("time"))
+        frame: Any = k.get("frame", k.get("time"))
         if "time" in k and _finite(frame):
             frame *= anim.fps
         if not _is_number(frame) or not (0 <= frame <= anim.frames - 1):

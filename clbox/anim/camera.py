@@ -7,7 +7,7 @@ frame re-orthogonalises it (Gram-Schmidt) and never lets a degenerate case turn 
 from __future__ import annotations
 
 import bisect
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -124,7 +124,9 @@ class CameraPath:
                 if up is not None:
                     return up
         axis = min(_AXES, key=lambda a: abs(float(np.dot(a, forward))))  # |cos| <= 1/sqrt(3): always usable
-        return _orthonormal_up(axis, forward)
+        up = _orthonormal_up(axis, forward)
+        assert up is not None
+        return up
 
     def __repr__(self) -> str:
         return f"CameraPath({len(self.frames)} keys, extend={self.extend!r})"

@@ -13,7 +13,8 @@ from __future__ import annotations
 import bisect
 import math
 import re
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -363,7 +364,8 @@ _EASINGS: dict[str, Callable[[float], float]] = {
     "ease-in-out-sine": lambda u: -(math.cos(math.pi * u) - 1.0) / 2.0,
     "ease-in-expo": lambda u: 2.0 ** (10.0 * u - 10.0),
     "ease-out-expo": lambda u: 1.0 - 2.0 ** (-10.0 * u),
-    "ease-in-out-expo": lambda u: 2.0 ** (20.0 * u - 10.0) / 2.0 if u < 0.5 else (2.0 - 2.0 ** (-20.0 * u + 10.0)) / 2.0,
+    "ease-in-out-expo": lambda u: (2.0 ** (20.0 * u - 10.0) / 2.0 if u < 0.5
+                                   else (2.0 - 2.0 ** (-20.0 * u + 10.0)) / 2.0),
     "ease-in-circ": lambda u: 1.0 - math.sqrt(1.0 - u * u),
     "ease-out-circ": lambda u: math.sqrt(1.0 - (u - 1.0) ** 2),
     "ease-in-out-circ": lambda u: (1.0 - math.sqrt(1.0 - (2.0 * u) ** 2)) / 2.0
@@ -472,7 +474,8 @@ def parse_interpolation(spec: "str | Interpolation") -> Interpolation:
         return CatmullRom(_number(parts[0], "catmull-rom"))
     if len(parts) != want:
         raise ClboxError(f"cubic-bezier needs 4 numbers (x1, y1, x2, y2), got {len(parts)}")
-    return CubicBezier(*(_number(p, "cubic-bezier") for p in parts))
+    x1, y1, x2, y2 = (_number(p, "cubic-bezier") for p in parts)
+    return CubicBezier(x1, y1, x2, y2)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -532,6 +535,7 @@ class Track:
         xs: list[float] = []
         ys: list[Values] = []
         vector: bool | None = None
+        value: Any
         for item in keys:
             try:
                 frame, value = item
@@ -629,6 +633,7 @@ class Track:
         if f == xs[i]:
             return self._out(self._ys[i])
         u = (f - xs[i]) / (xs[i + 1] - xs[i])
+        assert self._segment is not None  # a track of one key returned above
         return self._out(self._segment(i, u))
 
     __call__ = value

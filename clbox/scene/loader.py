@@ -45,7 +45,7 @@ from .model import show_value, value_error
 try:
     from numpy import bool_ as np_bool
 except ImportError:  # pragma: no cover
-    np_bool = bool
+    np_bool = bool  # type: ignore[assignment,misc]  # no NumPy: only Python's bool exists
 
 __all__ = ["load_scene", "scene_from_text", "scene_from_dict", "scene_for_animation", "dump_scene_toml",
            "parse_override"]
@@ -258,6 +258,8 @@ class _Scanner:
                     c += 1
                 j = c
                 while not t.startswith(quote, j):
+                    if j >= self.n:  # unterminated: the text is not valid TOML after all (a duplicate
+                        raise ValueError("unterminated string")  # key stopped tomllib before it)
                     j += 2 if (quote == '"""' and t[j] == "\\") else 1
                 run = 3
                 while run < 5 and j + run < self.n and t[j + run] == quote[0]:
@@ -285,10 +287,12 @@ class _Scanner:
                 j = self.ws(j, newlines=True)
                 if t[j] == "]":
                     break
-                j = self.value(j, None, j)
+                start, j = j, self.value(j, None, j)
                 j = self.ws(j, newlines=True)
                 if t[j] == ",":
                     j += 1
+                elif j == start:  # no value and no comma (a "}"): not valid TOML after all
+                    raise ValueError("bad array")
             if path is not None:
                 self.record(path, key_start, j + 1)
             return j + 1
@@ -305,7 +309,7 @@ class _Scanner:
                 j = self.ws(j)
                 j = self.ws(j + 1)  # '='
                 sub = None if path is None else path + tuple(parts)
-                if sub is not None:
+                if path is not None:
                     for k in range(1, len(parts)):
                         self.record(path + tuple(parts[:k]), ks, j, table=True)
                 j = self.value(j, sub, ks)
@@ -317,6 +321,7 @@ class _Scanner:
                 p.end_line, p.end_col = self.lc(j + 1)
             return j + 1
         m = re.compile(r"[^,\]}#\r\n]*").match(t, i)
+        assert m is not None  # the pattern matches the empty string
         end = i + len(m.group().rstrip())
         if path is not None:
             self.record(path, key_start, end)
@@ -1101,7 +1106,7 @@ def scene_from_dict(data: Mapping[str, Any], source: Source | None = None):
     lay = _layout()
     positions = _positions(source.text) if source is not None and source.text else {}
     path = None if source is None or source.name.startswith("<") else Path(source.name)
-    chain = ((path.resolve(), source.name),) if path is not None and path.exists() else ()
+    chain = ((path.resolve(), source.name),) if source is not None and path is not None and path.exists() else ()
     layer = _text_layer(lay, dict(data), source, positions, path, chain)
     top_loc = _Loc(source, Span(1, 1, 1, 1)) if source is not None else _Loc(Source("", "<scene>"))
     return _finish(lay, layer, top_loc, _stem(source.name) if source is not None else None)
