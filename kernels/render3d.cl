@@ -283,6 +283,43 @@ static void clbox_thin_lens(real uk, real vk, lane_t ru, lane_t rv, real apertur
     *dz = ez / el;
 }
 
+/* The passes other than the colour come from the sample with the nearest hit (the first if all miss):
+ * clbox_no_sample starts the choice (every field set, as a select still reads it), clbox_keep_nearest
+ * takes a sample, clbox_store_passes writes lane k's choice to pixel o of the tile's pass buffers. */
+CLBOX_FN void clbox_no_sample(clbox_sample3d_t *best) {
+    best->z = L(-1);
+    best->nx = best->ny = best->nz = best->steps = L(0);
+    best->trap.x = best->trap.y = best->trap.z = best->trap.w = L(0);
+}
+
+CLBOX_FN void clbox_keep_nearest(clbox_sample3d_t *best, const clbox_sample3d_t *s) {
+    const mask_t better = (best->z < (real)0) | (s->z < best->z);
+    best->z = L_SEL(better, s->z, best->z);
+    best->nx = L_SEL(better, s->nx, best->nx);
+    best->ny = L_SEL(better, s->ny, best->ny);
+    best->nz = L_SEL(better, s->nz, best->nz);
+    best->steps = L_SEL(better, s->steps, best->steps);
+    best->trap = clbox_trap_sel(better, s->trap, best->trap);
+}
+
+CLBOX_FN void clbox_store_passes(const clbox_sample3d_t *best, int k, int o, int passmask,
+                                 __global float *restrict zbuf, __global float *restrict nbuf,
+                                 __global float *restrict stepbuf, __global float *restrict trapbuf) {
+    if (passmask & 2) zbuf[o] = (float)L_LANE(best->z, k);
+    if (passmask & 4) {
+        nbuf[3 * o] = (float)L_LANE(best->nx, k);
+        nbuf[3 * o + 1] = (float)L_LANE(best->ny, k);
+        nbuf[3 * o + 2] = (float)L_LANE(best->nz, k);
+    }
+    if (passmask & 8) stepbuf[o] = (float)L_LANE(best->steps, k);
+    if (passmask & 16) {
+        trapbuf[4 * o] = (float)L_LANE(best->trap.x, k);
+        trapbuf[4 * o + 1] = (float)L_LANE(best->trap.y, k);
+        trapbuf[4 * o + 2] = (float)L_LANE(best->trap.z, k);
+        trapbuf[4 * o + 3] = (float)L_LANE(best->trap.w, k);
+    }
+}
+
 /* The camera of one time stratum (its parameter set). */
 typedef struct {
     real3 eye, fwd, right, up;
@@ -401,10 +438,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     const lane_t rv = cam.aperture > (real)0 ? clbox_lane_hash(px, py, 2u) : L(0);
     col_t acc = c_make(L(0), L(0), L(0));
     clbox_sample3d_t best, s;
-    /* every field set: the first sample always replaces it, but a select still reads it */
-    best.z = L(-1);
-    best.nx = best.ny = best.nz = best.steps = L(0);
-    best.trap.x = best.trap.y = best.trap.z = best.trap.w = L(0);
+    clbox_no_sample(&best);
     for (int sy = 0; sy < n; sy++) {
         for (int sx = 0; sx < n; sx++) {
             /* motion blur: sample k sees the scene at its time stratum, parameter set k * nt / n^2 of
@@ -421,13 +455,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
             clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(k, (real)0.7548776662466927),
                            clbox_rseq(k, (real)0.5698402909980532), ru, rv, valid, &F, Pt, &s, &work);
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
-            mask_t better = (best.z < (real)0) | (s.z < best.z);
-            best.z = L_SEL(better, s.z, best.z);
-            best.nx = L_SEL(better, s.nx, best.nx);
-            best.ny = L_SEL(better, s.ny, best.ny);
-            best.nz = L_SEL(better, s.nz, best.nz);
-            best.steps = L_SEL(better, s.steps, best.steps);
-            best.trap = clbox_trap_sel(better, s.trap, best.trap);
+            clbox_keep_nearest(&best, &s);
         }
     }
     col_t c = c_make(acc.x / (real)(n * n), acc.y / (real)(n * n), acc.z / (real)(n * n));
@@ -438,19 +466,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
         if (!L_LANE(valid, k)) continue;
         const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
         if (passmask & 1) CLBOX_STORE_RGBA(rgba, o, c, k);
-        if (passmask & 2) zbuf[o] = (float)L_LANE(best.z, k);
-        if (passmask & 4) {
-            nbuf[3 * o] = (float)L_LANE(best.nx, k);
-            nbuf[3 * o + 1] = (float)L_LANE(best.ny, k);
-            nbuf[3 * o + 2] = (float)L_LANE(best.nz, k);
-        }
-        if (passmask & 8) stepbuf[o] = (float)L_LANE(best.steps, k);
-        if (passmask & 16) {
-            trapbuf[4 * o] = (float)L_LANE(best.trap.x, k);
-            trapbuf[4 * o + 1] = (float)L_LANE(best.trap.y, k);
-            trapbuf[4 * o + 2] = (float)L_LANE(best.trap.z, k);
-            trapbuf[4 * o + 3] = (float)L_LANE(best.trap.w, k);
-        }
+        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf);
     }
     CLBOX_PACKET_END
 }
@@ -498,9 +514,7 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
     col_t acc = c_make(L(0), L(0), L(0));
     lane_t lum1 = L(0), lum2 = L(0);
     clbox_sample3d_t best, s;
-    best.z = L(-1);
-    best.nx = best.ny = best.nz = best.steps = L(0);
-    best.trap.x = best.trap.y = best.trap.z = best.trap.w = L(0);
+    clbox_no_sample(&best);
     for (int j = j0; j < j0 + count; j++) {
         __global const real *restrict Pt = P + (j % nt) * stride;
         if (nt > 1) {
@@ -521,13 +535,7 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
         const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
         lum1 += lum;
         lum2 += lum * lum;
-        mask_t better = (best.z < (real)0) | (s.z < best.z);
-        best.z = L_SEL(better, s.z, best.z);
-        best.nx = L_SEL(better, s.nx, best.nx);
-        best.ny = L_SEL(better, s.ny, best.ny);
-        best.nz = L_SEL(better, s.nz, best.nz);
-        best.steps = L_SEL(better, s.steps, best.steps);
-        best.trap = clbox_trap_sel(better, s.trap, best.trap);
+        clbox_keep_nearest(&best, &s);
     }
     for (int k = 0; k < CLBOX_W; k++) {
         if (base + k >= npix) break;
@@ -537,19 +545,7 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
         sums[5 * o + 2] = (float)L_LANE(acc.z, k);
         sums[5 * o + 3] = (float)L_LANE(lum1, k);
         sums[5 * o + 4] = (float)L_LANE(lum2, k);
-        if (passmask & 2) zbuf[o] = (float)L_LANE(best.z, k);
-        if (passmask & 4) {
-            nbuf[3 * o] = (float)L_LANE(best.nx, k);
-            nbuf[3 * o + 1] = (float)L_LANE(best.ny, k);
-            nbuf[3 * o + 2] = (float)L_LANE(best.nz, k);
-        }
-        if (passmask & 8) stepbuf[o] = (float)L_LANE(best.steps, k);
-        if (passmask & 16) {
-            trapbuf[4 * o] = (float)L_LANE(best.trap.x, k);
-            trapbuf[4 * o + 1] = (float)L_LANE(best.trap.y, k);
-            trapbuf[4 * o + 2] = (float)L_LANE(best.trap.z, k);
-            trapbuf[4 * o + 3] = (float)L_LANE(best.trap.w, k);
-        }
+        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf);
     }
 }
 
