@@ -7,6 +7,7 @@ frame re-orthogonalises it (Gram-Schmidt) and never lets a degenerate case turn 
 from __future__ import annotations
 
 import bisect
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -76,11 +77,14 @@ class CameraPath:
             eye = _vec3(eye, "eye", frame)
             target = _vec3(target, "target", frame)
             up = _vec3(up, "up", frame)
-            view = target - eye
-            vn = float(np.linalg.norm(view))
+            with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: said below, not warned
+                view = target - eye
+                vn, un = float(np.linalg.norm(view)), float(np.linalg.norm(up))
             if not vn > 0.0:
                 raise ClboxError(f"camera key at frame {frame:g} has eye equal to target")
-            un = float(np.linalg.norm(up))
+            if not (math.isfinite(vn) and math.isfinite(un)):
+                raise ClboxError(f"camera key at frame {frame:g}: eye, target and up must be far smaller "
+                                 f"(their distances overflow a float)")
             eyes.append((frame, eye))
             targets.append((frame, target))
             ups.append((frame, up / un if un > 0.0 else up))
