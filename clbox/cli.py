@@ -23,6 +23,15 @@ class _Group(click.Group):
             ctx.exit(130)
 
 
+class _Path(click.Path):
+    """click.Path that refuses a NUL character with a usage error (os.stat would raise ValueError)."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and "\x00" in value:
+            self.fail(f"{value!r}: a file name cannot contain a NUL character", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 _SETTINGS = {"help_option_names": ["-h", "--help"], "show_default": True}
 
 
@@ -177,7 +186,7 @@ def shape_sample(ctx, expr, dim, count, seed, sets, double):
 @click.argument("expr")
 @_DIM
 @_SET
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=Path("shape.png"))
+@click.option("-o", "--output", type=_Path(dir_okay=False, path_type=Path), default=Path("shape.png"))
 @click.option("--size", type=click.IntRange(64, 8192), default=512)
 @click.option("--w", "w", type=float, default=0.0, help="4D: the w component of the plotted directions.")
 def shape_plot(expr, dim, sets, output, size, w):
@@ -302,15 +311,15 @@ def _make_executor(ctx, executor, workers, scheduler):
 
 
 @cli.command()
-@click.argument("scene", required=False, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
+@click.argument("scene", required=False, type=_Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", type=_Path(dir_okay=False, path_type=Path), default=None,
               help="Image file (.exr, .png, .tif, .jpg). Default: renders/<scene name>.png")
 @_SIZE
 @_AA
 @_NOISE
 @_SAMPLES
 @_SCENE_SET
-@click.option("--from", "from_file", type=click.Path(exists=False, dir_okay=False, path_type=Path), default=None,
+@click.option("--from", "from_file", type=_Path(exists=False, dir_okay=False, path_type=Path), default=None,
               help="Re-render from the provenance stored in a clbox image instead of a scene file.")
 @click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None,
               help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
@@ -349,7 +358,7 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, 
 
 
 @cli.command()
-@click.argument("animation", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("animation", type=_Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", default=None, metavar="PATTERN",
               help="Frame files, e.g. out/frame.%04d.exr. Default: renders/<name>/frame.%04d.png")
 @click.option("--frames", "frame_ranges", default=None, metavar="RANGES",
@@ -365,11 +374,11 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, 
               "job's render time (from a few small probe renders); write nothing.")
 @click.option("--estimate/--no-estimate", default=True, help="With --dry-run: measure and print the time estimate.")
 @click.option("--json", "as_json", is_flag=True, help="With --dry-run: JSON lines.")
-@click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
+@click.option("--video", type=_Path(dir_okay=False, path_type=Path), default=None,
               help="Also encode the sequence to this video file. Default with no -o and no --frames: "
                    "renders/<name>/<name>.mp4 beside the frames.")
 @click.option("--no-video", is_flag=True, help="Do not encode the default video.")
-@click.option("--export-camera", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
+@click.option("--export-camera", type=_Path(dir_okay=False, path_type=Path), default=None, metavar="FILE",
               help="Also write the camera of every frame to FILE: .chan (Nuke, Blender's importer; Euler XYZ) "
                    "or .jsonl (with the camera-to-world matrix). Works with --dry-run.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
@@ -486,8 +495,8 @@ def _dry_run(anim, frames, extra, as_json):
 
 
 @cli.command()
-@click.argument("frames", type=click.Path(exists=True, path_type=Path))
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.argument("frames", type=_Path(exists=True, path_type=Path))
+@click.option("-o", "--output", type=_Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--fps", type=float, default=None, help="Frame rate (default: the manifest's, else 24).")
 @click.option("--codec", type=click.Choice(["h264", "prores", "ffv1"]), default="h264")
 @click.option("--crf", type=click.IntRange(0, 51), default=18, help="h264 quality (lower is better).")
@@ -512,8 +521,8 @@ def _manifest_fps(folder: Path) -> float | None:
 
 
 @cli.command()
-@click.argument("frames", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.argument("frames", type=_Path(exists=True, file_okay=False, path_type=Path))
+@click.option("-o", "--output", type=_Path(dir_okay=False, path_type=Path), required=True)
 @click.option("--columns", type=click.IntRange(1, 100), default=None)
 @click.option("--thumb-width", type=click.IntRange(8, 4096), default=160)
 @click.option("--every", type=click.IntRange(1, 100000), default=1, help="Use every Nth frame.")
@@ -528,7 +537,7 @@ def sheet(frames, output, columns, thumb_width, every, label):
 
 
 @cli.command()
-@click.argument("folder", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("folder", type=_Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--sample", type=click.IntRange(1, None), default=3,
               help="How many frames to re-render: the first, the last and a seeded random choice.")
 @click.option("--all", "every", is_flag=True, help="Re-render every frame of the manifest.")

@@ -102,3 +102,18 @@ def test_an_unwritable_format_fails_before_any_folder_or_render(tmp_path, cmd):
     res = CliRunner().invoke(cli, args)
     assert res.exit_code == 1 and "error:" in res.output and "Traceback" not in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_unusable_output_names_are_usage_errors(tmp_path):
+    """A NUL in a path or a billion-digit frame number: a clear error, no traceback (found by the file
+    fuzzer)."""
+    from click.testing import CliRunner
+
+    from clbox.cli import cli
+
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3a.toml"), "-o", "x\x00.png"])
+    assert r.exit_code == 2 and "a file name cannot contain a NUL character" in r.output
+    r = CliRunner().invoke(cli, ["animate", str(PAPER.parent / "square_rotation_2d.toml"), "--frames", "0",
+                                 "-o", str(tmp_path / "f.%0999999999d.png")])
+    assert r.exit_code == 1 and "a frame number at most 99 digits wide" in r.output
+    assert not list(tmp_path.iterdir())

@@ -48,6 +48,8 @@ def frame_path(pattern: str, index: int) -> Path:
         raise ClboxError(f"output pattern {pattern!r} needs a frame number: write %04d, ####, $F4 or @@@@ "
                          f"(frame.%04d.png)")
     width = max(1, getPaddingNum(m.group(), pad_style=PAD_STYLE_HASH1))
+    if width > 99:  # %0999999999d would build a billion-digit name
+        raise ClboxError(f"output pattern {pattern[:80]!r}: a frame number at most 99 digits wide, please")
     return Path(pattern[:m.start()] + f"{index:0{width}d}" + pattern[m.end():])
 
 

@@ -83,6 +83,8 @@ def check_output(path, bits: int | None = None) -> str:
     """The format of an output path, or the error its write would give (extension, bit depth), so a
     caller can refuse it before rendering or creating any folder."""
     path = Path(path)
+    if "\x00" in str(path):
+        raise RenderError(f"{str(path)!r}: a file name cannot contain a NUL character")
     fmt = _format_of(path)
     if bits is not None and bits not in _BITS[fmt]:
         raise RenderError(

@@ -29,8 +29,9 @@ import atheris  # noqa: E402
 
 with atheris.instrument_imports():
     import lark  # noqa: F401
-    import clbox.dsl  # noqa: F401
+
     import clbox.codegen  # noqa: F401
+    import clbox.dsl  # noqa: F401
 
 from fuzz import dslfuzz  # noqa: E402
 

@@ -23,7 +23,7 @@ import math
 import random
 import re
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -51,14 +51,14 @@ def tokens(text: str) -> list[str]:
 # ---------------------------------------------------------------------------------------------
 # well-formed expressions, from the registry (a new shape is picked up automatically)
 
-@lru_cache(maxsize=None)
+@cache
 def names_for(dim: int) -> tuple[str, ...]:
     from clbox.shapes import all_names, lookup
 
     return tuple(n for n in all_names() if dim in lookup(n)[1])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _leaf_names(dim: int) -> tuple[str, ...]:
     from clbox.shapes import lookup
 
@@ -70,7 +70,7 @@ def _leaf_names(dim: int) -> tuple[str, ...]:
     return tuple(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _composite_names(dim: int) -> tuple[str, ...]:
     return tuple(n for n in names_for(dim) if n not in _leaf_names(dim))
 
@@ -158,7 +158,7 @@ class Gen:
         if k < 0.7:
             return "(" + " + ".join(f"abs({c})" for c in comps) + f") / {scale}"
         if k < 0.8:
-            return f"pow(" + " + ".join(f"abs({c})^3" for c in comps) + ", 1/3)"
+            return "pow(" + " + ".join(f"abs({c})^3" for c in comps) + ", 1/3)"
         return self.scalar(3, coords=True)  # usually not a gauge: the checker must say so
 
     # -- shapes
@@ -302,7 +302,7 @@ class Stats:
                 f"{self.directions} radii checked); {self.known} hit known bugs")
 
 
-@lru_cache(maxsize=None)
+@cache
 def directions(dim: int) -> np.ndarray:
     """Axes (both signs), every {-1,0,1}^dim diagonal, the zero vector, negative zeros, tiny and huge
     components, and random directions (unnormalised too: the kernels must not rely on |u| = 1)."""
@@ -428,9 +428,9 @@ def _flat(shape):
 
 
 def check_device(c, params, where: str) -> None:
-    from clbox.sampling import device_rho
-
     import warnings
+
+    from clbox.sampling import device_rho
 
     u = directions(c.dim)
     for double in (False, True):

@@ -34,10 +34,9 @@ for p in (str(ROOT), str(HERE.parent)):
         sys.path.insert(0, p)
 
 import hypothesis  # noqa: E402
+from fuzz import dslfuzz  # noqa: E402
 from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-
-from fuzz import dslfuzz  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
