@@ -363,22 +363,12 @@ def test_policy_and_executor_choice():
 def test_cli_against_dask_scheduler_and_worker_processes(tmp_path):
     """`dask scheduler` and `dask worker` started as on a farm; `clbox animate --scheduler` renders
     the serial bytes into the shared folder."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    bindir = Path(sys.executable).parent
-    sched_file = tmp_path / "scheduler.json"
+    env = _dask_env()
     procs = []
     try:
-        procs.append(subprocess.Popen([str(bindir / "dask"), "scheduler", "--scheduler-file", str(sched_file),
-                                       "--port", "0", "--no-dashboard", "--host", "127.0.0.1"], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        deadline = time.time() + 60
-        while time.time() < deadline and not sched_file.exists():
-            time.sleep(0.1)
-        time.sleep(0.2)
-        address = json.loads(sched_file.read_text())["address"]
-        procs.append(subprocess.Popen([str(bindir / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                       "--no-dashboard"], env=env, cwd=tmp_path,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        sched, address = _start_scheduler(tmp_path / "sched", env)
+        procs.append(sched)
+        procs.append(_start_worker(address, env, tmp_path))
         anim = _tiny_anim(tmp_path, 3)
         res = CliRunner().invoke(cli, ["animate", str(anim), "-o", str(tmp_path / "farm" / "f.%04d.png"), "-q",
                                        "--scheduler", address], env={"CLBOX_WORKER_WAIT": "60"})
@@ -388,14 +378,7 @@ def test_cli_against_dask_scheduler_and_worker_processes(tmp_path):
         assert _frame_bytes(tmp_path / "farm") == _frame_bytes(tmp_path / "serial")
         _assert_consistent(tmp_path / "farm", 3)
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in reversed(procs):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:  # pragma: no cover
-                p.kill()
-                p.wait()
+        _stop(procs)
 
 
 def test_client_rejects_a_frame_it_cannot_see(tmp_path):
