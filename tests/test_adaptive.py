@@ -94,3 +94,11 @@ def test_bad_sampling_values_are_located_errors(tmp_path, sets, message):
 def test_noise_is_for_3d_and_4d(tmp_path):
     r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3a.toml"), "--noise", "0.01", "-o", str(tmp_path / "x.png")])
     assert r.exit_code == 1 and "render.noise (adaptive sampling) is for 3D and 4D scenes" in r.output
+
+
+def test_a_subset_of_passes_is_that_part_of_the_whole_render(renderer):
+    """Asking for N alone still takes each pixel's nearest hit over every round (chosen by depth)."""
+    s = _scene("fig3c")
+    whole = renderer.render(s).passes
+    part = renderer.render(s, passes=("RGBA", "N")).passes
+    assert sorted(part) == ["N", "RGBA"] and _same(part, {p: whole[p] for p in part})

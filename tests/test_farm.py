@@ -7,6 +7,7 @@ with a check that its worker processes are gone.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -364,11 +365,7 @@ def test_cli_against_dask_scheduler_and_worker_processes(tmp_path):
     """`dask scheduler` and `dask worker` started as on a farm; `clbox animate --scheduler` renders
     the serial bytes into the shared folder."""
     env = _dask_env()
-    procs = []
-    try:
-        sched, address = _start_scheduler(tmp_path / "sched", env)
-        procs.append(sched)
-        procs.append(_start_worker(address, env, tmp_path))
+    with _farm(tmp_path, env) as address:
         anim = _tiny_anim(tmp_path, 3)
         res = CliRunner().invoke(cli, ["animate", str(anim), "-o", str(tmp_path / "farm" / "f.%04d.png"), "-q",
                                        "--scheduler", address], env={"CLBOX_WORKER_WAIT": "60"})
@@ -377,8 +374,6 @@ def test_cli_against_dask_scheduler_and_worker_processes(tmp_path):
         run(_job(anim, tmp_path / "serial"), progress=False)
         assert _frame_bytes(tmp_path / "farm") == _frame_bytes(tmp_path / "serial")
         _assert_consistent(tmp_path / "farm", 3)
-    finally:
-        _stop(procs)
 
 
 def test_client_rejects_a_frame_it_cannot_see(tmp_path):
@@ -437,6 +432,19 @@ def _stop(procs: list) -> None:
         except subprocess.TimeoutExpired:  # pragma: no cover
             p.kill()
             p.wait()
+
+
+@contextlib.contextmanager
+def _farm(tmp_path: Path, env: dict):
+    """A `dask scheduler` and one `dask worker` process for the block; yields the address."""
+    procs = []
+    try:
+        sched, address = _start_scheduler(tmp_path / "sched", env)
+        procs.append(sched)
+        procs.append(_start_worker(address, env, tmp_path))
+        yield address
+    finally:
+        _stop(procs)
 
 
 def _recorded(folder: Path) -> dict:
@@ -649,18 +657,12 @@ def test_frames_rendered_through_a_scheduler_verify(tmp_path, ext):
     """EXR and TIFF frames written by `dask worker` processes reproduce in `clbox verify` (no header
     time stamp decides), with no warning on stderr."""
     env = _dask_env(CLBOX_WORKER_WAIT="60")
-    procs = []
-    try:
-        sched, address = _start_scheduler(tmp_path / "sched", env)
-        procs.append(sched)
-        procs.append(_start_worker(address, env, tmp_path))
+    with _farm(tmp_path, env) as address:
         anim = _tiny_anim(tmp_path, 2)
         out = tmp_path / "farm"
         res = subprocess.run([sys.executable, "-m", "clbox", "animate", str(anim), "-o", str(out / f"f.%04d.{ext}"),
                               "-q", "--scheduler", address], env=env, capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr
-    finally:
-        _stop(procs)
     check = subprocess.run([sys.executable, "-W", "error", "-m", "clbox", "verify", str(out), "--all"],
                            env=_dask_env(), capture_output=True, text=True, timeout=300)
     assert check.returncode == 0, check.stdout + check.stderr

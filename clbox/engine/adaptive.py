@@ -63,6 +63,9 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     list_buf = cl.Buffer(ctx, mf.READ_ONLY, tile_px * 4)
     sum_buf = cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * 5 * 4)
     data = [p for p in ("Z", "N", "steps", "trap") if p in wanted]
+    if data and "Z" not in data:  # the nearest hit across rounds is chosen by depth: always read it
+        data.insert(0, "Z")
+        mask |= 2
     dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
     dev = {p: cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * PASS_CHANNELS[p] * 4) for p in data}
 
@@ -98,22 +101,15 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
             block = host_sum[:tw * th * 5].reshape(th, tw, 5)
             sums[oy:oy + th, ox:ox + tw][tile_active] += block[tile_active]
             nearer = None
-            if "Z" in data:
-                z = np.empty(tw * th, np.float32)
-                cl.enqueue_copy(queue, z, dev["Z"], is_blocking=True)
-                z = z.reshape(th, tw)
-                old = best["Z"][oy:oy + th, ox:ox + tw]
-                nearer = tile_active & ((z < old) if j0 else True)
-                old[nearer] = z[nearer]
-            for p in data:
-                if p == "Z":
-                    continue
+            for p in data:  # Z first: it decides where this round's passes replace the earlier ones
                 ch = PASS_CHANNELS[p]
                 v = np.empty(tw * th * ch, np.float32)
                 cl.enqueue_copy(queue, v, dev[p], is_blocking=True)
                 v = v.reshape((th, tw, ch) if ch > 1 else (th, tw))
-                where = nearer if nearer is not None else (tile_active if not j0 else np.zeros_like(tile_active))
-                best[p][oy:oy + th, ox:ox + tw][where] = v[where]
+                kept = best[p][oy:oy + th, ox:ox + tw]
+                if nearer is None:
+                    nearer = tile_active & ((v < kept) if j0 else True)
+                kept[nearer] = v[nearer]
         taken[active] += count
         err = error_estimate(sums[..., 3], sums[..., 4], taken)
         active &= (err > noise) & (taken < hi)
@@ -128,7 +124,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         rgba = np.ones((rh, rw, 4), np.float32)
         srgb_decode(display.reshape(rh, rw, 3), out=rgba[..., :3])
         out["RGBA"] = rgba
-    out.update({p: best[p] for p in data})
+    out.update({p: best[p] for p in data if p in wanted})
     if SAMPLES_PASS in wanted:
         out[SAMPLES_PASS] = taken.astype(np.float32)
     meta = {"structure": ep.structure, "passes": wanted, "kernel": cfg.mode, "lanes": cfg.lanes,
