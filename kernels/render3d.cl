@@ -12,8 +12,12 @@
  * 360 x 180 panorama (the pixel -> direction maps are in docs/scenes.md).
  * aa x aa stratified sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their
  * pre-tone-map colours averaged in a fixed order, then tone map, CSB and 1/gamma: RGBA is the DISPLAY
- * colour. The other passes come from the sub-sample with the nearest hit (the first sub-sample if all
- * miss): Z = ray distance (+inf on a miss), N = world normal (0 on a miss), steps = march steps,
+ * colour (the reference look). beauty is the scene-linear colour before any of that: the hit samples'
+ * colours over all samples (premultiplied) with alpha = the share of samples that hit (coverage);
+ * background what the other samples saw, so beauty.rgb + background = the mean the look is applied to.
+ * The other passes come from the sub-sample with the nearest hit (the first sub-sample if all
+ * miss): Z = camera-space depth (+inf on a miss), distance = ray distance, P = world position and
+ * N = world normal (0 on a miss), albedo = orbit-trap colour before lighting, steps = march steps,
  * trap = (min|x|, min|y|, min|z|, min|P|) used for the colour (0 on a miss).
  *
  * Structure defines: CLBOX_NORMAL4 (4-tap tetrahedral normal instead of 6-tap central differences),
@@ -43,7 +47,10 @@ CLBOX_FN clbox_trap_t clbox_trap_sel(mask_t m, clbox_trap_t a, clbox_trap_t b) {
 
 typedef struct {
     col_t colour;   /* before tone mapping */
-    lane_t z;
+    col_t albedo;   /* the orbit-trap colour before lighting (0 on a miss) */
+    lane_t z;       /* ray distance from the ray's origin (+inf on a miss) */
+    lane_t depth;   /* camera-space depth (the view axis; fisheye/equirect: distance from the eye) */
+    lane_t hx, hy, hz;  /* world position of the hit (0 on a miss) */
     lane_t nx, ny, nz;
     lane_t steps;
     clbox_trap_t trap;
@@ -94,7 +101,9 @@ static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, la
         const lane_t g = glow.w * L_CLAMP(steps / P[CLBOX_SL_GLOW_MAX], L(0), L(1));
         out->colour = c_make(back.x + glow.x * g, back.y + glow.y * g, back.z + glow.z * g);
     }
-    out->z = L(INFINITY);
+    out->z = out->depth = L(INFINITY);
+    out->hx = out->hy = out->hz = L(0);
+    out->albedo = c_make(L(0), L(0), L(0));
     out->nx = out->ny = out->nz = L(0);
     out->trap.x = out->trap.y = out->trap.z = out->trap.w = L(0);
     if (!L_ANY(hit)) return;
@@ -148,6 +157,7 @@ static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, la
     orbit = c_make((real)3 * orbit.x, (real)3 * orbit.y, (real)3 * orbit.z);
     col_t colour = c_mix(c_splat3(clbox_load3(P, CLBOX_SL_BASE_COLOR)), orbit, L(P[CLBOX_SL_ORBIT_STRENGTH]));
     colour = c_pow(c_clamp01(colour), P[CLBOX_SL_GAMMA]);
+    out->albedo = c_sel(hit, colour, out->albedo);
     /* 5-tap ambient occlusion along the normal */
     const real ao_w = P[CLBOX_SL_AO];
     if (ao_w > 0) {
@@ -215,6 +225,9 @@ static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, la
     colour = c_mix(colour, back, (real)1 - L_EXP(-((fog * fog) * (fog * fog)) * total * total));
     out->colour = c_sel(hit, colour, out->colour);
     out->z = L_SEL(hit, total, out->z);
+    out->hx = L_SEL(hit, hx, L(0));
+    out->hy = L_SEL(hit, hy, L(0));
+    out->hz = L_SEL(hit, hz, L(0));
     out->nx = L_SEL(hit, nx, L(0));
     out->ny = L_SEL(hit, ny, L(0));
     out->nz = L_SEL(hit, nz, L(0));
@@ -288,6 +301,8 @@ static void clbox_thin_lens(real uk, real vk, lane_t ru, lane_t rv, real apertur
  * takes a sample, clbox_store_passes writes lane k's choice to pixel o of the tile's pass buffers. */
 CLBOX_FN void clbox_no_sample(clbox_sample3d_t *best) {
     best->z = L(-1);
+    best->depth = best->hx = best->hy = best->hz = L(0);
+    best->albedo = c_make(L(0), L(0), L(0));
     best->nx = best->ny = best->nz = best->steps = L(0);
     best->trap.x = best->trap.y = best->trap.z = best->trap.w = L(0);
 }
@@ -295,6 +310,11 @@ CLBOX_FN void clbox_no_sample(clbox_sample3d_t *best) {
 CLBOX_FN void clbox_keep_nearest(clbox_sample3d_t *best, const clbox_sample3d_t *s) {
     const mask_t better = (best->z < (real)0) | (s->z < best->z);
     best->z = L_SEL(better, s->z, best->z);
+    best->depth = L_SEL(better, s->depth, best->depth);
+    best->hx = L_SEL(better, s->hx, best->hx);
+    best->hy = L_SEL(better, s->hy, best->hy);
+    best->hz = L_SEL(better, s->hz, best->hz);
+    best->albedo = c_sel(better, s->albedo, best->albedo);
     best->nx = L_SEL(better, s->nx, best->nx);
     best->ny = L_SEL(better, s->ny, best->ny);
     best->nz = L_SEL(better, s->nz, best->nz);
@@ -304,8 +324,21 @@ CLBOX_FN void clbox_keep_nearest(clbox_sample3d_t *best, const clbox_sample3d_t 
 
 CLBOX_FN void clbox_store_passes(const clbox_sample3d_t *best, int k, int o, int passmask,
                                  __global float *restrict zbuf, __global float *restrict nbuf,
-                                 __global float *restrict stepbuf, __global float *restrict trapbuf) {
-    if (passmask & 2) zbuf[o] = (float)L_LANE(best->z, k);
+                                 __global float *restrict stepbuf, __global float *restrict trapbuf,
+                                 __global float *restrict distbuf, __global float *restrict pbuf,
+                                 __global float *restrict albedobuf) {
+    if (passmask & 2) zbuf[o] = (float)L_LANE(best->depth, k);
+    if (passmask & 128) distbuf[o] = (float)L_LANE(best->z, k);
+    if (passmask & 256) {
+        pbuf[3 * o] = (float)L_LANE(best->hx, k);
+        pbuf[3 * o + 1] = (float)L_LANE(best->hy, k);
+        pbuf[3 * o + 2] = (float)L_LANE(best->hz, k);
+    }
+    if (passmask & 512) {
+        albedobuf[3 * o] = (float)L_LANE(best->albedo.x, k);
+        albedobuf[3 * o + 1] = (float)L_LANE(best->albedo.y, k);
+        albedobuf[3 * o + 2] = (float)L_LANE(best->albedo.z, k);
+    }
     if (passmask & 4) {
         nbuf[3 * o] = (float)L_LANE(best->nx, k);
         nbuf[3 * o + 1] = (float)L_LANE(best->ny, k);
@@ -421,6 +454,12 @@ static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_
     const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, ru, rv, valid, &from, &dx, &dy, &dz, &cx, &cy);
     clbox_trace(from, dx, dy, dz, cx, cy, inside, F, Pt, s, work);
     if (cam->projection == 1) s->colour = c_sel(inside, s->colour, c_make(L(0), L(0), L(0)));
+    /* Z: the hit's camera-space depth, along the view axis as compositors expect (fisheye and
+     * equirect, whose rays leave the front half-space: the distance from the eye) */
+    const lane_t ex = s->hx - cam->eye.x, ey = s->hy - cam->eye.y, ez = s->hz - cam->eye.z;
+    const lane_t depth = cam->projection == 0 ? ex * cam->fwd.x + ey * cam->fwd.y + ez * cam->fwd.z
+                                              : L_SQRT(ex * ex + ey * ey + ez * ez);
+    s->depth = L_SEL(s->z < L(INFINITY), depth, L(INFINITY));
 }
 
 __kernel void clbox_render3d(__global const real *restrict P, const int nt, const int stride,
@@ -428,7 +467,10 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
                              const int th, const int W, const int H, const int passmask,
                              __global float *restrict rgba, __global float *restrict zbuf,
                              __global float *restrict nbuf, __global float *restrict stepbuf,
-                             __global float *restrict trapbuf, __global float *restrict counters) {
+                             __global float *restrict trapbuf, __global float *restrict beautybuf,
+                             __global float *restrict backbuf, __global float *restrict distbuf,
+                             __global float *restrict pbuf, __global float *restrict albedobuf,
+                             __global float *restrict counters) {
     CLBOX_PACKET_BEGIN
     const int n = (int)P[CLBOX_SL_AA];
     const real aspect = (real)W / (real)H;
@@ -436,7 +478,8 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     clbox_load_cam(&cam, P);
     const lane_t ru = cam.aperture > (real)0 ? clbox_lane_hash(px, py, 1u) : L(0);
     const lane_t rv = cam.aperture > (real)0 ? clbox_lane_hash(px, py, 2u) : L(0);
-    col_t acc = c_make(L(0), L(0), L(0));
+    col_t acc = c_make(L(0), L(0), L(0)), hits = c_make(L(0), L(0), L(0));
+    lane_t cover = L(0);
     clbox_sample3d_t best, s;
     clbox_no_sample(&best);
     for (int sy = 0; sy < n; sy++) {
@@ -455,9 +498,14 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
             clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(k, (real)0.7548776662466927),
                            clbox_rseq(k, (real)0.5698402909980532), ru, rv, valid, &F, Pt, &s, &work);
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
+            const mask_t hit = s.z < L(INFINITY);
+            hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
+                          hits.z + L_SEL(hit, s.colour.z, L(0)));
+            cover += L_SEL(hit, L(1), L(0));
             clbox_keep_nearest(&best, &s);
         }
     }
+    const real inv = (real)1 / (real)(n * n);
     col_t c = c_make(acc.x / (real)(n * n), acc.y / (real)(n * n), acc.z / (real)(n * n));
     if (passmask & 1)
         c = clbox_display(c, (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE], P[CLBOX_SL_BRIGHTNESS],
@@ -466,10 +514,23 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
         if (!L_LANE(valid, k)) continue;
         const int o = (int)L_LANE(ly, k) * tw + (int)L_LANE(lx, k);
         if (passmask & 1) CLBOX_STORE_RGBA(rgba, o, c, k);
-        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf);
+        if (passmask & 32) {  /* scene-linear, premultiplied by the coverage (the hit samples' share) */
+            beautybuf[4 * o] = (float)(L_LANE(hits.x, k) * inv);
+            beautybuf[4 * o + 1] = (float)(L_LANE(hits.y, k) * inv);
+            beautybuf[4 * o + 2] = (float)(L_LANE(hits.z, k) * inv);
+            beautybuf[4 * o + 3] = (float)(L_LANE(cover, k) * inv);
+        }
+        if (passmask & 64) {  /* what the missing samples saw: background, gradient, glow */
+            backbuf[3 * o] = (float)((L_LANE(acc.x, k) - L_LANE(hits.x, k)) * inv);
+            backbuf[3 * o + 1] = (float)((L_LANE(acc.y, k) - L_LANE(hits.y, k)) * inv);
+            backbuf[3 * o + 2] = (float)((L_LANE(acc.z, k) - L_LANE(hits.z, k)) * inv);
+        }
+        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
     }
     CLBOX_PACKET_END
 }
+
+#define CLBOX_SUMS 9  /* per pixel: colour sum (3), display luminance sum and sum of squares, hit colour sum (3), hits */
 
 /* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of each ACTIVE pixel's own sequence,
  * for the host to add to what earlier rounds gave and to decide which pixels go on. Sample j of a pixel
@@ -477,14 +538,16 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
  * lens point), each rotated by a hash of the pixel's image coordinates; time stratum j mod nt. So a pixel's samples
  * and the decisions made from them depend on nothing but the pixel: tiles, regions and farm tasks give
  * the same bits. Written per pixel: sums = (sum of pre-tone-map colour x, y, z, sum of the samples'
- * display luminance, sum of its squares); the other passes from the launch's nearest hit. */
+ * display luminance, sum of its squares, sum of the hit samples' colour x, y, z, hit samples); the
+ * other passes from the launch's nearest hit. */
 __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, const int stride,
                                  const int x0, const int y0, const int tw, const int W, const int H,
                                  const int passmask, const int j0, const int count,
                                  __global const int *restrict pixels, const int npix,
                                  __global float *restrict sums, __global float *restrict zbuf,
                                  __global float *restrict nbuf, __global float *restrict stepbuf,
-                                 __global float *restrict trapbuf) {
+                                 __global float *restrict trapbuf, __global float *restrict distbuf,
+                                 __global float *restrict pbuf, __global float *restrict albedobuf) {
     /* a packet of the next CLBOX_W still-active pixels (tile offsets, in packet order), so lanes stay
      * full as pixels drop out; lanes past the end repeat the last pixel and are not written */
     const int base = get_global_id(0) * CLBOX_W;
@@ -511,8 +574,8 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
     const int tone = (int)P[CLBOX_SL_TONE];
     const real exposure = P[CLBOX_SL_EXPOSURE], brightness = P[CLBOX_SL_BRIGHTNESS];
     const real saturation = P[CLBOX_SL_SATURATION], contrast = P[CLBOX_SL_CONTRAST], gamma = P[CLBOX_SL_GAMMA];
-    col_t acc = c_make(L(0), L(0), L(0));
-    lane_t lum1 = L(0), lum2 = L(0);
+    col_t acc = c_make(L(0), L(0), L(0)), hits = c_make(L(0), L(0), L(0));
+    lane_t lum1 = L(0), lum2 = L(0), cover = L(0);
     clbox_sample3d_t best, s;
     clbox_no_sample(&best);
     for (int j = j0; j < j0 + count; j++) {
@@ -535,17 +598,25 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
         const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
         lum1 += lum;
         lum2 += lum * lum;
+        const mask_t hit = s.z < L(INFINITY);
+        hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
+                      hits.z + L_SEL(hit, s.colour.z, L(0)));
+        cover += L_SEL(hit, L(1), L(0));
         clbox_keep_nearest(&best, &s);
     }
     for (int k = 0; k < CLBOX_W; k++) {
         if (base + k >= npix) break;
         const int o = pixels[base + k];
-        sums[5 * o] = (float)L_LANE(acc.x, k);
-        sums[5 * o + 1] = (float)L_LANE(acc.y, k);
-        sums[5 * o + 2] = (float)L_LANE(acc.z, k);
-        sums[5 * o + 3] = (float)L_LANE(lum1, k);
-        sums[5 * o + 4] = (float)L_LANE(lum2, k);
-        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf);
+        sums[CLBOX_SUMS * o] = (float)L_LANE(acc.x, k);
+        sums[CLBOX_SUMS * o + 1] = (float)L_LANE(acc.y, k);
+        sums[CLBOX_SUMS * o + 2] = (float)L_LANE(acc.z, k);
+        sums[CLBOX_SUMS * o + 3] = (float)L_LANE(lum1, k);
+        sums[CLBOX_SUMS * o + 4] = (float)L_LANE(lum2, k);
+        sums[CLBOX_SUMS * o + 5] = (float)L_LANE(hits.x, k);
+        sums[CLBOX_SUMS * o + 6] = (float)L_LANE(hits.y, k);
+        sums[CLBOX_SUMS * o + 7] = (float)L_LANE(hits.z, k);
+        sums[CLBOX_SUMS * o + 8] = (float)L_LANE(cover, k);
+        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
     }
 }
 

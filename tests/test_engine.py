@@ -72,8 +72,9 @@ def test_pass_contents(frames):
     assert f2.passes["iterations"].min() >= 0 and f2.passes["iterations"].max() <= 7
     for key in ("3d", "4d"):
         p = frames[key].passes
-        assert set(p) == {"RGBA", "Z", "N", "steps", "trap"}
+        assert set(p) == {"RGBA", "Z", "N", "steps", "trap", "beauty", "background", "distance", "P", "albedo"}
         assert p["RGBA"].shape == (64, 64, 4) and p["N"].shape == (64, 64, 3) and p["trap"].shape == (64, 64, 4)
+        assert p["beauty"].shape == (64, 64, 4) and p["P"].shape == p["albedo"].shape == p["background"].shape
         assert all(v.dtype == np.float32 for v in p.values())
         miss = np.isinf(p["Z"])
         assert not np.isnan(p["Z"]).any() and (p["Z"][~miss] > 0).all()
@@ -81,11 +82,19 @@ def test_pass_contents(frames):
         assert (~miss).mean() > 0.5, "the golden views look at the fractal"
         # a miss has no normal or trap; a hit has a unit normal
         assert np.all(p["N"][miss] == 0) and np.all(p["trap"][miss] == 0)
+        assert np.all(p["P"][miss] == 0) and np.all(p["albedo"][miss] == 0)
+        # one sample per pixel: the beauty is the hit's light (alpha 1) or nothing (alpha 0, no colour),
+        # the background the miss's; Z (view-axis depth) never exceeds the ray distance
+        alpha = p["beauty"][..., 3]
+        assert np.array_equal(alpha, (~miss).astype(np.float32))
+        assert np.all(p["beauty"][miss][:, :3] == 0) and np.all(p["background"][~miss] == 0)
+        assert np.array_equal(np.isinf(p["distance"]), miss)
+        assert np.all(p["Z"][~miss] <= p["distance"][~miss] * (1 + 1e-6))
         assert np.allclose(np.linalg.norm(p["N"][~miss], axis=-1), 1, atol=1e-4)
         assert (p["steps"] >= 1).all() and (p["steps"] <= SCENES[key].render.max_steps).all()
     for f in frames.values():
         for name, v in f.passes.items():
-            finite = np.isfinite(v) if name != "Z" else ~np.isnan(v)
+            finite = np.isfinite(v) if name not in ("Z", "distance") else ~np.isnan(v)
             assert finite.all(), f"{name} has non-finite values"
         rgba = f.passes["RGBA"]
         assert rgba.min() >= 0 and rgba.max() <= 1 and np.all(rgba[..., 3] == 1)

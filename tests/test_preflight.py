@@ -46,8 +46,8 @@ def test_estimate_grows_linearly_with_pixels(fmt):
 
 def test_estimate_terms():
     exr = pf.render_memory(2560, 1440, 3, None, ".exr")
-    assert exr.passes == pf.ALL_PASSES[3] and exr.engine == 2560 * 1440 * 13 * 4
-    assert exr.tiles == 2 * 1024 * 512 * 13 * 4
+    assert exr.passes == pf.ALL_PASSES[3] and exr.engine == 2560 * 1440 * 27 * 4
+    assert exr.tiles == 2 * 1024 * 512 * 27 * 4
     png = pf.render_memory(2560, 1440, 3, None, "png")
     assert png.passes == ("RGBA",) and png.engine == 2560 * 1440 * 16
     assert pf.render_memory(2560, 1440, 3, None, "exr", tiled=True).engine == 2 * exr.engine

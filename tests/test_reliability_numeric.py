@@ -44,7 +44,7 @@ def check_passes(passes: dict, where: str) -> None:
     for name, v in passes.items():
         v = np.asarray(v)
         assert not np.isnan(v).any(), f"{where}: NaN in pass {name} at {np.argwhere(np.isnan(v))[:3].tolist()}"
-        if name != "Z":
+        if name not in ("Z", "distance"):
             assert np.isfinite(v).all(), f"{where}: infinity in pass {name} at {np.argwhere(~np.isfinite(v))[:3].tolist()}"
     rgba = passes["RGBA"]
     assert rgba.min() >= 0.0 and rgba.max() <= 1.0, f"{where}: RGBA outside [0, 1]: {rgba.min()} .. {rgba.max()}"
@@ -55,6 +55,10 @@ def check_passes(passes: dict, where: str) -> None:
         assert np.all(np.any(n != 0, axis=-1) == ~miss), f"{where}: Z = +inf where the ray hit (N != 0)"
         assert np.all(z[~miss] >= 0), f"{where}: negative ray distance"
         assert np.all(passes["trap"][miss] == 0)
+    if "beauty" in passes:
+        beauty = passes["beauty"]
+        assert beauty.min() >= 0.0 and np.all(beauty[..., 3] <= 1.0), f"{where}: beauty outside its range"
+        assert np.all(beauty[..., :3][beauty[..., 3] == 0] == 0), f"{where}: light where alpha is 0"
 
 
 @pytest.mark.parametrize("path", PAPER, ids=[p.stem for p in PAPER])

@@ -64,6 +64,7 @@ class FrameTask:
     path: Path
     hash: str
     times: tuple[Scene, ...] | None = None  # the scene at each time stratum of an open shutter
+    following: Scene | None = None  # the next frame's scene, for an EXR's motion vectors (a moving camera)
 
     @property
     def passes(self) -> tuple[str, ...] | None:
@@ -91,16 +92,28 @@ def shutter_times(scene: Scene, frame: int) -> list[float]:
     return [frame + start + s * (j + 0.5) / strata for j in range(strata)]
 
 
-def frame_hash(scene, path: Path, times=None) -> str:
+def frame_hash(scene, path: Path, times=None, following=None) -> str:
     """sha256 of everything that determines a frame's bytes: the resolved scene (values, size,
-    precision), the clbox version, the kernel sources and the output format."""
+    precision), the clbox version, the kernel sources and the output format (and, for an EXR's motion
+    vectors, the next frame's camera)."""
     from ..runtime.device import kernel_digest
 
     ident = {"scene": scene.to_dict(), "clbox": __version__, "kernels": kernel_digest(),
              "format": path.suffix.lower()}
     if times:  # motion blur: what the scene is at each time stratum determines the frame too
         ident["times"] = [t.to_dict() for t in times]
+    if following is not None:
+        ident["following"] = following.to_dict()["camera"]
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+
+
+def _following(anim: Animation, scene: Scene, path: Path, index: int, extra: dict | None) -> Scene | None:
+    """The next frame's scene where an EXR frame gets motion vectors: a perspective 3D/4D camera that
+    moves between this frame and the next (the last frame looks ahead along the same tracks)."""
+    if path.suffix.lower() != ".exr" or scene.fractal.dim < 3 or scene.camera.projection != "perspective":
+        return None
+    following = anim.scene_at(index + 1, extra)
+    return following if following.camera != scene.camera else None
 
 
 def plan(anim: Animation, output: str | None = None, frames: list[int] | None = None,
@@ -118,6 +131,7 @@ def plan(anim: Animation, output: str | None = None, frames: list[int] | None = 
         scene = anim.scene_at(i, extra)
         path = frame_path(pattern, i)
         times = tuple(anim.scene_at(t, extra) for t in shutter_times(scene, i)) or None
-        tasks.append(FrameTask(i, scene, path, frame_hash(scene, path, times), times))
+        following = _following(anim, scene, path, i, extra)
+        tasks.append(FrameTask(i, scene, path, frame_hash(scene, path, times, following), times, following))
     folder = frame_path(pattern, 0).parent
     return Job(anim, pattern, folder, tasks, dict(extra or {}))

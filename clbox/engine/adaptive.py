@@ -22,6 +22,9 @@ from ..output.colour import srgb_decode
 from .frame import PASS_CHANNELS, Frame
 
 SAMPLES_PASS = "samples"  # samples taken per pixel (EXR)
+SUMS = 9  # per pixel: colour sum (3), luminance sum, its squares, hit colour sum (3), hits (kernel CLBOX_SUMS)
+# the data passes the kernel writes from each launch's nearest hit, in its argument order
+_DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 
 
 def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
@@ -61,22 +64,24 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     tile_px = tw_max * th_max
     p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
     list_buf = cl.Buffer(ctx, mf.READ_ONLY, tile_px * 4)
-    sum_buf = cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * 5 * 4)
-    data = [p for p in ("Z", "N", "steps", "trap") if p in wanted]
-    if data and "Z" not in data:  # the nearest hit across rounds is chosen by depth: always read it
-        data.insert(0, "Z")
-        mask |= 2
+    sum_buf = cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * SUMS * 4)
+    data = [p for p in _DATA if p in wanted]
+    if data and "distance" not in data:  # the nearest hit across rounds is chosen by ray distance: read it
+        data.insert(0, "distance")
+        mask |= 128
+    else:
+        data.sort(key=lambda p: p != "distance")
     dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
     dev = {p: cl.Buffer(ctx, mf.WRITE_ONLY, tile_px * PASS_CHANNELS[p] * 4) for p in data}
 
-    sums = np.zeros((rh, rw, 5), np.float64)
+    sums = np.zeros((rh, rw, SUMS), np.float64)
     taken = np.zeros((rh, rw), np.int64)
     best = {p: np.full((rh, rw, PASS_CHANNELS[p]) if PASS_CHANNELS[p] > 1 else (rh, rw),
-                       np.inf if p == "Z" else 0.0, np.float32) for p in data}
+                       np.inf if p in ("Z", "distance") else 0.0, np.float32) for p in data}
     active = np.ones((rh, rw), bool)
     tiles = [(x0, y0) for y0 in range(ry, ry + rh, th_max) for x0 in range(rx, rx + rw, tw_max)]
     seconds, rounds, j0, count = 0.0, 0, 0, lo
-    host_sum = np.empty(tile_px * 5, np.float32)
+    host_sum = np.empty(tile_px * SUMS, np.float32)
     orders: dict[tuple[int, int], np.ndarray] = {}
     while count > 0 and active.any():
         rounds += 1
@@ -95,13 +100,13 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
             kernel(queue, (-(-len(pixels) // cfg.lanes),), (1,), p_buf, np.int32(nt), np.int32(stride),
                    np.int32(x0), np.int32(y0), np.int32(tw), np.int32(W), np.int32(H), np.int32(mask),
                    np.int32(j0), np.int32(count), list_buf, np.int32(len(pixels)), sum_buf,
-                   *(dev.get(p, dummy) for p in ("Z", "N", "steps", "trap"))).wait()
+                   *(dev.get(p, dummy) for p in _DATA)).wait()
             seconds += time.perf_counter() - t0
-            cl.enqueue_copy(queue, host_sum[:tw * th * 5], sum_buf, is_blocking=True)
-            block = host_sum[:tw * th * 5].reshape(th, tw, 5)
+            cl.enqueue_copy(queue, host_sum[:tw * th * SUMS], sum_buf, is_blocking=True)
+            block = host_sum[:tw * th * SUMS].reshape(th, tw, SUMS)
             sums[oy:oy + th, ox:ox + tw][tile_active] += block[tile_active]
             nearer = None
-            for p in data:  # Z first: it decides where this round's passes replace the earlier ones
+            for p in data:  # distance first: it decides where this round's passes replace the earlier ones
                 ch = PASS_CHANNELS[p]
                 v = np.empty(tw * th * ch, np.float32)
                 cl.enqueue_copy(queue, v, dev[p], is_blocking=True)
@@ -117,13 +122,18 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         count = min(lo, hi - j0)
         if progress is not None:
             progress(rounds, rounds + int(active.any()))
-    mean = (sums[..., :3] / np.maximum(taken, 1)[..., None]).astype(np.float32)
-    display = _display(rt, built, p_buf, mean.reshape(-1, 3), cfg.lanes)
+    n = np.maximum(taken, 1)[..., None]
+    mean = (sums[..., :3] / n).astype(np.float32)
     out: dict[str, np.ndarray] = {}
     if "RGBA" in wanted:
+        display = _display(rt, built, p_buf, mean.reshape(-1, 3), cfg.lanes)
         rgba = np.ones((rh, rw, 4), np.float32)
         srgb_decode(display.reshape(rh, rw, 3), out=rgba[..., :3])
         out["RGBA"] = rgba
+    if "beauty" in wanted:  # scene-linear, premultiplied by the coverage (the share of samples that hit)
+        out["beauty"] = (sums[..., 5:9] / n).astype(np.float32)
+    if "background" in wanted:
+        out["background"] = ((sums[..., :3] - sums[..., 5:8]) / n).astype(np.float32)
     out.update({p: best[p] for p in data if p in wanted})
     if SAMPLES_PASS in wanted:
         out[SAMPLES_PASS] = taken.astype(np.float32)

@@ -10,7 +10,8 @@ import numpy as np
 from ..errors import RenderError
 from ..scene.model import Scene
 
-PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4}
+PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4, "beauty": 4, "background": 3,
+                 "distance": 1, "P": 3, "albedo": 3}
 
 
 @dataclass
@@ -27,8 +28,15 @@ class Frame:
 
     @property
     def rgba(self) -> np.ndarray:
-        """The beauty, (H, W, 4) linear float32 with straight alpha."""
+        """The picture as display outputs show it (the scene's view applied), (H, W, 4) float32 decoded
+        to linear with the sRGB curve, alpha 1."""
         return self.passes["RGBA"]
+
+    @property
+    def beauty(self) -> np.ndarray:
+        """3D/4D: the scene-linear light, (H, W, 4) float32 premultiplied, alpha = coverage (an EXR's
+        R, G, B, A); 2D: the picture."""
+        return self.passes.get("beauty", self.passes["RGBA"])
 
     def display(self, dtype=np.uint8) -> np.ndarray:
         """The picture as a PNG of this frame shows it: sRGB (H, W, 3) integers."""
@@ -44,6 +52,7 @@ class Frame:
 
         from ..output import check_output, write_image
         from ..version import __version__
+        from .camera_space import exr_header
 
         path = Path(path)
         check_output(path, bits)
@@ -55,7 +64,8 @@ class Frame:
         meta: dict[str, Any] = {"clbox_version": __version__, "kernel_hash": self.kernel_hash}
         if self.scene is not None:
             meta = {"scene": self.scene.to_dict(), **meta}
-        return write_image(path, self.passes, meta, bits=bits)
+        header = exr_header(self.scene) if self.scene is not None else None
+        return write_image(path, self.passes, meta, bits=bits, header=header)
 
     def _repr_png_(self) -> bytes:
         """PNG bytes of the beauty, so a Jupyter notebook shows the frame."""

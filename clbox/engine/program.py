@@ -168,7 +168,8 @@ def engine_slots() -> tuple[tuple[str, int], ...]:
 
 
 PASSES_2D = ("RGBA", "iterations")
-PASSES_3D = ("RGBA", "Z", "N", "steps", "trap")
+# the 3D kernels' pass buffers, in their argument order
+PASSES_3D = ("RGBA", "Z", "N", "steps", "trap", "beauty", "background", "distance", "P", "albedo")
 
 
 KERNELS = ("packet", "scalar")

@@ -1,9 +1,11 @@
 """Rendering a Scene into float32 passes, tile by tile, on the OpenCL device.
 
-RGBA: the kernel computes the reference's DISPLAY colour (after tone map, contrast/saturation/brightness
-and 1/gamma) in [0, 1]; it is returned decoded to LINEAR light with the exact sRGB curve, so an image
-writer that re-encodes sRGB shows exactly the reference's display values. Alpha is 1 everywhere: the
-background (including ray misses) is part of the picture.
+RGBA is the picture as display outputs show it: the kernel computes the reference's DISPLAY colour (after
+tone map, contrast/saturation/brightness and 1/gamma, "the reference look") in [0, 1]; it is returned
+decoded to LINEAR light with the exact sRGB curve, so an image writer that re-encodes sRGB shows exactly
+the reference's display values, alpha 1 (the background is part of the picture). ``beauty`` (3D) is
+the scene-linear light before any of that, premultiplied, its alpha the coverage of the set (0 where
+every sample missed); ``background`` what the missing samples saw. EXR writes beauty as its RGBA.
 
 Kernels: ``kernel="packet"`` (the default on CPU devices) renders packets of 8, 16 or 32 neighbouring
 pixels per work-item in SIMD lanes; ``kernel="scalar"`` one pixel per work-item. Both run the same
@@ -25,16 +27,19 @@ from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
+from .view import apply_view, scene_view
 
 # (width, height) in pixels: a 640x360 frame in one launch. Each launch ends with a tail where one
 # worker thread waits for the other's last packets; six 256x256 launches per 640x360 frame cost 2-19%
-# (benchmark rows 3c/3d/5a). Device and host tile buffers: 1024*512*13 channels*4 bytes, 27 MiB each.
+# (benchmark rows 3c/3d/5a). Device and host tile buffers: 1024*512*27 channels*4 bytes (every 3D
+# pass), 54 MiB each; a PNG still asks for RGBA only (8 MiB).
 DEFAULT_TILE = (1024, 512)
 # Work-group sizes, in work-items (packets or pixels). Left to PoCL, large work-groups of packet
 # work-items overflow its worker threads' stacks (a crash at 640x360 in one tile) and gain nothing.
 LOCAL_SIZE = {"packet": (1, 1), "scalar": (8, 1)}
 _PASS_BITS_2D = {"RGBA": 1, "iterations": 2}
-_PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16}
+_PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16, "beauty": 32, "background": 64, "distance": 128,
+                 "P": 256, "albedo": 512}
 _PASS_CHANNELS = PASS_CHANNELS
 
 
@@ -184,9 +189,8 @@ class Renderer:
         the image, computed by the same kernel at the same image coordinates, so tiles rendered apart
         stitch into exactly the whole frame (the farm's tiled stills). ``times``: motion blur, the
         scene at each time stratum of the shutter (same structure, other values): the frame's aa x aa
-        samples are shared among them in order, so it costs no extra samples."""
-        import pyopencl as cl
-
+        samples are shared among them in order, so it costs no extra samples. With an OpenColorIO
+        ``output.view``, RGBA is that view of beauty + background."""
         t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim
@@ -198,15 +202,35 @@ class Renderer:
         if unknown or not wanted:
             raise RenderError(f"unknown pass {unknown[0]!r} for a {dim}D scene; passes are {', '.join(known)}"
                               if unknown else "no passes requested")
-        mask = 0
-        for p in wanted:
-            mask |= bits[p]
         W, H = int(scene.render.width), int(scene.render.height)
         rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
         if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
             raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+        view = scene_view(scene) if "RGBA" in wanted else None
+        # an OpenColorIO view: the kernels give the scene-linear light, the host the picture
+        inner = wanted if view is None else tuple(dict.fromkeys(
+            [p for p in wanted if p != "RGBA"] + ["beauty", "background"]))
+        mask = 0
+        for p in inner:
+            mask |= bits[p]
         if adaptive:
-            return render_adaptive(self, scene, ep, built, wanted, mask, (rx, ry, rw, rh), times, progress)
+            frame = render_adaptive(self, scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress)
+        else:
+            frame = self._render_grid(scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress, t_start)
+        if view is not None:
+            frame.passes = apply_view(frame.passes, view, wanted)
+            frame.meta["passes"] = wanted
+        return frame
+
+    def _render_grid(self, scene: Scene, ep: EngineProgram, built, wanted: tuple[str, ...], mask: int,
+                     region: tuple[int, int, int, int], times: Sequence[Scene] | None,
+                     progress: Callable[[int, int], None] | None, t_start: float) -> Frame:
+        """The Frame of a render with aa x aa samples per pixel (the kernel clbox_render{2,3}d)."""
+        import pyopencl as cl
+
+        dim = scene.fractal.dim
+        W, H = int(scene.render.width), int(scene.render.height)
+        rx, ry, rw, rh = region
         dtype = self._dtype(scene)
         values, nt, stride = self._values(ep, scene, times, dtype)
         rt = self.runtime

@@ -156,16 +156,30 @@ def _failure(err: BaseException, kind: str = "render") -> list:
 # ----------------------------------------------------------------------------------- frame tasks
 
 def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float | None, kernel_hash: str,
-                   times=None) -> dict:
+                   times=None, following=None) -> dict:
     """The provenance stored in every frame file (key order is part of the file's bytes); with motion
-    blur, the scene at each time stratum too, so the frame can be rendered again from the file alone."""
+    blur, the scene at each time stratum too, and with motion vectors the next frame's camera, so the
+    frame can be rendered again from the file alone."""
     from ..version import __version__
 
     meta = {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash,
             "frame": index, "animation": animation, "frame_hash": frame_hash, "fps": fps}
     if times:
         meta["times"] = [t.to_dict() for t in times]
+    if following is not None:
+        meta["following_camera"] = following.to_dict()["camera"]
     return meta
+
+
+def frame_file(frame: dict, passes: dict, kernel_hash: str, animation: str, fps: float | None):
+    """(passes, metadata, EXR header) of a sequence frame's file: what write_phase writes and
+    ``clbox verify`` writes again. ``frame``: index, scene, hash, and optional times and following."""
+    from ..engine.camera_space import exr_header
+
+    index = frame["index"]
+    meta = frame_metadata(frame["scene"], index, animation, frame["hash"], fps, kernel_hash, frame.get("times"),
+                          frame.get("following"))
+    return frame_passes(frame, passes), meta, exr_header(frame["scene"], fps=fps, frame=index)
 
 
 def _check_same_code(frame: dict) -> None:
@@ -174,7 +188,7 @@ def _check_same_code(frame: dict) -> None:
     from ..anim.frames import frame_hash
     from ..version import __version__
 
-    if frame_hash(frame["scene"], Path(frame["path"]), frame.get("times")) != frame["hash"]:
+    if frame_hash(frame["scene"], Path(frame["path"]), frame.get("times"), frame.get("following")) != frame["hash"]:
         raise ClboxError(f"this worker's clbox (version {__version__}, kernels in "
                          f"{_kernels_dir()}) differs from the client's: install the same clbox on every machine")
 
@@ -209,6 +223,19 @@ def render_phase(payload: dict, renderer=None) -> dict:
     return {"worker": worker, "pid": os.getpid(), "rendered": rendered, "failed": failed}
 
 
+def frame_passes(frame: dict, passes: dict) -> dict:
+    """The passes a frame file holds: the rendered ones, and for an EXR whose camera moves, screen-space
+    motion vectors to the next frame (``motion``: pixels per frame, X right, Y up)."""
+    following = frame.get("following")
+    if following is None or "P" not in passes or "Z" not in passes:
+        return passes
+    import numpy as np
+
+    from ..engine.camera_space import motion_vectors
+
+    return {**passes, "motion": motion_vectors(frame["scene"], following, passes["P"], np.isfinite(passes["Z"]))}
+
+
 def write_phase(payload: dict, partial: dict) -> dict:
     """Write each rendered frame atomically, checksum it and return the small per-frame results."""
     from ..output import file_checksum, write_image
@@ -218,13 +245,13 @@ def write_phase(payload: dict, partial: dict) -> dict:
     for frame, out, seconds, builds in partial["rendered"]:  # noqa: B007  (the last frame's count is returned)
         index = frame["index"]
         try:
-            meta = frame_metadata(frame["scene"], index, payload["animation"], frame["hash"], payload["fps"],
-                                  out.kernel_hash, frame.get("times"))
+            passes, meta, header = frame_file(frame, out.passes, out.kernel_hash, payload["animation"],
+                                              payload["fps"])
             path = Path(frame["path"])
             if not path.parent.is_dir():
                 raise ClboxError(f"the output folder {path.parent} does not exist on {socket.gethostname()}: "
                                  f"every machine must see the output folder at the same path")
-            write_image(path, out.passes, meta)
+            write_image(path, passes, meta, header=header)
             done[index] = {"sha256": file_checksum(path), "size": path.stat().st_size, "seconds": seconds,
                            "kernel_hash": out.kernel_hash}
         except Exception as err:

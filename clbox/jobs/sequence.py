@@ -226,7 +226,8 @@ def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retr
         for i in indices:
             t = by_index[i]
             frames.append({"index": i, "scene": t.scene, "path": str(t.path.resolve()), "hash": t.hash,
-                           "passes": t.passes, "times": t.times, "attempt": attempts[i]})
+                           "passes": t.passes, "times": t.times, "following": t.following,
+                           "attempt": attempts[i]})
         return {"frames": frames, "animation": job.animation.name, "fps": job.animation.fps,
                 "settings": settings, "pocl_per_host": pocl_per_host}
 

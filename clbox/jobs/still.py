@@ -40,6 +40,20 @@ def times_from_metadata(meta: dict, path: Path) -> list | None:
     return [scene_from_dict(t, Source("", f"{path} (metadata, time stratum {k})")) for k, t in enumerate(times)]
 
 
+def following_from_metadata(meta: dict, scene, path: Path):
+    """The next frame's scene (this scene with the next frame's camera) that a frame's motion vectors
+    were computed with, as its file records it (None: no motion vectors)."""
+    from ..scene.loader import scene_from_dict
+    from ..span import Source
+
+    camera = meta.get("following_camera")
+    if camera is None:
+        return None
+    if not isinstance(camera, dict):
+        raise SceneError(f"{path}: its metadata's following_camera is not a table")
+    return scene_from_dict({**scene.to_dict(), "camera": camera}, Source("", f"{path} (metadata, next camera)"))
+
+
 def still_metadata(scene, kernel_hash: str, times=None) -> dict:
     meta = {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash}
     if times:
@@ -148,6 +162,7 @@ def _times_of(path: Path, overrides) -> list | None:
 def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,
             max_worker_failures, times=None) -> dict:
     from ..engine import Renderer
+    from ..engine.camera_space import exr_header
     from ..output import write_image
 
     passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
@@ -163,7 +178,8 @@ def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, e
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
-    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash, times), bits=bits)
+    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash, times), bits=bits,
+                header=exr_header(scene))
     return {"path": output, "seconds": seconds, "width": scene.render.width, "height": scene.render.height,
             "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": frame.kernel_hash}
 
@@ -175,6 +191,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
     from ..farm.executors import SerialExecutor
     from ..farm.tasks import run_tiles
+    from ..engine.camera_space import exr_header
     from ..farm.tiles import stitch, tile_grid
     from ..output import write_image
 
@@ -221,7 +238,7 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
     seconds = time.perf_counter() - t0
     kernel_hash = results[0]["kernel_hash"]
     image = stitch(W, H, [(grid[i], results[i]["passes"]) for i in range(len(grid))])
-    write_image(output, image, still_metadata(scene, kernel_hash, times), bits=bits)
+    write_image(output, image, still_metadata(scene, kernel_hash, times), bits=bits, header=exr_header(scene))
     return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,
             "device": f"{where}, {len(grid)} tiles", "tiles": len(grid),
             "attempts": {i: n for i, n in report.attempts.items() if n > 1}}

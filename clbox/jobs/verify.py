@@ -86,9 +86,9 @@ def verify(folder: Path, sample: int | None = 3, *, seed: int = 0, settings: Set
 
 
 def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> FrameCheck:
-    from ..farm.tasks import frame_metadata, renderer_for
+    from ..farm.tasks import frame_file, renderer_for
     from ..output import file_checksum, read_image, read_metadata, write_image
-    from .still import scene_from_image, times_from_metadata
+    from .still import following_from_metadata, scene_from_image, times_from_metadata
 
     name = entry.get("file", "?")
     path = folder / name
@@ -111,11 +111,13 @@ def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> F
     passes = None if path.suffix.lower() == ".exr" else ("RGBA",)
     times = times_from_metadata(meta, path)
     out = r.render(scene, passes=passes, times=times)
-    fresh_meta = frame_metadata(scene, int(meta.get("frame", index)), meta.get("animation", ""),
-                                meta["frame_hash"], meta.get("fps"), out.kernel_hash, times)
+    frame = {"index": int(meta.get("frame", index)), "scene": scene, "hash": meta["frame_hash"], "times": times,
+             "following": following_from_metadata(meta, scene, path)}
+    fresh_passes, fresh_meta, header = frame_file(frame, out.passes, out.kernel_hash, meta.get("animation", ""),
+                                                  meta.get("fps"))
     with tempfile.TemporaryDirectory(prefix="clbox-verify-") as tmp:
         again = Path(tmp) / path.name
-        write_image(again, out.passes, fresh_meta)
+        write_image(again, fresh_passes, fresh_meta, header=header)
         if file_checksum(again) == entry.get("sha256"):
             return FrameCheck(index, name, True)
         old, new = read_image(path), read_image(again)

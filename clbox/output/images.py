@@ -7,7 +7,12 @@ through here so those rules live in one place, every file carries the parameters
 crash never leaves a half-written file under the final name.
 
 Formats: ``.exr`` holds the beauty (half RGBA) plus every data pass as float channels; ``.png``,
-``.tif``/``.tiff`` and ``.jpg``/``.jpeg`` hold the sRGB-encoded beauty only.
+``.tif``/``.tiff`` and ``.jpg``/``.jpeg`` hold the sRGB-encoded picture only.
+
+Given a ``beauty`` pass (3D renders: scene-linear light, premultiplied, alpha = coverage), an EXR's
+R, G, B, A are the beauty and the picture (``RGBA``, the view's display colour) goes to the layer
+``display``; colour layers take R, G, B channel names (``display.R``, ``background.G``, ``albedo.B``),
+vectors X, Y, Z (``N.X``, ``P.Z``), as Nuke and Blender read them.
 """
 from __future__ import annotations
 
@@ -56,6 +61,11 @@ _BITS = {"exr": (16, 32), "png": (8, 16), "tiff": (16, 8), "jpeg": (8,)}
 
 _COMPONENTS = ("X", "Y", "Z", "W")
 _BEAUTY = ("R", "G", "B", "A")
+# passes that hold colour: R, G, B channel names and half floats in EXR (like the beauty)
+COLOUR_PASSES = ("display", "background", "albedo")
+DISPLAY_LAYER = "display"  # where an EXR with a scene-linear beauty keeps the picture
+# CIE xy of the Rec.709 / sRGB primaries and D65 white: red, green, blue, white
+_REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
 _LINEAR_CS = "lin_rec709_scene"
 _SRGB_CS = "srgb_rec709_scene"
 _PARAMS_ATTR = "clbox:params"
@@ -166,9 +176,12 @@ def _as_beauty(passes: Mapping[str, np.ndarray], path: Path) -> np.ndarray:
 def _data_passes(passes: Mapping[str, np.ndarray], height: int, width: int, path: Path):
     """[(name, channel names, (H, W, k) float32)] for every non-beauty pass, in caller order."""
     result = []
+    linear = "beauty" in passes
     for name, value in passes.items():
-        if name == "RGBA":
+        if name == "beauty" or (name == "RGBA" and not linear):
             continue
+        if name == "RGBA":  # the picture beside a scene-linear beauty: the display layer, colour only
+            value, name = np.asarray(value)[..., :3], DISPLAY_LAYER
         if not isinstance(name, str) or not name or "." in name or name in _BEAUTY:
             raise RenderError(
                 f"{path}: invalid pass name {name!r} (non-empty, no '.', not one of R, G, B, A)"
@@ -182,7 +195,8 @@ def _data_passes(passes: Mapping[str, np.ndarray], height: int, width: int, path
                 f"got {np.shape(value)}"
             )
         k = arr.shape[2]
-        names = (name,) if k == 1 else tuple(f"{name}.{c}" for c in _COMPONENTS[:k])
+        parts = _BEAUTY if name in COLOUR_PASSES else _COMPONENTS
+        names = (name,) if k == 1 else tuple(f"{name}.{c}" for c in parts[:k])
         result.append((name, names, arr.astype(np.float32, copy=False)))
     return result
 
@@ -254,7 +268,31 @@ class _IntegerPixels:
                 fut.cancel()
 
 
-def _build(path: Path, fmt: str, passes, metadata, bits, compression):
+def _beauty_pass(passes: Mapping[str, np.ndarray], rgba: np.ndarray, path: Path) -> np.ndarray:
+    """What an EXR's R, G, B, A hold: the scene-linear ``beauty`` if there is one, else the picture."""
+    if "beauty" not in passes:
+        return rgba
+    beauty = np.asarray(passes["beauty"])
+    if beauty.shape != rgba.shape:
+        raise RenderError(f"{path}: pass 'beauty' must have the shape of 'RGBA' {rgba.shape}, got {beauty.shape}")
+    return np.ascontiguousarray(beauty, dtype=np.float32)
+
+
+def _header_attribute(spec, name: str, kind: str, value, path: Path) -> None:
+    """One standard EXR header attribute (worldToCamera, framesPerSecond, ...) of a neutral kind:
+    "matrix" (16 floats, Imath's row-vector order), "rational" (n, d), "timecode" (SMPTE BCD, user bits),
+    "float", "string"."""
+    io = _require_oiio()
+    types = {"matrix": io.TypeMatrix, "rational": io.TypeRational, "timecode": io.TypeTimeCode,
+             "float": io.TypeFloat, "string": io.TypeString}
+    if kind not in types:
+        raise RenderError(f"{path}: header attribute {name!r} has an unknown kind {kind!r}")
+    if kind in ("matrix", "rational", "timecode"):
+        value = tuple(float(v) for v in value) if kind == "matrix" else tuple(int(v) for v in value)
+    spec.attribute(name, types[kind], value)
+
+
+def _build(path: Path, fmt: str, passes, metadata, bits, compression, header=None):
     """(ImageSpec, pixels) for one file: a C-contiguous (H, W, C) array, or for PNG/TIFF the
     _IntegerPixels that _encode converts while it writes. All validation happens here."""
     io = _require_oiio()
@@ -276,18 +314,23 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression):
         names = list(_BEAUTY)
         beauty_type = "half" if bits == 16 else "float"
         formats = [beauty_type] * 4
-        arrays = [rgba]
-        for _, chans, arr in data:
+        arrays = [_beauty_pass(passes, rgba, path)]
+        for name, chans, arr in data:
             names.extend(chans)
-            formats.extend(["float"] * len(chans))
+            formats.extend([beauty_type if name in COLOUR_PASSES else "float"] * len(chans))
             arrays.append(arr)
         pixels = np.ascontiguousarray(np.concatenate(arrays, axis=2), dtype=np.float32)
         spec = io.ImageSpec(width, height, len(names), "float")
         spec.channelnames = tuple(names)
         spec.channelformats = tuple(io.TypeDesc(t) for t in formats)
         spec.alpha_channel = 3
+        if "Z" in names:
+            spec.z_channel = names.index("Z")
         spec.attribute("compression", compression or "zip")
         spec.attribute("oiio:ColorSpace", _LINEAR_CS)
+        spec.attribute("chromaticities", io.TypeDesc("float[8]"), _REC709_CHROMATICITIES)
+        for name, (kind, value) in (header or {}).items():
+            _header_attribute(spec, name, kind, value, path)
     else:
         dtype = np.uint8 if bits == 8 else np.uint16
         if fmt == "jpeg":
@@ -382,19 +425,23 @@ def write_image(
     *,
     bits: int | None = None,
     compression: str | None = None,
+    header: Mapping[str, tuple[str, Any]] | None = None,
 ) -> Path:
     """Write render passes to ``path`` atomically and return the final path.
 
-    ``passes["RGBA"]`` is float (H, W, 4) linear colour with straight alpha. EXR stores it as half
-    R,G,B,A (``bits=32`` for float) as-is (straight, not premultiplied) plus every other pass as float
-    channels ``name`` or ``name.X``..``name.W``; PNG (8/16-bit, default 8), TIFF (16/8, default 16)
-    and JPEG (8, RGB composited over black) store only the sRGB-encoded beauty. ``metadata`` is
+    ``passes["RGBA"]`` is the picture: float (H, W, 4) linear colour with straight alpha. EXR stores it
+    as half R,G,B,A (``bits=32`` for float) as-is, or, given ``passes["beauty"]`` (scene-linear,
+    premultiplied), stores the beauty there and the picture as the ``display`` layer; every other pass
+    as float channels ``name`` or ``name.X``..``name.W`` (colour passes half ``name.R``..``name.B``).
+    ``header``: standard EXR attributes, ``{name: (kind, value)}`` (see ``_header_attribute``), e.g.
+    ``worldToCamera``; EXR only. PNG (8/16-bit, default 8), TIFF (16/8, default 16)
+    and JPEG (8, RGB composited over black) store only the sRGB-encoded picture. ``metadata`` is
     stored as JSON in ``clbox:params`` (and ``ImageDescription`` for TIFF/JPEG), with ``Software``
     set from ``metadata["clbox_version"]``. The file appears under its name only once complete.
     """
     path = Path(path)
     fmt = _format_of(path)
-    spec, pixels = _build(path, fmt, passes, metadata, bits, compression)
+    spec, pixels = _build(path, fmt, passes, metadata, bits, compression, header)
     _check_folder(path)
 
     # Temp name keeps the real extension: OIIO chooses the plugin from it.
@@ -460,6 +507,8 @@ def _group_channels(names, pixels: np.ndarray) -> dict[str, np.ndarray]:
             continue
         if all(s in _COMPONENTS for s, _ in members):
             members = sorted(members, key=lambda m: _COMPONENTS.index(m[0]))
+        elif all(s in _BEAUTY for s, _ in members):
+            members = sorted(members, key=lambda m: _BEAUTY.index(m[0]))
         if any(s == "" for s, _ in members):  # 'foo' and 'foo.X' both present: keep them apart
             for s, i in members:
                 result[f"{prefix}.{s}" if s else prefix] = np.ascontiguousarray(pixels[:, :, i])
@@ -500,8 +549,9 @@ def _beauty_from(names, values: np.ndarray, encoded: bool) -> np.ndarray:
 def read_image(path) -> dict[str, np.ndarray]:
     """Read a file written by :func:`write_image` (or any RGB(A) image) back into passes.
 
-    Returns ``"RGBA"`` as float32 (H, W, 4) linear with straight alpha (8/16-bit files are sRGB
-    decoded; files without alpha get 1) and, for EXR, every data pass as float32 (H, W) or (H, W, k).
+    Returns ``"RGBA"``, the picture, as float32 (H, W, 4) linear with straight alpha (8/16-bit files are
+    sRGB decoded; files without alpha get 1) and, for EXR, every data pass as float32 (H, W) or (H, W, k);
+    an EXR with a ``display`` layer gives that as RGBA and its R, G, B, A as ``beauty``.
     """
     path = Path(path)
     inp = _open(path)
@@ -526,6 +576,13 @@ def read_image(path) -> dict[str, np.ndarray]:
     result = {"RGBA": _beauty_from(names, values, encoded)}
     if not integer:
         result.update(_group_channels(names, values))
+    display = result.pop(DISPLAY_LAYER, None)
+    if display is not None and display.ndim == 3 and display.shape[2] == 3:
+        # a scene-linear EXR: R, G, B, A are the beauty, the picture is the display layer
+        result["beauty"] = result["RGBA"]
+        picture = np.ones(display.shape[:2] + (4,), np.float32)
+        picture[..., :3] = display
+        result["RGBA"] = picture
     return result
 
 

@@ -164,8 +164,17 @@ class Shading2D:
     saturation: float = _f(0.8333, min=0.0, slot="SATURATION2D")
 
 
+@dataclass(frozen=True)
+class Output:
+    """How display outputs (PNG/TIFF/JPEG, video) show the scene-linear light an EXR holds."""
+
+    view: str = _f("clbox")  # "clbox" (the reference look) or an OpenColorIO view name
+    display: str = _f("")  # the OCIO display ("" = the config's default display)
+    ocio: str = _f("")  # the OCIO config: a path or a built-in ("" = ocio://default)
+
+
 SECTIONS = {"fractal": Fractal, "view": View, "camera": Camera, "slice": Slice, "render": RenderSettings,
-            "shading": Shading, "shading2d": Shading2D}
+            "shading": Shading, "shading2d": Shading2D, "output": Output}
 
 
 @dataclass(frozen=True)
@@ -179,6 +188,7 @@ class Scene:
     render: RenderSettings = _sub(RenderSettings)
     shading: Shading = _sub(Shading)
     shading2d: Shading2D = _sub(Shading2D)
+    output: Output = _sub(Output)
 
     # params is a dict; use scene_hash() for a stable identity. Setting __hash__ = None is how the data
     # model marks a class unhashable; typeshed types object.__hash__ as a method, so mypy rejects it.
@@ -291,6 +301,9 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
         return "render.time_samples", (
             f"render.time_samples = {r.time_samples} needs as many samples per pixel: render.aa = {r.aa} "
             f"gives {r.aa * r.aa} (each sample sees one time; raise aa or lower time_samples)")
+    if scene.fractal.dim == 2 and scene.output.view not in ("", "clbox"):
+        return "output.view", ("output.view (an OpenColorIO view of scene-linear light) is for 3D and 4D scenes; "
+                               "a 2D frame's colours are display colours already")
     if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and r.width != 2 * r.height:
         return "camera.projection", (
             f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
