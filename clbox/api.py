@@ -24,7 +24,7 @@ from .scene.model import Scene
 
 Overrides: TypeAlias = Mapping[str, object] | Iterable[str] | None
 
-__all__ = ["Frame", "Renderer", "Scene", "Settings", "animate", "load_animation", "load_scene", "render",
+__all__ = ["Frame", "Renderer", "Scene", "Settings", "animate", "explore", "load_animation", "load_scene", "render",
            "verify"]
 
 
@@ -103,3 +103,17 @@ def verify(folder: str | Path, sample: int | None = 3, *, settings: Settings | N
     from .jobs.verify import verify as _verify
 
     return _verify(Path(folder), sample, settings=settings, renderer=_renderer(settings))
+
+
+def explore(scene: Scene | str | Path | None, vary: Iterable[str] | str, output: str | Path | None = None, *,
+            overrides: Overrides = None, cell: str | tuple[int, int] | None = None, settings: Settings | None = None,
+            executor=None, progress: bool = False, **options):
+    """A labelled sheet of a scene's variations (docs/explore.md): ``vary`` holds one or two ``--vary``
+    strings ("fractal.scale=-2.5:-1.5:5", "spin=0:90:4", "fractal.iterations=8,17"); returns the
+    ExploreResult (``.sheet``, ``.cells`` with each cell's file and values, ``.summary``). ``options``
+    are clbox.jobs.explore.explore's (cells=, cell_format=, from_file=, max_cells=, ...)."""
+    from .jobs.explore import explore as _explore
+
+    return _explore(scene, [vary] if isinstance(vary, str) else list(vary), output, overrides=_sets(overrides),
+                    cell=cell, settings=settings, executor=executor, progress=progress,
+                    renderer=None if executor is not None else _renderer(settings), **options)

@@ -2,12 +2,15 @@
 
 Thumbnails are resized in linear light (averaging sRGB values darkens fine detail such as fractal
 filaments) and the sheet is written through :func:`clbox.output.images.write_image`, so it gets the
-same sRGB encoding, metadata and atomic write as any render.
+same sRGB encoding, metadata and atomic write as any render. Labels (one or more lines under each
+thumbnail) and a title are drawn with OpenImageIO's bundled font, shrunk and then cut to fit; a
+missing frame (``None``) leaves a marked placeholder cell (``clbox explore``'s failed cells).
 """
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +25,15 @@ try:
 except ImportError:  # pragma: no cover
     oiio = None
 
-__all__ = ["contact_sheet", "tile_origin", "GAP", "GAP_COLOUR"]
+__all__ = ["contact_sheet", "tile_origin", "GAP", "GAP_COLOUR", "LABEL_HEIGHT", "TITLE_HEIGHT", "MISSING_COLOUR"]
 
 GAP = 2  # pixels between and around thumbnails
 GAP_COLOUR = (0.01, 0.01, 0.01)  # linear; dark so it does not read as part of any frame
-_LABEL_HEIGHT = 14
+MISSING_COLOUR = (0.06, 0.0, 0.0)  # linear; a cell whose frame is missing (None)
+LABEL_HEIGHT = 14  # pixels per label line
+TITLE_HEIGHT = 18
+_LABEL_HEIGHT = LABEL_HEIGHT
+_MIN_FONT = 7
 _NUMBER_RE = re.compile(r"\.(\d+)\.[A-Za-z]+$")
 
 
@@ -67,18 +74,55 @@ def _label_text(path: Path, index: int) -> str:
     return match.group(1).lstrip("0") or "0"
 
 
-def _draw_label(canvas: np.ndarray, x: int, y: int, text: str) -> None:
-    """Render ``text`` into ``canvas`` at (x, y) top-left with OIIO's bundled font; skip if unavailable."""
-    height, width = _LABEL_HEIGHT, canvas.shape[1] - x
-    if width <= 0:
+def _text_width(text: str, size: int) -> int | None:
+    roi = oiio.ImageBufAlgo.text_size(text, size, "")
+    if not roi.defined:
+        oiio.geterror()
+        return None
+    return int(roi.xend)
+
+
+def _fit(text: str, size: int, width: int) -> tuple[str, int]:
+    """``text`` and a font size that fit ``width`` pixels: the font shrinks to 7 px, then the text is
+    cut with '...'."""
+    for s in range(size, _MIN_FONT - 1, -1):
+        w = _text_width(text, s)
+        if w is None or w <= width:
+            return text, s
+    cut = text
+    while len(cut) > 1 and (_text_width(cut + "...", _MIN_FONT) or 0) > width:
+        cut = cut[:-1]
+    return cut + "...", _MIN_FONT
+
+
+def _draw_text(canvas: np.ndarray, x: int, y: int, width: int, height: int, text: str,
+               colour=(0.8, 0.8, 0.8), size: int | None = None) -> None:
+    """Render ``text`` into the ``width`` x ``height`` box of ``canvas`` at (x, y) with OIIO's bundled
+    font (at most ``size`` pixels, made to fit); skip it where OIIO cannot draw text."""
+    width = min(width, canvas.shape[1] - x)
+    if width <= 1 or height <= 3 or not text:
         return
+    text, size = _fit(text, min(size or height - 3, height - 3), width - 2)
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, "float"))
-    if not oiio.ImageBufAlgo.render_text(buf, 1, height - 3, text, height - 3, "", (0.8, 0.8, 0.8)):
+    if not oiio.ImageBufAlgo.render_text(buf, 1, height - 3, text, size, "", tuple(colour)):
         oiio.geterror()  # clear the pending error; a sheet without labels is still useful
         return
     glyphs = np.asarray(buf.get_pixels("float"), dtype=np.float32).reshape(height, width, 3)
     region = canvas[y:y + height, x:x + width, :3]
     np.maximum(region, glyphs[: region.shape[0], : region.shape[1]], out=region)
+
+
+def _draw_label(canvas: np.ndarray, x: int, y: int, text: str) -> None:
+    """Render ``text`` into ``canvas`` at (x, y) top-left with OIIO's bundled font; skip if unavailable."""
+    _draw_text(canvas, x, y, canvas.shape[1] - x, LABEL_HEIGHT, text)
+
+
+def _label_lines(labels: Sequence[str | Sequence[str]] | None, n: int, output: Path) -> list[list[str]] | None:
+    if labels is None:
+        return None
+    if len(labels) != n:
+        raise RenderError(f"{output}: {len(labels)} labels for {n} frames")
+    return [entry.split("\n") if isinstance(entry, str) else [str(x) for x in entry] for entry in labels]
 
 
 def contact_sheet(
@@ -88,17 +132,24 @@ def contact_sheet(
     columns: int | None = None,
     thumb_width: int = 160,
     label: bool = False,
+    labels: Sequence[str | Sequence[str]] | None = None,
+    title: str | None = None,
+    metadata: Mapping[str, Any] | None = None,
 ) -> Path:
     """Tile ``frames`` (any supported format) into one PNG at ``output`` and return its path.
 
     Each thumbnail is ``thumb_width`` wide, keeping its frame's aspect; cells are as tall as the
     tallest thumbnail, left-to-right then top-to-bottom, ``columns`` across (default
     ceil(sqrt(n))), with a 2-pixel dark gap around every cell. ``label`` writes the frame number
-    (from ``name.<number>.ext``, else the index) in a strip under each thumbnail.
+    (from ``name.<number>.ext``, else the index) in a strip under each thumbnail; ``labels`` gives
+    each thumbnail its own text instead (a string, lines split at newlines, or a list of lines; the
+    strip is as tall as the most lines). ``title`` is a line across the top. A ``None`` frame is a
+    placeholder cell (MISSING_COLOUR) that keeps the grid's layout. ``metadata`` is stored with the
+    sheet's own record (``contact_sheet``: frames, columns, rows, labels, title).
     """
     output = Path(output)
-    paths = [Path(p) for p in frames]
-    if not paths:
+    paths = [None if p is None else Path(p) for p in frames]
+    if not any(p is not None for p in paths):
         raise RenderError(f"{output}: no frames for the contact sheet")
     if output.suffix.lower() != ".png":
         raise RenderError(f"{output}: a contact sheet is written as .png")
@@ -111,34 +162,56 @@ def contact_sheet(
         raise RenderError(f"{output}: columns must be at least 1, got {columns}")
     columns = min(columns, n)
     rows = math.ceil(n / columns)
+    lines = _label_lines(labels, n, output)
 
-    thumbs = []
+    thumbs: list[np.ndarray | None] = []
     for path in paths:
+        if path is None:
+            thumbs.append(None)
+            continue
         rgb = _linear_rgb(path)
         h, w = rgb.shape[:2]
         th = max(1, round(h * thumb_width / w))
         thumbs.append(_resize(rgb, thumb_width, th))
-    cell_h = max(t.shape[0] for t in thumbs)
-    strip = _LABEL_HEIGHT if label else 0
+    cell_h = max(t.shape[0] for t in thumbs if t is not None)
+    strip = LABEL_HEIGHT * max(len(x) for x in lines) if lines is not None else LABEL_HEIGHT if label else 0
+    top = TITLE_HEIGHT if title else 0
     sheet_w = columns * thumb_width + (columns + 1) * GAP
-    sheet_h = rows * (cell_h + strip) + (rows + 1) * GAP
+    sheet_h = top + rows * (cell_h + strip) + (rows + 1) * GAP
 
     canvas = np.empty((sheet_h, sheet_w, 4), np.float32)
     canvas[..., :3] = np.asarray(GAP_COLOUR, np.float32)
     canvas[..., 3] = 1.0
+    if title:
+        _draw_text(canvas, GAP, GAP + 1, sheet_w - 2 * GAP, TITLE_HEIGHT - 1, title, (0.9, 0.9, 0.9), size=12)
+    if lines is not None:  # one font size for every label, so that the sheet reads evenly
+        size = min((_fit(t, LABEL_HEIGHT - 3, thumb_width - 2)[1] for x in lines for t in x if t),
+                   default=LABEL_HEIGHT - 3)
     for index, thumb in enumerate(thumbs):
-        x, y = tile_origin(index, columns=columns, thumb_width=thumb_width, cell_height=cell_h, label=label)
-        canvas[y:y + thumb.shape[0], x:x + thumb_width, :3] = thumb
-        if label:
-            _draw_label(canvas[:, : x + thumb_width], x, y + cell_h, _label_text(paths[index], index))
-    metadata = {"contact_sheet": {"frames": [str(p) for p in paths], "columns": columns, "rows": rows,
-                                  "thumb_width": thumb_width}}
-    return write_image(output, {"RGBA": canvas}, metadata)
+        x, y = tile_origin(index, columns=columns, thumb_width=thumb_width, cell_height=cell_h, strip=strip, top=top)
+        if thumb is None:
+            canvas[y:y + cell_h, x:x + thumb_width, :3] = np.asarray(MISSING_COLOUR, np.float32)
+        else:
+            canvas[y:y + thumb.shape[0], x:x + thumb_width, :3] = thumb
+        if lines is not None:
+            for k, text in enumerate(lines[index]):
+                _draw_text(canvas, x, y + cell_h + k * LABEL_HEIGHT, thumb_width, LABEL_HEIGHT, text, size=size)
+        elif label:
+            _draw_label(canvas[:, : x + thumb_width], x, y + cell_h, _label_text(paths[index] or Path(""), index))
+    record: dict[str, Any] = {"frames": [None if p is None else str(p) for p in paths], "columns": columns,
+                              "rows": rows, "thumb_width": thumb_width}
+    if lines is not None:
+        record["labels"] = ["\n".join(x) for x in lines]
+    if title:
+        record["title"] = title
+    return write_image(output, {"RGBA": canvas}, {"contact_sheet": record, **(metadata or {})})
 
 
 def tile_origin(index: int, *, columns: int, thumb_width: int, cell_height: int,
-                label: bool = False) -> tuple[int, int]:
-    """(x, y) of thumbnail ``index``'s top-left corner: the layout rule, for callers and tests."""
+                label: bool = False, strip: int | None = None, top: int = 0) -> tuple[int, int]:
+    """(x, y) of thumbnail ``index``'s top-left corner: the layout rule, for callers and tests.
+    ``strip`` is the label strip's height under each thumbnail (default: one line with ``label``),
+    ``top`` the title's height."""
     row, col = divmod(index, columns)
-    strip = _LABEL_HEIGHT if label else 0
-    return GAP + col * (thumb_width + GAP), GAP + row * (cell_height + strip + GAP)
+    strip = (LABEL_HEIGHT if label else 0) if strip is None else strip
+    return GAP + col * (thumb_width + GAP), top + GAP + row * (cell_height + strip + GAP)
