@@ -92,6 +92,30 @@ def devices(as_json):
     click.echo("(* = the default; choose another with --device or CLBOX_DEVICE)")
 
 
+@cli.command()
+@click.option("--ocio", default=None, metavar="CONFIG", help="An OpenColorIO config file or built-in "
+              "(default ocio://default).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def views(ocio, as_json):
+    """List the views display outputs can use (--view, output.view): the reference look and every
+    display/view of an OpenColorIO config."""
+    from .output.view import DEFAULT_CONFIG, REFERENCE_VIEW, list_views
+
+    path = ocio or DEFAULT_CONFIG
+    table = list_views(path)
+    if as_json:
+        import json
+
+        click.echo(json.dumps({"config": path, "reference": REFERENCE_VIEW, "displays": table}, indent=2))
+        return
+    click.echo(f"{REFERENCE_VIEW}  (the default: the reference look of [shading], applied by the kernels)")
+    click.echo(f"OpenColorIO {path}:")
+    for k, (display, names) in enumerate(table.items()):
+        click.echo(f"  {display}{'  (default display)' if k == 0 else ''}")
+        for j, name in enumerate(names):
+            click.echo(f"    {name}{'  (default view)' if j == 0 else ''}")
+
+
 # ------------------------------------------------------------------------------------------------
 @cli.group(cls=_Group)
 def shape():
@@ -225,8 +249,11 @@ def shape_list(dim):
 
 # ------------------------------------------------------------------------------------------------
 def _size_overrides(size: str | None, aa: int | None, noise: float | None = None,
-                    samples: int | None = None) -> dict:
+                    samples: int | None = None, view: tuple = (None, None, None)) -> dict:
     out: dict = {}
+    for key, value in zip(("output.view", "output.display", "output.ocio"), view):
+        if value is not None:
+            out[key] = value
     if size:
         w, x, h = size.lower().partition("x")
         if not x or not w.strip().isdigit() or not h.strip().isdigit() or int(w) < 1 or int(h) < 1:
@@ -242,7 +269,26 @@ def _size_overrides(size: str | None, aa: int | None, noise: float | None = None
 
 
 def _as_sets(overrides: dict) -> list[str]:
-    return [f"{k}={v}" for k, v in overrides.items()]
+    import json
+
+    return [f"{k}={json.dumps(v) if isinstance(v, str) else v}" for k, v in overrides.items()]
+
+
+def _view_options(f):
+    """--view, --display, --ocio: the OpenColorIO view of display outputs ([output] in the scene)."""
+    opts = [
+        click.option("--view", default=None, metavar="NAME",
+                     help="How PNG/TIFF/JPEG and video show the scene-linear light: 'clbox' (the reference look, "
+                          "the default) or an OpenColorIO view, e.g. 'ACES 2.0 - SDR 100 nits (Rec.709)' "
+                          "(clbox views lists them; output.view)."),
+        click.option("--display", default=None, metavar="NAME",
+                     help="The OpenColorIO display of --view (default: the config's first; output.display)."),
+        click.option("--ocio", default=None, metavar="CONFIG",
+                     help="An OpenColorIO config file or built-in (default ocio://default; output.ocio)."),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
 
 
 _SIZE = click.option("--size", metavar="WxH", default=None, help="Override the scene's render size.")
@@ -319,6 +365,7 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_NOISE
 @_SAMPLES
 @_SCENE_SET
+@_view_options
 @click.option("--from", "from_file", type=_Path(exists=False, dir_okay=False, path_type=Path), default=None,
               help="Re-render from the provenance stored in a clbox image instead of a scene file.")
 @click.option("--bits", type=click.Choice(["8", "16", "32"]), default=None,
@@ -329,8 +376,8 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, tiles, executor, workers, scheduler,
-           chunk, retries, max_worker_failures, wait, quiet):
+def render(ctx, scene, output, size, aa, noise, samples, sets, view, display, ocio, from_file, bits, tiles, executor,
+           workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -340,7 +387,7 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, 
     if (scene is None) == (from_file is None):
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
     grid = parse_tiles(tiles)
-    overrides = _as_sets(_size_overrides(size, aa, noise, samples)) + list(sets)
+    overrides = _as_sets(_size_overrides(size, aa, noise, samples, (view, display, ocio))) + list(sets)
     ex = _make_executor(ctx, executor, workers, scheduler)
     farm = ex.name != "serial"
     try:
@@ -369,6 +416,7 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, 
 @_NOISE
 @_SAMPLES
 @_SCENE_SET
+@_view_options
 @click.option("--preview", is_flag=True, help="First render every Nth frame at quarter size into <out>/preview/.")
 @click.option("--dry-run", is_flag=True, help="Print every track's value at every frame and an estimate of the "
               "job's render time (from a few small probe renders); write nothing.")
@@ -390,7 +438,8 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, from_file, bits, 
               "free space (measured before rendering).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets, preview, dry_run, estimate, as_json,
+def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets, view, display, ocio, preview, dry_run,
+            estimate, as_json,
             video, no_video, export_camera, fps, order, executor, workers, scheduler, chunk, retries,
             max_worker_failures, wait, force, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
@@ -401,7 +450,7 @@ def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets
 
     anim = load_animation(animation, sets)
     frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
-    extra = _size_overrides(size, aa, noise, samples)
+    extra = _size_overrides(size, aa, noise, samples, (view, display, ocio))
     if export_camera is not None:
         from .jobs.camera_export import export_camera as write_camera
 
@@ -500,13 +549,19 @@ def _dry_run(anim, frames, extra, as_json):
 @click.option("--fps", type=float, default=None, help="Frame rate (default: the manifest's, else 24).")
 @click.option("--codec", type=click.Choice(["h264", "prores", "ffv1"]), default="h264")
 @click.option("--crf", type=click.IntRange(0, 51), default=18, help="h264 quality (lower is better).")
-def encode(frames, output, fps, codec, crf):
-    """Encode a frame sequence (a folder) to video with the ffmpeg that imageio-ffmpeg ships."""
+@_view_options
+def encode(frames, output, fps, codec, crf, view, display, ocio):
+    """Encode a frame sequence (a folder) to video with the ffmpeg that imageio-ffmpeg ships.
+
+    EXR frames show the picture they were rendered with; --view applies another view (OpenColorIO) to
+    their scene-linear light."""
     from .output import encode_video
+    from .output.view import resolve_view
 
     if fps is None:
         fps = _manifest_fps(frames) or 24.0
-    info = encode_video(frames, output, fps=fps, codec=codec, crf=crf)
+    chosen = resolve_view(view, display or "", ocio or "") if view is not None else None
+    info = encode_video(frames, output, fps=fps, codec=codec, crf=crf, view=chosen)
     click.echo(f"{info['path']}: {info['frames']} frames, {info['width']}x{info['height']}, {info['fps']:g} fps, "
                f"{info['codec']}")
 
@@ -534,6 +589,71 @@ def sheet(frames, output, columns, thumb_width, every, label):
     seq = find_sequence(frames)[::every]
     contact_sheet(seq, output, columns=columns, thumb_width=thumb_width, label=label)
     click.echo(str(output))
+
+
+# ------------------------------------------------------------------------------------------------
+@cli.command()
+@click.argument("scene", required=False, type=_Path(dir_okay=False, path_type=Path))
+@click.option("--vary", "vary", multiple=True, required=True, metavar="KEY=START:STOP:COUNT[:log]|KEY=a,b,c",
+              help="An axis: COUNT values from START to STOP (:log: evenly in log), or the listed values, of any "
+                   "scene key or $param. The first --vary makes the columns, a second the rows.")
+@click.option("-o", "--output", type=_Path(dir_okay=False, path_type=Path), default=None,
+              help="The sheet (.png). Default: renders/<scene name>_explore.png")
+@click.option("--cell", "--size", "cell", metavar="WxH", default=None,
+              help="Size of each cell's frame. [default: 160 wide, the scene's aspect]")
+@_AA
+@_SCENE_SET
+@click.option("--from", "from_file", type=_Path(dir_okay=False, path_type=Path), default=None,
+              help="Vary the scene stored in a clbox image (a cell of an earlier sheet) instead of a scene file.")
+@click.option("--cells", type=_Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
+              help="Folder of the cells' frames. Default: <sheet>_cells/ beside the sheet.")
+@click.option("--cell-format", type=click.Choice(["png", "exr", "tif", "jpg"]), default="png",
+              help="Format of the cells' frames (the sheet is a PNG).")
+@click.option("--max-cells", type=click.IntRange(1, 100000), default=400, help="Refuse a bigger grid.")
+@click.option("--dry-run", is_flag=True, help="Print every cell's file and values; render nothing.")
+@_farm_options
+@_WAIT
+@click.option("--force", is_flag=True, help="Start even when the cells will not fit in the free space.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+@click.pass_context
+def explore(ctx, scene, vary, output, cell, aa, sets, from_file, cells, cell_format, max_cells, dry_run, executor,
+            workers, scheduler, chunk, retries, max_worker_failures, wait, force, quiet):
+    """A contact sheet of variations of SCENE: one or two --vary axes, every cell labelled with its values
+    and kept (with its scene as provenance) in a folder beside the sheet, for `clbox render --from CELL`."""
+    from .jobs.explore import explore as run_explore
+    from .jobs.explore import plan_explore
+
+    if (scene is None) == (from_file is None):
+        raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
+    overrides = [*sets, *_as_sets(_size_overrides(None, aa))]
+    plan = plan_explore(scene, vary, output, overrides=overrides, from_file=from_file, cell=cell, cells=cells,
+                        cell_format=cell_format, max_cells=max_cells)
+    if dry_run:
+        for c in plan.cells:
+            click.echo(f"{c.path}  {'  '.join(c.lines)}")
+        click.echo(f"# {len(plan.cells)} cells ({plan.columns} x {plan.rows}) of {plan.cell_size[0]}x"
+                   f"{plan.cell_size[1]} -> {plan.sheet}", err=True)
+        return
+    with _make_executor(ctx, executor, workers, scheduler) as ex:
+        result = run_explore(None, vary, plan=plan, settings=_settings(ctx), executor=ex, progress=not quiet,
+                             chunk=chunk, retries=retries, max_worker_failures=max_worker_failures, wait=wait,
+                             on_wait=_Waiting(), force=force)
+    summary = result.summary
+    _took_over(summary.took_over)
+    where = f" on {summary.where}" if summary.where and summary.executor != "serial" else ""
+    click.echo(f"{plan.scene.name}: {len(plan.cells)} cells, {summary.line()}{where}", err=True)
+    for line in summary.details():
+        click.echo(f"  {line}", err=True)
+    first = plan.cells[0].path
+    click.echo(f"cells: {plan.folder}/ ({first.name}: column, row from 0); clbox render --from {first} "
+               f"--size 1920x1080 renders one", err=True)
+    if result.sheet is not None:
+        click.echo(str(result.sheet))
+    if result.failed:
+        from .errors import FramesFailed
+
+        raise FramesFailed(f"{len(result.failed)} cell(s) failed (marked on the sheet); re-run the same command "
+                           f"to retry them")
 
 
 @cli.command()

@@ -6,6 +6,7 @@ the sequence job (clbox.jobs.sequence) renders the plan and keeps its manifest.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import re
@@ -109,10 +110,21 @@ def frame_hash(scene, path: Path, times=None, following=None) -> str:
 
 def _following(anim: Animation, scene: Scene, path: Path, index: int, extra: dict | None) -> Scene | None:
     """The next frame's scene where an EXR frame gets motion vectors: a perspective 3D/4D camera that
-    moves between this frame and the next (the last frame looks ahead along the same tracks)."""
+    moves between this frame and the next. The last frame (whose tracks end there) goes on at the speed
+    it came with: its camera extrapolated from the frame before."""
     if path.suffix.lower() != ".exr" or scene.fractal.dim < 3 or scene.camera.projection != "perspective":
         return None
-    following = anim.scene_at(index + 1, extra)
+    if index + 1 < anim.frames or index < 1:
+        following = anim.scene_at(index + 1, extra)
+    else:
+        cam, before = scene.camera, anim.scene_at(index - 1, extra).camera
+
+        def ahead(now, then):
+            return tuple(2 * a - b for a, b in zip(now, then))
+
+        following = scene.replace(camera=dataclasses.replace(
+            cam, eye=ahead(cam.eye, before.eye), target=ahead(cam.target, before.target),
+            up=ahead(cam.up, before.up), fov=min(179.0, max(0.01, 2 * cam.fov - before.fov))))
     return following if following.camera != scene.camera else None
 
 

@@ -187,11 +187,11 @@ def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, e
 def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, settings, bits, progress,
                   renderer, chunk, retries, max_worker_failures, times=None) -> dict:
     """The still as tile tasks on an executor, stitched here and written once."""
+    from ..engine.camera_space import exr_header
     from ..errors import RenderError
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
     from ..farm.executors import SerialExecutor
     from ..farm.tasks import run_tiles
-    from ..engine.camera_space import exr_header
     from ..farm.tiles import stitch, tile_grid
     from ..output import write_image
 

@@ -148,6 +148,19 @@ def _count_frames(path: Path) -> int:
     return int(count)
 
 
+def view_pixels(path: Path, view, dtype) -> np.ndarray:
+    """(H, W, 3) integer display code values of an EXR frame's beauty + background through ``view``."""
+    from .colour import quantise
+    from .images import read_image
+
+    passes = read_image(path)
+    if "beauty" not in passes or "background" not in passes:
+        raise RenderError(f"{path}: an OpenColorIO view needs a scene-linear EXR frame (with its beauty and "
+                          f"background passes), as clbox renders 3D and 4D frames to EXR")
+    light = passes["beauty"][..., :3] + passes["background"]
+    return quantise(np.clip(view.apply(light), 0.0, 1.0), dtype)
+
+
 def encode_video(
     frames,
     output,
@@ -155,13 +168,16 @@ def encode_video(
     fps: float = 30,
     codec: str = "h264",
     crf: int = 18,
+    view=None,
 ) -> dict:
     """Encode ``frames`` (a list of image paths, or a folder holding one sequence) to ``output``.
 
     Codecs: ``h264`` (libx264, yuv420p, .mp4/.mov/.mkv), ``prores`` (ProRes 422 HQ, .mov) and
     ``ffv1`` (lossless, .mkv). Frames must all have one size; odd sizes are padded to even for the
     subsampled codecs. Returns ``{"path", "frames", "fps", "codec", "width", "height"}`` once ffmpeg
-    succeeded and the video holds exactly one frame per input.
+    succeeded and the video holds exactly one frame per input. ``view``: an OpenColorIO view
+    (``output.view.resolve_view``) applied to EXR frames' scene-linear light instead of the picture
+    they hold (their ``display`` layer: the view they were rendered with).
     """
     output = Path(output)
     paths = _frames_list(frames)
@@ -214,7 +230,8 @@ def encode_video(
             broken = False
             try:
                 for frame_path in paths:
-                    pixels = read_display(frame_path, dtype=dtype)
+                    pixels = read_display(frame_path, dtype=dtype) if view is None else \
+                        view_pixels(frame_path, view, dtype)
                     if pixels.shape[:2] != (height, width):
                         raise RenderError(
                             f"{frame_path}: frame is {pixels.shape[1]}x{pixels.shape[0]} but the first frame "

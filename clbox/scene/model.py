@@ -304,6 +304,15 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
     if scene.fractal.dim == 2 and scene.output.view not in ("", "clbox"):
         return "output.view", ("output.view (an OpenColorIO view of scene-linear light) is for 3D and 4D scenes; "
                                "a 2D frame's colours are display colours already")
+    out = scene.output
+    if out.view not in ("", "clbox") and scene.fractal.dim >= 3:  # the config, display and view exist
+        from ..errors import RenderError
+        from ..output.view import resolve_view
+
+        try:
+            resolve_view(out.view, out.display, out.ocio)
+        except RenderError as err:
+            return "output.view", str(err)
     if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and r.width != 2 * r.height:
         return "camera.projection", (
             f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
