@@ -249,8 +249,10 @@ def shape_list(dim):
 
 # ------------------------------------------------------------------------------------------------
 def _size_overrides(size: str | None, aa: int | None, noise: float | None = None,
-                    samples: int | None = None, view: tuple = (None, None, None)) -> dict:
+                    samples: int | None = None, view: tuple = (None, None, None), denoise: bool = False) -> dict:
     out: dict = {}
+    if denoise:
+        out["render.denoise"] = True
     for key, value in zip(("output.view", "output.display", "output.ocio"), view):
         if value is not None:
             out[key] = value
@@ -271,7 +273,7 @@ def _size_overrides(size: str | None, aa: int | None, noise: float | None = None
 def _as_sets(overrides: dict) -> list[str]:
     import json
 
-    return [f"{k}={json.dumps(v) if isinstance(v, str) else v}" for k, v in overrides.items()]
+    return [f"{k}={json.dumps(v) if isinstance(v, (str, bool)) else v}" for k, v in overrides.items()]
 
 
 def _view_options(f):
@@ -319,6 +321,9 @@ _NOISE = click.option("--noise", type=click.FloatRange(min=0), default=None, met
                            "its display value is below T, e.g. 0.01 (render.noise).")
 _SAMPLES = click.option("--samples", type=click.IntRange(1, 65536), default=None, metavar="MAX",
                         help="The most samples a pixel takes with --noise (render.max_samples).")
+_DENOISE = click.option("--denoise", is_flag=True, help="3D/4D: denoise with Intel Open Image Denoise, guided by "
+                        "the albedo and normal passes (render.denoise; pip install 'clbox[denoise]'). EXR keeps the "
+                        "raw beauty as its noisy layer.")
 _SCENE_SET = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
                           help="Override any scene key (fractal.scale=2.1, camera.eye=[1,2,3]) or $param (spin=30).")
 
@@ -364,6 +369,7 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_AA
 @_NOISE
 @_SAMPLES
+@_DENOISE
 @_SCENE_SET
 @_view_options
 @click.option("--from", "from_file", type=_Path(exists=False, dir_okay=False, path_type=Path), default=None,
@@ -376,8 +382,8 @@ def _make_executor(ctx, executor, workers, scheduler):
 @_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def render(ctx, scene, output, size, aa, noise, samples, sets, view, display, ocio, from_file, bits, tiles, executor,
-           workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
+def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, display, ocio, from_file, bits, tiles,
+           executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -387,7 +393,7 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, view, display, oc
     if (scene is None) == (from_file is None):
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
     grid = parse_tiles(tiles)
-    overrides = _as_sets(_size_overrides(size, aa, noise, samples, (view, display, ocio))) + list(sets)
+    overrides = _as_sets(_size_overrides(size, aa, noise, samples, (view, display, ocio), denoise)) + list(sets)
     ex = _make_executor(ctx, executor, workers, scheduler)
     farm = ex.name != "serial"
     try:
@@ -415,6 +421,7 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, view, display, oc
 @_AA
 @_NOISE
 @_SAMPLES
+@_DENOISE
 @_SCENE_SET
 @_view_options
 @click.option("--preview", is_flag=True, help="First render every Nth frame at quarter size into <out>/preview/.")
@@ -438,10 +445,9 @@ def render(ctx, scene, output, size, aa, noise, samples, sets, view, display, oc
               "free space (measured before rendering).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
-def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets, view, display, ocio, preview, dry_run,
-            estimate, as_json,
-            video, no_video, export_camera, fps, order, executor, workers, scheduler, chunk, retries,
-            max_worker_failures, wait, force, quiet):
+def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, denoise, sets, view, display, ocio,
+            preview, dry_run, estimate, as_json, video, no_video, export_camera, fps, order, executor, workers,
+            scheduler, chunk, retries, max_worker_failures, wait, force, quiet):
     """Render ANIMATION (a TOML animation file) to a resumable frame sequence (and a video)."""
     from .anim.animation import load_animation
     from .anim.frameranges import parse_frame_ranges
@@ -450,7 +456,7 @@ def animate(ctx, animation, output, frame_ranges, size, aa, noise, samples, sets
 
     anim = load_animation(animation, sets)
     frames = parse_frame_ranges(frame_ranges, 0, anim.frames - 1) if frame_ranges else None
-    extra = _size_overrides(size, aa, noise, samples, (view, display, ocio))
+    extra = _size_overrides(size, aa, noise, samples, (view, display, ocio), denoise)
     if export_camera is not None:
         from .jobs.camera_export import export_camera as write_camera
 

@@ -7,7 +7,8 @@ hash). Columns: seconds (median of --repeats), mean samples per pixel, RMSE and 
 image (sRGB values in [0, 1]) against the reference. Then the issue's targets: the time adaptive
 sampling needs to reach the RMSE of fixed 3x3 (interpolated on log noise between the levels
 measured) as a fraction of 3x3's time; the cost of motion blur and depth of field at the same
-samples; and temporal flicker on cube_rotation.
+samples; denoising (Open Image Denoise) on depth-of-field frames at equal time; and temporal flicker
+on cube_rotation.
 
     python scripts/quality.py                      # 320x180, reference 12x12 (minutes)
     python scripts/quality.py --size 640x360 --ref-aa 16 --json out.json
@@ -128,6 +129,50 @@ def effect_costs(r: Renderer, size, repeats: int) -> dict:
             "dof_ratio": dof / plain}
 
 
+def dof_scene(r: Renderer, name: str, size):
+    """The paper scene with a depth of field: focused on the median depth of the frame's centre, the
+    lens radius 3% of that distance."""
+    base = load_scene(REPO / "animations" / "paper" / f"{name}.toml").replace(
+        **{"render.width": size[0], "render.height": size[1]})
+    z = r.render(base.replace(**{"render.width": 64, "render.height": 36}), passes=("Z",)).passes["Z"]
+    centre = z[12:24, 21:43]
+    focus = float(np.median(centre[np.isfinite(centre)])) if np.isfinite(centre).any() else 2.0
+    return base.replace(**{"camera.focus_distance": focus, "camera.aperture": 0.03 * focus})
+
+
+def denoise_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache: Path) -> dict:
+    """PSNR against the reference of plain and denoised renders of a depth-of-field frame at low
+    samples, and where denoising pays: the PSNR a plain render would reach in the denoised render's
+    time (log-time interpolation between the plain rows), against the denoised PSNR."""
+    base = dof_scene(r, name, size)
+    ref = reference(r, base, ref_aa, cache)
+    rows = []
+    for aa in (1, 2, 3, 4, 6):
+        for dn in (False, True):
+            s = base.replace(**{"render.aa": aa, "render.denoise": dn})
+            r.render(s.replace(**{"render.width": 8, "render.height": 8}))
+            sec, f = timed(r, s, repeats)
+            e = rmse(display(f), ref)
+            rows.append({"mode": f"aa {aa}{' +denoise' if dn else ''}", "aa": aa, "denoise": dn, "seconds": sec,
+                         "rmse": e, "psnr": psnr(e)})
+    plain = [row for row in rows if not row["denoise"]]
+    for row in rows:
+        if row["denoise"]:
+            row["plain_psnr_at_equal_time"] = _interp_psnr(plain, row["seconds"])
+            eq = row["plain_psnr_at_equal_time"]
+            row["pays"] = eq is not None and row["psnr"] > eq
+    return {"scene": name, "focus": base.camera.focus_distance, "aperture": base.camera.aperture, "rows": rows}
+
+
+def _interp_psnr(plain: list[dict], seconds: float) -> float | None:
+    pts = sorted((row["seconds"], row["psnr"]) for row in plain)
+    for (t0, p0), (t1, p1) in zip(pts, pts[1:]):
+        if t0 <= seconds <= t1:
+            u = (math.log(seconds) - math.log(t0)) / max(math.log(t1) - math.log(t0), 1e-12)
+            return p0 + u * (p1 - p0)
+    return None  # outside the plain rows' times
+
+
 def flicker(r: Renderer, frames: int, size, aa_list, ref_aa: int) -> dict:
     """RMS of frame-to-frame differences of cube_rotation's display images, minus the reference
     sequence's (its own motion): what sampling adds as flicker."""
@@ -156,6 +201,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--flicker-frames", type=int, default=24)
     ap.add_argument("--no-flicker", action="store_true")
+    ap.add_argument("--denoise-scenes", default="fig3d,fig1a", help="Depth-of-field frames to measure denoising "
+                    "on ('' for none).")
     ap.add_argument("--cache", default=str(Path.home() / ".cache" / "clbox-quality"))
     ap.add_argument("--json", default=None, metavar="FILE")
     a = ap.parse_args(argv)
@@ -172,6 +219,19 @@ def main(argv=None) -> int:
         m = q["adaptive_vs_aa3"]
         frac = m["fraction_of_aa3"]
         print(f"  adaptive at 3x3's RMSE: {'n/a' if frac is None else f'{frac:.0%} of its time'} {m.get('note', '')}")
+    if a.denoise_scenes:
+        result["denoise"] = []
+        for name in a.denoise_scenes.split(","):
+            d = denoise_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache))
+            result["denoise"].append(d)
+            print(f"\n{name} with depth of field (focus {d['focus']:.3f}, lens radius {d['aperture']:.4f}), "
+                  f"denoised with Open Image Denoise")
+            print(f"  {'mode':<16} {'seconds':>8} {'PSNR':>6} {'plain PSNR at that time':>24}")
+            for row in d["rows"]:
+                eq = row.get("plain_psnr_at_equal_time")
+                extra = "" if not row["denoise"] else ("   (beyond the plain rows)" if eq is None else
+                                                      f"{eq:24.1f}{'  pays' if row['pays'] else ''}")
+                print(f"  {row['mode']:<16} {row['seconds']:8.3f} {row['psnr']:6.1f}{extra}")
     costs = effect_costs(r, size, a.repeats)
     result["effects"] = costs
     print(f"\nmotion blur {costs['motion_blur_ratio']:.3f}x, depth of field {costs['dof_ratio']:.3f}x "

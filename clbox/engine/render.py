@@ -23,6 +23,7 @@ from ..config import Settings, SettingsError
 from ..errors import RenderError
 from ..output.colour import srgb_decode
 from ..scene.model import Scene, check_values
+from . import denoise as denoiser
 from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
@@ -190,7 +191,9 @@ class Renderer:
         stitch into exactly the whole frame (the farm's tiled stills). ``times``: motion blur, the
         scene at each time stratum of the shutter (same structure, other values): the frame's aa x aa
         samples are shared among them in order, so it costs no extra samples. With an OpenColorIO
-        ``output.view``, RGBA is that view of beauty + background."""
+        ``output.view``, RGBA is that view of beauty + background. With ``render.denoise``, a whole frame
+        comes denoised (and with the raw beauty as ``noisy`` when beauty is asked for); a region comes
+        with the denoiser's inputs, to be denoised once stitched (``denoise.denoise_passes``)."""
         t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim
@@ -210,6 +213,10 @@ class Renderer:
         # an OpenColorIO view: the kernels give the scene-linear light, the host the picture
         inner = wanted if view is None else tuple(dict.fromkeys(
             [p for p in wanted if p != "RGBA"] + ["beauty", "background"]))
+        whole = (rx, ry, rw, rh) == (0, 0, W, H)
+        denoise = denoiser.wanted(scene)
+        if denoise:  # the denoiser's inputs; a tile returns them for the job to denoise the stitched frame
+            inner = denoiser.with_inputs(wanted)
         mask = 0
         for p in inner:
             mask |= bits[p]
@@ -217,9 +224,13 @@ class Renderer:
             frame = render_adaptive(self, scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress)
         else:
             frame = self._render_grid(scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress, t_start)
-        if view is not None:
+        if denoise and whole:
+            t0 = time.perf_counter()
+            frame.passes = denoiser.denoise_passes(scene, frame.passes, wanted)
+            frame.meta["denoise_seconds"] = time.perf_counter() - t0
+        elif view is not None and not denoise:
             frame.passes = apply_view(frame.passes, view, wanted)
-            frame.meta["passes"] = wanted
+        frame.meta["passes"] = tuple(frame.passes)
         return frame
 
     def _render_grid(self, scene: Scene, ep: EngineProgram, built, wanted: tuple[str, ...], mask: int,

@@ -62,7 +62,7 @@ _BITS = {"exr": (16, 32), "png": (8, 16), "tiff": (16, 8), "jpeg": (8,)}
 _COMPONENTS = ("X", "Y", "Z", "W")
 _BEAUTY = ("R", "G", "B", "A")
 # passes that hold colour: R, G, B channel names and half floats in EXR (like the beauty)
-COLOUR_PASSES = ("display", "background", "albedo")
+COLOUR_PASSES = ("display", "background", "albedo", "noisy")
 DISPLAY_LAYER = "display"  # where an EXR with a scene-linear beauty keeps the picture
 # CIE xy of the Rec.709 / sRGB primaries and D65 white: red, green, blue, white
 _REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)

@@ -108,6 +108,7 @@ class RenderSettings:
     noise: float = _f(0.0, min=0.0)
     min_samples: int = _f(4, min=1, max=65536)
     max_samples: int = _f(64, min=1, max=65536)
+    denoise: bool = _f(False)
 
 
 @dataclass(frozen=True)
@@ -304,6 +305,8 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
     if scene.fractal.dim == 2 and scene.output.view not in ("", "clbox"):
         return "output.view", ("output.view (an OpenColorIO view of scene-linear light) is for 3D and 4D scenes; "
                                "a 2D frame's colours are display colours already")
+    if r.denoise and scene.fractal.dim == 2:
+        return "render.denoise", "render.denoise (Open Image Denoise on scene-linear light) is for 3D and 4D scenes"
     out = scene.output
     if out.view not in ("", "clbox") and scene.fractal.dim >= 3:  # the config, display and view exist
         from ..errors import RenderError
