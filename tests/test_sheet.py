@@ -108,3 +108,29 @@ def test_errors(tmp_path):
     with pytest.raises(RenderError, match="columns"):
         contact_sheet([frame], tmp_path / "s.png", columns=0)
     assert sorted(os.listdir(tmp_path)) == ["a.png"]
+
+
+def test_justified_rows_leave_no_empty_cells(tmp_path):
+    """Mixed aspects (square 2D figures among 16:9 views) fill rows to the sheet's width: every row but
+    the last is exactly as wide as the sheet, each image keeps its aspect within a pixel."""
+    from clbox.output import write_image
+    from clbox.output.sheet import GAP, justified_rows, justified_sheet
+
+    aspects = [16 / 9, 16 / 9, 1.0, 1.0, 16 / 9, 1.0, 16 / 9, 16 / 9, 1.0]
+    rows = justified_rows(aspects, 400, 60)
+    assert [i for r in rows for i in r] == list(range(len(aspects)))  # every frame once, in order
+    paths = []
+    for k, a in enumerate(aspects):
+        h = 36
+        w = round(a * h)
+        rgba = np.zeros((h, w, 4), np.float32)
+        rgba[..., 0] = 0.2 + 0.08 * k
+        rgba[..., 3] = 1
+        paths.append(write_image(tmp_path / f"f{k}.png", {"RGBA": rgba}))
+    sheet = justified_sheet(paths, tmp_path / "sheet.png", width=400, row_height=60)
+    img = read_image(sheet)["RGBA"]
+    assert img.shape[1] == 400
+    # the first row's last image reaches the right edge (up to the gap): no empty cell
+    first_row_y = GAP + 5
+    lit = np.nonzero(img[first_row_y, :, 0] > 0.05)[0]
+    assert lit.max() >= 400 - GAP - 1

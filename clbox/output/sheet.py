@@ -25,7 +25,8 @@ try:
 except ImportError:  # pragma: no cover
     oiio = None
 
-__all__ = ["contact_sheet", "tile_origin", "GAP", "GAP_COLOUR", "LABEL_HEIGHT", "TITLE_HEIGHT", "MISSING_COLOUR"]
+__all__ = ["contact_sheet", "justified_sheet", "justified_rows", "tile_origin", "GAP", "GAP_COLOUR", "LABEL_HEIGHT",
+           "TITLE_HEIGHT", "MISSING_COLOUR"]
 
 GAP = 2  # pixels between and around thumbnails
 GAP_COLOUR = (0.01, 0.01, 0.01)  # linear; dark so it does not read as part of any frame
@@ -215,3 +216,65 @@ def tile_origin(index: int, *, columns: int, thumb_width: int, cell_height: int,
     row, col = divmod(index, columns)
     strip = (LABEL_HEIGHT if label else 0) if strip is None else strip
     return GAP + col * (thumb_width + GAP), top + GAP + row * (cell_height + strip + GAP)
+
+
+def justified_rows(aspects: Sequence[float], width: int, row_height: int) -> list[list[int]]:
+    """Frames (by their width/height ``aspects``, in order) grouped into rows that are filled to
+    ``width`` pixels at about ``row_height``: a row closes once its images at that height would reach
+    the width, so no cell is left empty whatever the mix of aspects (the last row may be short)."""
+    rows: list[list[int]] = [[]]
+    used = 0.0
+    for i, a in enumerate(aspects):
+        rows[-1].append(i)
+        used += a * row_height + GAP
+        if used + GAP >= width:
+            rows.append([])
+            used = 0.0
+    return [r for r in rows if r]
+
+
+def justified_sheet(frames, output, *, width: int = 1000, row_height: int = 150,
+                    labels: Sequence[str] | None = None, title: str | None = None,
+                    metadata: Mapping[str, Any] | None = None) -> Path:
+    """A contact sheet of frames of mixed aspect ratios (square 2D figures beside 16:9 views) laid out
+    in justified rows: every row is scaled to exactly ``width`` pixels, each image keeps its aspect,
+    and there are no empty cells. One label line under each image (``labels``; default its file name)."""
+    output = Path(output)
+    paths = [Path(p) for p in frames]
+    if not paths:
+        raise RenderError(f"{output}: no frames for the contact sheet")
+    if output.suffix.lower() != ".png":
+        raise RenderError(f"{output}: a contact sheet is written as .png")
+    texts = [p.stem for p in paths] if labels is None else [str(t) for t in labels]
+    if len(texts) != len(paths):
+        raise RenderError(f"{output}: {len(texts)} labels for {len(paths)} frames")
+    images = [_linear_rgb(p) for p in paths]
+    aspects = [im.shape[1] / im.shape[0] for im in images]
+    layout = []  # (index, x, width, height) per row
+    for row in justified_rows(aspects, width, row_height):
+        free = width - GAP * (len(row) + 1)
+        total = sum(aspects[i] for i in row)
+        # a full row is scaled to fill the width; a short last row keeps the nominal height
+        h = max(1, round(free / total)) if total * row_height >= 0.75 * free else row_height
+        x, cells = GAP, []
+        for k, i in enumerate(row):
+            w = free - (x - GAP - GAP * k) if k == len(row) - 1 and h != row_height else max(1, round(aspects[i] * h))
+            cells.append((i, x, w, h))
+            x += w + GAP
+        layout.append(cells)
+    top = TITLE_HEIGHT if title else 0
+    height = top + GAP + sum(cells[0][3] + LABEL_HEIGHT + GAP for cells in layout)
+    canvas = np.empty((height, width, 4), np.float32)
+    canvas[..., :3] = np.asarray(GAP_COLOUR, np.float32)
+    canvas[..., 3] = 1.0
+    if title:
+        _draw_text(canvas, GAP, GAP + 1, width - 2 * GAP, TITLE_HEIGHT - 1, title, (0.9, 0.9, 0.9), size=12)
+    y = top + GAP
+    for cells in layout:
+        h = cells[0][3]
+        for i, x, w, _ in cells:
+            canvas[y:y + h, x:x + w, :3] = _resize(images[i], w, h)
+            _draw_text(canvas, x, y + h, w, LABEL_HEIGHT, texts[i], size=LABEL_HEIGHT - 3)
+        y += h + LABEL_HEIGHT + GAP
+    record = {"frames": [str(p) for p in paths], "layout": "justified", "width": width, "labels": texts}
+    return write_image(output, {"RGBA": canvas}, {"contact_sheet": record, **(metadata or {})})
