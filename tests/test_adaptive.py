@@ -55,7 +55,12 @@ def test_background_takes_min_samples_and_edges_take_more(renderer):
     samples, z = f["samples"], f["Z"]
     background = np.isinf(z)
     assert background.mean() > 0.3
-    assert (samples[background] == 4).mean() > 0.95  # the sky is not noisy
+    # open sky (no hit within a pixel's 3x3 neighbourhood) is not noisy; a pixel beside the set takes
+    # its neighbours' spread into account, so it may go on
+    p = np.pad(background, 1, mode="edge")
+    open_sky = np.all([p[dy:dy + 36, dx:dx + 64] for dy in range(3) for dx in range(3)], axis=0)
+    assert open_sky.mean() > 0.2
+    assert (samples[open_sky] == 4).mean() > 0.95
     assert samples.max() == 32 and (samples[~background] > 4).mean() > 0.3
 
 

@@ -6,7 +6,14 @@ take ``min_samples`` more, up to ``max_samples``. The error of a pixel is the st
 mean of its samples' display luminance (the sample standard deviation over sqrt(n)), on the scale a
 viewer sees (display values in [0, 1]). (Two interleaved half-means were tried first: their
 difference is a one-degree-of-freedom estimate, and too many noisy pixels stopped early by chance.)
-A pixel's samples and decisions depend on nothing but the pixel, so the result is deterministic and
+A spread estimated from a few samples still lets a noisy pixel whose first samples happened to agree
+stop early; so the error also takes NEIGHBOUR_SHARE of the largest first-round spread in the pixel's
+3x3 neighbourhood (a fractal's noise is local: a pixel beside a noisy one is likely noisy too):
+error = max(own spread, 0.5 x neighbours' first-round spread) / sqrt(n). Measured on Fig. 3d at
+320x180 this reaches fixed 3x3's RMSE with about 20% fewer samples than 3x3 itself, where the
+pixel-only rule needed more samples than 3x3 (docs/performance.md).
+A pixel's samples and decisions depend on nothing but the pixel and its first-round neighbours (a
+region's first round also samples a one-pixel apron around it), so the result is deterministic and
 a tile, region or farm task gives the whole frame's bits.
 The mean pre-tone-map colour then gets the display transform on the device (``clbox_display3d``).
 """
@@ -27,11 +34,37 @@ SUMS = 9  # per pixel: colour sum (3), luminance sum, its squares, hit colour su
 _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 
 
+# How much of the noisiest neighbour's first-round spread a pixel assumes for itself (see the module
+# docstring). Measured with scripts/quality.py at 320x180 against 16x16-sample references (docs/performance.md).
+NEIGHBOUR_SHARE = 0.5
+
+
 def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
     """The standard error of the mean from the sum and the sum of squares of n samples (inf below 2)."""
     n = np.maximum(taken, 2).astype(np.float64)
     var = np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)
     return np.where(taken >= 2, np.sqrt(var / n), np.inf)
+
+
+def sample_spread(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
+    """The sample standard deviation of each pixel's samples (0 below 2 samples)."""
+    n = np.maximum(taken, 2).astype(np.float64)
+    return np.where(taken >= 2, np.sqrt(np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)), 0.0)
+
+
+def neighbourhood_max(values: np.ndarray) -> np.ndarray:
+    """The maximum over each pixel's 3x3 neighbourhood (edges repeated)."""
+    h, w = values.shape
+    p = np.pad(values, 1, mode="edge")
+    return np.max([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)], axis=0)
+
+
+def apron(region: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
+    """``region`` grown by one pixel on every side that is inside the image: the neighbours a
+    region's first-round decision reads, so a tile decides as the whole frame does."""
+    rx, ry, rw, rh = region
+    x0, y0 = max(rx - 1, 0), max(ry - 1, 0)
+    return x0, y0, min(rx + rw + 1, width) - x0, min(ry + rh + 1, height) - y0
 
 
 def packet_order(tw: int, th: int, pw: int, ph: int) -> np.ndarray:
@@ -53,7 +86,13 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         raise RenderError(f"render.min_samples ({lo}) must not exceed render.max_samples ({hi})")
     t_start = time.perf_counter()
     W, H = int(r.width), int(r.height)
-    rx, ry, rw, rh = region
+    # the first round also samples a one-pixel apron around the region (its neighbours), later rounds
+    # only the region: every array below covers the apron and the result is cut out of it
+    inner = region
+    rx, ry, rw, rh = apron(region, W, H)
+    cut = (slice(inner[1] - ry, inner[1] - ry + inner[3]), slice(inner[0] - rx, inner[0] - rx + inner[2]))
+    in_region = np.zeros((rh, rw), bool)
+    in_region[cut] = True
     dtype = renderer._dtype(scene)
     values, nt, stride = renderer._values(ep, scene, times, dtype, any_strata=True)
     rt = renderer.runtime
@@ -117,11 +156,18 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                 kept[nearer] = v[nearer]
         taken[active] += count
         err = error_estimate(sums[..., 3], sums[..., 4], taken)
+        if rounds == 1:  # the first round's spread of the noisiest neighbour, or of the pixel itself
+            spread = NEIGHBOUR_SHARE * neighbourhood_max(sample_spread(sums[..., 3], sums[..., 4], taken))
+            active &= in_region
+        err = np.maximum(err, spread / np.sqrt(np.maximum(taken, 1)))
         active &= (err > noise) & (taken < hi)
         j0 += count
         count = min(lo, hi - j0)
         if progress is not None:
             progress(rounds, rounds + int(active.any()))
+    sums, taken = sums[cut], taken[cut]
+    best = {p: v[cut] for p, v in best.items()}
+    rh, rw = taken.shape
     n = np.maximum(taken, 1)[..., None]
     mean = (sums[..., :3] / n).astype(np.float32)
     out: dict[str, np.ndarray] = {}
