@@ -107,3 +107,17 @@ def test_a_subset_of_passes_is_that_part_of_the_whole_render(renderer):
     whole = renderer.render(s).passes
     part = renderer.render(s, passes=("RGBA", "N")).passes
     assert sorted(part) == ["N", "RGBA"] and _same(part, {p: whole[p] for p in part})
+
+
+def test_one_first_sample_uses_its_neighbourhood(renderer):
+    """min_samples = 1: a pixel's first sample has no spread of its own, so its 3x3 neighbourhood's
+    serves: open sky stops at one sample, the set's pixels go on; tiles still equal the whole frame."""
+    s = _scene("fig1a", **{"render.width": 64, "render.height": 36, "render.min_samples": 1,
+                           "render.max_samples": 16})
+    f = renderer.render(s).passes
+    samples, background = f["samples"], np.isinf(f["Z"])
+    p = np.pad(background, 1, mode="edge")
+    open_sky = np.all([p[dy:dy + 36, dx:dx + 64] for dy in range(3) for dx in range(3)], axis=0)
+    assert open_sky.mean() > 0.2 and (samples[open_sky] == 1).mean() > 0.9  # 2 pixels from the set may go on
+    assert (samples[~background] > 1).mean() > 0.5
+    assert _same(f, Renderer(tile_size=(13, 9)).render(s).passes)

@@ -59,6 +59,15 @@ def neighbourhood_max(values: np.ndarray) -> np.ndarray:
     return np.max([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)], axis=0)
 
 
+def neighbourhood_spread(values: np.ndarray) -> np.ndarray:
+    """The standard deviation of the values in each pixel's 3x3 neighbourhood (edges repeated): what
+    a pixel with one sample assumes its own spread to be (open sky: 0; an edge: the jump across it)."""
+    h, w = values.shape
+    p = np.pad(values, 1, mode="edge")
+    stack = np.array([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)])
+    return stack.std(axis=0, ddof=1)
+
+
 def apron(region: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
     """``region`` grown by one pixel on every side that is inside the image: the neighbours a
     region's first-round decision reads, so a tile decides as the whole frame does."""
@@ -157,7 +166,11 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         taken[active] += count
         err = error_estimate(sums[..., 3], sums[..., 4], taken)
         if rounds == 1:  # the first round's spread of the noisiest neighbour, or of the pixel itself
-            spread = NEIGHBOUR_SHARE * neighbourhood_max(sample_spread(sums[..., 3], sums[..., 4], taken))
+            own = sample_spread(sums[..., 3], sums[..., 4], taken)
+            if lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
+                own = neighbourhood_spread(sums[..., 3])
+                err = own
+            spread = NEIGHBOUR_SHARE * neighbourhood_max(own)
             active &= in_region
         err = np.maximum(err, spread / np.sqrt(np.maximum(taken, 1)))
         active &= (err > noise) & (taken < hi)
