@@ -45,7 +45,7 @@ def test_dry_run_prints_the_estimate_and_writes_nothing(tmp_path):
     r = CliRunner().invoke(cli, ["animate", str(CUBE), "--dry-run", "--size", "40x24", "--frames", "0-3",
                                  "-o", str(out / "f.%04d.png")])
     assert r.exit_code == 0, r.output
-    assert "estimate: 4 frames of 40x24, aa 1: about" in r.output
+    assert "estimate: 4 frames of 40x24, aa 2: about" in r.output  # cube_rotation ships 2x2 (its shutter)
     assert not out.exists()
     r = CliRunner().invoke(cli, ["animate", str(CUBE), "--dry-run", "--no-estimate", "--frames", "0-3"])
     assert r.exit_code == 0 and "estimate:" not in r.output

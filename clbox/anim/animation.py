@@ -60,16 +60,13 @@ class Animation:
     def scene_at(self, frame: float, extra: dict[str, Any] | None = None):
         """The validated scene of one frame (track values applied, then `extra` overrides). Its errors
         name the animation file and the frame: the values came from its tracks, not from a scene file."""
-        from ..scene.loader import scene_from_dict
+        from ..scene.loader import scene_from_dict, scene_layout
+        from ..scene.overrides import merge_overrides
 
         changes = {**self.values_at(frame), **(extra or {})}
-        data = self.base.to_dict()
-        for key, value in changes.items():
-            if key.startswith("$"):
-                data.setdefault("params", {})[key[1:]] = value
-            else:
-                section, _, name = key.partition(".")
-                data[section][name] = list(value) if isinstance(value, tuple) else value
+        keyed: dict[str | tuple[str, ...], Any] = {(("params", k[1:]) if k.startswith("$") else k): v
+                                                 for k, v in changes.items()}
+        data = merge_overrides(self.base.to_dict(), keyed, scene_layout())
         try:
             return scene_from_dict(data)
         except ClboxError as err:
@@ -78,29 +75,11 @@ class Animation:
                              Source("", str(self.path or self.name))) from None
 
 
-def _key_span(text: str, key: str) -> Span:
-    for i, line in enumerate(text.split("\n"), 1):
-        stripped = line.lstrip()
-        if stripped.startswith(key) and stripped[len(key):].lstrip().startswith("="):
-            col = len(line) - len(stripped) + 1
-            return Span(i, col, i, col + len(key))
-    return Span(1, 1, 1, 2)
-
-
-def _track_span(text: str, index: int) -> Span:
-    count = -1
-    for i, line in enumerate(text.split("\n"), 1):
-        if line.strip().startswith("[[track]]"):
-            count += 1
-            if count == index:
-                return Span(i, 1, i, len(line.rstrip()) + 1)
-    return Span(1, 1, 1, 2)
-
-
 def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Animation:
     """Read and validate an animation file, every frame's scene included, so that a bad file fails
     here with its name, line and key, before anything renders; `sets` are --set overrides of the scene."""
     from ..scene.loader import parse_toml, scene_for_animation
+    from ..scene.positions import Positions
 
     path = Path(path)
     try:
@@ -122,64 +101,65 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         raise SceneError(f"{path}: not valid TOML: {err}") from None
     except (RecursionError, ValueError):  # tomllib's own limits: the scene loader locates them
         data = parse_toml(text, src)
+    spans = Positions.of(text)  # where each key is, from the scene loader's scanner
     for k in data:
         if k not in TOP_KEYS:
-            fail(f"unknown key '{k}'{did_you_mean(k, TOP_KEYS)}", _key_span(text, k))
+            fail(f"unknown key '{k}'{did_you_mean(k, TOP_KEYS)}", spans.key_span(k))
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name.replace("-", "").replace("_", "").isalnum():
         fail("name must be a simple word (letters, digits, - and _): it names the output folder",
-             _key_span(text, "name"))
+             spans.key_span("name"))
     fps = data.get("fps", 24)
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (0 < fps <= 1000):
-        fail(f"fps must be a number in (0, 1000], got {fps!r}", _key_span(text, "fps"))
+        fail(f"fps must be a number in (0, 1000], got {fps!r}", spans.key_span("fps"))
     if "frames" in data and "duration" in data:
-        fail("give frames or duration, not both", _key_span(text, "duration"))
+        fail("give frames or duration, not both", spans.key_span("duration"))
     if "frames" in data:
         frames = data["frames"]
         if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= 1_000_000:
-            fail(f"frames must be a whole number >= 1, got {frames!r}", _key_span(text, "frames"))
+            fail(f"frames must be a whole number >= 1, got {frames!r}", spans.key_span("frames"))
     elif "duration" in data:
         dur = data["duration"]
         if isinstance(dur, bool) or not isinstance(dur, (int, float)) or not (0 < dur < 1e6) or math.isnan(dur):
-            fail(f"duration must be a positive number of seconds, got {dur!r}", _key_span(text, "duration"))
+            fail(f"duration must be a positive number of seconds, got {dur!r}", spans.key_span("duration"))
         frames = max(1, round(dur * fps))
         if frames > 1_000_000:  # the limit of frames = N
             fail(f"duration must give at most 1000000 frames, got {dur!r} s at {fps!r} fps",
-                 _key_span(text, "duration"))
+                 spans.key_span("duration"))
     else:
         fail("an animation needs frames = N or duration = SECONDS")
 
     output = data.get("output")
     if isinstance(output, str) and ("\x00" in output or _too_wide(output)):
         fail(f"output must be a usable file pattern (no NUL, a frame number at most 99 digits wide), got {output!r}",
-             _key_span(text, "output"))
+             spans.key_span("output"))
     if output is not None and not (isinstance(output, str) and _numbered(output)):
         fail(f"output must be a file pattern with a frame number (%04d or ####), such as \"out/frame.%04d.png\", "
-             f"got {output!r}", _key_span(text, "output"))
+             f"got {output!r}", spans.key_span("output"))
     every = data.get("preview_every", 8)
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        fail(f"preview_every must be a whole number >= 1, got {every!r}", _key_span(text, "preview_every"))
+        fail(f"preview_every must be a whole number >= 1, got {every!r}", spans.key_span("preview_every"))
     table = data.get("set", {})
     if not isinstance(table, dict):
         fail('set must be a table: [set] with "fractal.scale" = 2.1 (or "spin" = 30) on the lines below',
-             _key_span(text, "set"))
+             spans.key_span("set"))
     tracks = data.get("track", [])
     if not isinstance(tracks, list) or not all(isinstance(t, dict) for t in tracks):
-        fail("track must be [[track]] tables, each with key = \"..\" and keys = [..]", _key_span(text, "track"))
+        fail("track must be [[track]] tables, each with key = \"..\" and keys = [..]", spans.key_span("track"))
 
     # the scene: a file (relative to this one) or an inline table, then [set], then --set
     scene_spec = data.get("scene")
     if not isinstance(scene_spec, (str, dict)):
-        fail("scene must be a file name (scene = \"paper/fig3d.toml\") or a [scene] table", _key_span(text, "scene"))
+        fail("scene must be a file name (scene = \"paper/fig3d.toml\") or a [scene] table", spans.key_span("scene"))
     base = scene_for_animation(src, scene_spec, table, sets)
 
     anim = Animation(name=name, path=path, base=base, fps=float(fps), frames=int(frames),
                      output=output, preview_every=every)
     scalar_keys = _numeric_keys(base)
     for i, t in enumerate(tracks):
-        anim.tracks.append(_track(t, i, _track_span(text, i), fail, anim, scalar_keys))
+        anim.tracks.append(_track(t, i, spans.header_span("track", i), fail, anim, scalar_keys))
     if "camera_path" in data:
-        anim.camera = _camera(data["camera_path"], fail, anim, _key_span(text, "camera_path"))
+        anim.camera = _camera(data["camera_path"], fail, anim, spans.key_span("camera_path"))
     for f in range(anim.frames):  # cheap (no kernels), and a track may break any frame
         anim.scene_at(f)
     return anim

@@ -39,6 +39,38 @@ def compile_shape(text, dim: int) -> CheckedShape:
         raise _too_deep(source) from None
 
 
+@dataclass(frozen=True)
+class CheckedScalar:
+    """A resolved number expression (``fractal.min_scale``): scalar IR, symbolic in its $params."""
+
+    expr: ir.Scalar
+    source: Source
+    span: Span  # the whole expression's
+
+    @property
+    def params(self) -> set[str]:
+        return ir.scalar_params(self.expr)
+
+
+class NotAScalarError(DslError):
+    """``compile_scalar`` was given a shape expression: callers word this one themselves (its span
+    is the expression's)."""
+
+
+def compile_scalar(text: str | Source, dim: int) -> CheckedScalar:
+    """Check a number expression (lets allowed: ``let r = 2.528 ^ 2; r / 1.502137 ^ 2``) for a dimension.
+    Raises DslError for its syntax and names, NotAScalarError if it is a shape. The one compiler of
+    ``fractal.min_scale`` (the scene loader checks it, the engine evaluates it per frame)."""
+    source = text if isinstance(text, Source) else Source(text)
+    prog = parse(source)
+    res = Resolver(source, dim)
+    res.bind_lets(prog)
+    val = res.node(prog.body)
+    if val.scalar is None:
+        raise NotAScalarError("a number expression must not be a shape", source, val.span)
+    return CheckedScalar(val.scalar, source, val.span)
+
+
 def _too_deep(source: Source | None = None) -> DslError:
     """The message for a RecursionError that got past MAX_DEPTH: no traceback, whatever recursed."""
     return DslError(f"expression nested too deeply (the limit is {MAX_DEPTH} levels)", source,
@@ -100,4 +132,5 @@ def scalar_to_text(e: ir.Scalar) -> str:
     return f"{e.name}({', '.join(scalar_to_text(a) for a in e.args)})"
 
 
-__all__ = ["CheckedShape", "compile_shape", "load_shape_file", "parse", "shape_to_text"]
+__all__ = ["CheckedScalar", "CheckedShape", "NotAScalarError", "compile_scalar", "compile_shape", "load_shape_file",
+           "parse", "shape_to_text"]

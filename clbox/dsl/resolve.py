@@ -50,16 +50,20 @@ class Resolver:
 
     # -- program ---------------------------------------------------------------------------------
     def program(self, prog: ast.Program) -> ir.Shape:
+        self.bind_lets(prog)
+        body = self.node(prog.body)
+        if body.shape is None:
+            raise self.error("a shape expression must end in a shape, not a number (e.g. cube(1))", body.span)
+        return body.shape
+
+    def bind_lets(self, prog: ast.Program) -> None:
+        """The program's let bindings, resolved in order (a shape's, or a number expression's)."""
         for let in prog.lets:
             if let.name in FUNCS or let.name in CONSTANTS or registry.lookup(let.name) or let.name in COORDS:
                 raise self.error(f"'{let.name}' is a built-in name and cannot be rebound with let", let.span)
             self.deepest = 0
             self.lets[let.name] = self.node(let.value)
             self.heights[let.name] = self.deepest
-        body = self.node(prog.body)
-        if body.shape is None:
-            raise self.error("a shape expression must end in a shape, not a number (e.g. cube(1))", body.span)
-        return body.shape
 
     # -- nodes -----------------------------------------------------------------------------------
     def node(self, n: ast.Node) -> _Val:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,11 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import ir
 from ..codegen import assemble, emit_shapes
 from ..codegen.shapes import SlotLayout
-from ..dsl import CheckedShape, compile_shape
-from ..dsl.parser import parse
-from ..dsl.resolve import Resolver
+from ..dsl import CheckedScalar, CheckedShape, NotAScalarError, compile_scalar, compile_shape
 from ..errors import DslError, RenderError, SceneError
 from ..ir.evaluate import evaluate
 from ..scene.model import Scene, vector_for_dim
@@ -249,25 +249,14 @@ def _engine_layout() -> SlotLayout:
 
 
 def _shape_signature(shape) -> str:
-    """The shape tree's structure: kinds, arity and formula shape, with every number and $param erased."""
-    from .. import ir
+    """The shape tree's structure as ``clbox.ir.structure`` defines it (kinds, tree shape, gauge formulas;
+    every number and $param erased), written out readably: ``kind[args](children)``. Not part of the
+    source (the kernel hash is the source's); render.py's pow-bound test reads the kinds in it."""
+    def text(node) -> str:
+        kind, args, children = node
+        return f"{kind}[{json.dumps(args, separators=(',', ':'))}]({','.join(text(c) for c in children)})"
 
-    def scal(e) -> str:
-        if isinstance(e, (ir.Const, ir.Param)):
-            return "#"
-        if isinstance(e, ir.Coord):
-            return f"c{e.index}"
-        if isinstance(e, ir.Unary):
-            return f"(-{scal(e.arg)})"
-        if isinstance(e, ir.Binary):
-            return f"({scal(e.left)}{e.op}{scal(e.right)})"
-        return f"{e.name}({','.join(scal(a) for a in e.args)})"
-
-    def node(n) -> str:
-        args = ",".join(scal(a) for a in n.args) if n.kind == "gauge" else str(len(n.args))
-        return f"{n.kind}[{args}]({','.join(node(c) for c in n.children)})"
-
-    return node(shape)
+    return text(ir.structure(shape))
 
 
 def compile_scene_shapes(scene: Scene) -> tuple[CheckedShape, CheckedShape]:
@@ -284,18 +273,13 @@ def _compiled(text: str, key: str, dim: int) -> CheckedShape:
 
 
 @functools.lru_cache(maxsize=256)
-def _min_scale_ir(text: str, dim: int):
-    """The resolved scalar IR of a min_scale expression (parsed once per process, as shapes are)."""
-    source = Source(text, "fractal.min_scale")
-    prog = parse(source)
-    res = Resolver(source, dim)
-    for let in prog.lets:
-        res.lets[let.name] = res.node(let.value)
-    val = res.node(prog.body)
-    if val.scalar is None:
+def _min_scale_ir(text: str, dim: int) -> CheckedScalar:
+    """The checked min_scale expression (compiled once per process, as shapes are)."""
+    try:
+        return compile_scalar(Source(text, "fractal.min_scale"), dim)
+    except NotAScalarError as err:
         raise DslError("fractal.min_scale must be \"ratio\", a number or a scalar expression such as "
-                       "\"2.528^2/1.502137^2\", not a shape", source, val.span)
-    return source, val
+                       "\"2.528^2/1.502137^2\", not a shape", err.source, err.span) from None
 
 
 def min_scale_value(scene: Scene) -> float | None:
@@ -308,14 +292,13 @@ def min_scale_value(scene: Scene) -> float | None:
     text = str(ms).strip()
     if text == "ratio":
         return None
-    source, val = _min_scale_ir(text, scene.fractal.dim)
-    from .. import ir
-    missing = sorted(ir.scalar_params(val.scalar) - set(scene.params))
+    c = _min_scale_ir(text, scene.fractal.dim)
+    missing = sorted(c.params - set(scene.params))
     if missing:
-        raise DslError(f"${missing[0]} has no value: set it in the scene's [params]", source, val.span)
-    v = float(evaluate(val.scalar, scene.params))
+        raise DslError(f"${missing[0]} has no value: set it in the scene's [params]", c.source, c.span)
+    v = float(evaluate(c.expr, scene.params))
     if not math.isfinite(v):
-        raise DslError(f"fractal.min_scale evaluates to {v}", source, val.span)
+        raise DslError(f"fractal.min_scale evaluates to {v}", c.source, c.span)
     return v
 
 

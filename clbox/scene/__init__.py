@@ -1,4 +1,6 @@
-"""Scenes: the model (frozen dataclasses mirroring docs/scenes.md) and, in loader.py, TOML files."""
+"""Scenes: the model (frozen dataclasses mirroring docs/scenes.md) and TOML files: loader.py reads
+them (composing schema, toml_syntax, positions, layering, overrides, convert, resolve and checks) and
+writer.py writes them."""
 from .model import (
     SECTIONS,
     Camera,

@@ -1,8 +1,8 @@
 """The scene model: frozen dataclasses mirroring docs/scenes.md key for key.
 
 Field names are the TOML keys, defaults are the values shown in docs/scenes.md (the paper's
-Figure 3c/3d preset). Per-field ``metadata`` tells the generic loader (clbox.scene.loader) how to
-check a value:
+Figure 3c/3d preset). Per-field ``metadata`` tells the generic loader (clbox.scene.schema reflects it,
+clbox.scene.convert checks values by it) how to check a value:
 
     "min" / "max"   inclusive numeric bounds        "choices"   the allowed values
     "len"           a vector's length: an int, or "dim" (the scene's fractal.dim)
@@ -203,35 +203,9 @@ class Scene:
         """A copy with changes: top-level fields (``fractal=Fractal(...)``, ``params={...}``) or
         dotted keys as the CLI's --set writes them, passed as a mapping: ``scene.replace(**{"fractal.scale": 2.1,
         "camera.eye": (1, 2, 3), "spin": 30})`` (a bare name that is not a field is a $param)."""
-        top: dict[str, Any] = {}
-        sections: dict[str, dict[str, Any]] = {}
-        params = dict(self.params)
-        params_changed = False
-        top_names = {f.name for f in dataclasses.fields(self)}
-        for key, value in changes.items():
-            section, dot, name = key.partition(".")
-            if dot:
-                if section == "params":
-                    params[name] = float(value)
-                    params_changed = True
-                    continue
-                if section not in SECTIONS:
-                    raise KeyError(f"unknown scene section {section!r}")
-                names = {f.name for f in dataclasses.fields(SECTIONS[section])}
-                if name not in names:
-                    raise KeyError(f"unknown key {key!r}")
-                sections.setdefault(section, {})[name] = tuple(float(v) for v in value) \
-                    if isinstance(value, (list, tuple)) else value
-            elif key in top_names:
-                top[key] = value
-            else:
-                params[key] = float(value)
-                params_changed = True
-        for section, vals in sections.items():
-            top[section] = dataclasses.replace(top.get(section, getattr(self, section)), **vals)
-        if params_changed:
-            top["params"] = {**top.get("params", {}), **params} if "params" in top else params
-        return dataclasses.replace(self, **top)
+        from .overrides import replace_scene
+
+        return replace_scene(self, changes)
 
 
 def show_value(v) -> str:
