@@ -32,15 +32,9 @@ def _min_scale(scene):
         return float(ms)
     if str(ms).strip() == "ratio":
         return None
-    from ..dsl.parser import parse
-    from ..dsl.resolve import Resolver
+    from ..dsl import compile_scalar
 
-    src = Source(str(ms), "min_scale")
-    prog = parse(src)
-    res = Resolver(src, scene.fractal.dim)
-    for let in prog.lets:
-        res.lets[let.name] = res.node(let.value)
-    return float(evaluate(res.node(prog.body).scalar, scene.params))
+    return float(evaluate(compile_scalar(Source(str(ms), "min_scale"), scene.fractal.dim).expr, scene.params))
 
 
 class Fold:
