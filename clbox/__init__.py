@@ -11,7 +11,8 @@ The public API (docs/api.md) is loaded on first use, so ``import clbox`` and ``c
 """
 from .version import __version__
 
-_API = ("Frame", "Renderer", "Scene", "Settings", "animate", "load_animation", "load_scene", "render", "verify")
+_API = ("Frame", "Renderer", "Scene", "Settings", "animate", "explore", "load_animation", "load_scene", "render",
+        "verify")
 __all__ = ["__version__", *_API]
 
 

@@ -37,7 +37,7 @@ def test_the_exported_surface_is_lazy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     names = set(eval(out.stdout))
-    assert names == {"__version__", "Frame", "Renderer", "Scene", "Settings", "animate", "load_animation",
+    assert names == {"__version__", "Frame", "Renderer", "Scene", "Settings", "animate", "explore", "load_animation",
                      "load_scene", "render", "verify"}
     import clbox
 
