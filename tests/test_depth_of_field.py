@@ -79,3 +79,35 @@ def test_a_polygonal_lens_gives_the_same_bits_everywhere_and_another_picture():
     disc = Renderer().render(s).passes
     turned = Renderer().render(hexagon.replace(**{"camera.aperture_rotation": 45.0})).passes
     assert not np.array_equal(a["RGBA"], disc["RGBA"]) and not np.array_equal(a["RGBA"], turned["RGBA"])
+
+
+def test_focus_point_focuses_at_its_depth(renderer):
+    """camera.focus_point: the lens focuses at the point's depth along the view axis, the same as
+    focus_distance at that depth (perspective); fisheye and equirect at its distance from the eye."""
+    from clbox.engine.program import DERIVED_SLOTS, camera_frame
+
+    s = _scene("fig3d", **{"render.aa": 2, "camera.aperture": 0.02})
+    eye, fwd, right, up = camera_frame(s.camera)
+    point = eye + 0.3 * fwd + 0.1 * right - 0.05 * up  # off the axis: only its depth counts
+    by_point = s.replace(**{"camera.focus_point": tuple(point)})
+    by_distance = s.replace(**{"camera.focus_distance": 0.3})
+    a, b = renderer.render(by_point).passes, renderer.render(by_distance).passes
+    assert max(float(np.abs(a[p] - b[p]).max()) for p in ("RGBA", "beauty")) < 1e-5
+    focus = DERIVED_SLOTS["FOCUS"][1]  # what the kernel's FOCUS slot gets
+    assert focus(by_point) == pytest.approx(0.3, rel=1e-12)
+    fish = by_point.replace(**{"camera.projection": "fisheye"})
+    assert focus(fish) == pytest.approx(float(np.linalg.norm(point - eye)), rel=1e-12)
+    assert renderer.render(fish, passes=("RGBA",)).passes["RGBA"].std() > 0
+
+
+@pytest.mark.parametrize("text, where, message", [
+    ("[camera]\naperture = 0.02\nfocus_distance = 2.0\nfocus_point = [1.0, 2.0, 3.0]\n", "5:1",
+     "set one of them"),
+    ("[camera]\nfocus_point = [2.828954, 2.325113, -30.0]\n", "3:1", "behind the camera"),
+    ("[camera]\nfocus_point = [1.0, 2.0]\n", "3:", "3 numbers"),
+])
+def test_bad_focus_points_are_located(tmp_scene, text, where, message):
+    path = tmp_scene(text)
+    r = CliRunner().invoke(cli, ["render", str(path), "-o", str(path.with_suffix(".png")), "-q"])
+    assert r.exit_code != 0 and f"{path}:{where}" in r.output and message in r.output, r.output
+    assert not path.with_suffix(".png").exists()

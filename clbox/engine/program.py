@@ -30,7 +30,7 @@ from ..codegen.shapes import SlotLayout
 from ..dsl import CheckedScalar, CheckedShape, NotAScalarError, compile_scalar, compile_shape
 from ..errors import DslError, RenderError, SceneError
 from ..ir.evaluate import evaluate
-from ..scene.model import Scene, vector_for_dim
+from ..scene.model import Scene, focus_depth, vector_for_dim
 from ..span import Source
 
 # The order of the engine's part of P as the first wave laid it out, kept so that the generated
@@ -146,10 +146,13 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
 
 
 def _focus(scene: Scene) -> float | None:
-    """camera.focus_distance, or (0) the target's distance: the plane a thin lens keeps sharp."""
+    """camera.focus_point's depth, else camera.focus_distance, else (0) the target's distance: the plane
+    a thin lens keeps sharp."""
     if scene.fractal.dim < 3:
         return None
     cam = scene.camera
+    if cam.focus_point:
+        return focus_depth(scene)
     if cam.focus_distance > 0:
         return cam.focus_distance
     return float(np.linalg.norm(np.subtract(cam.target, cam.eye)))

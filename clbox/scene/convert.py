@@ -113,6 +113,8 @@ def convert(kind: tuple, v: Any, key: str, loc: Loc, meta: Mapping, dim: int | N
         want = f"an array of {n} numbers" if n is not None else "an array of numbers"
         if not isinstance(v, (list, tuple)):
             raise loc.error(f"{key} must be {want}{note}, got {describe(v)}")
+        if meta.get("optional") and len(v) == 0:
+            return ()  # unset
         if n is not None and len(v) != n:
             if note and isinstance(default, tuple) and _same_vector(v, default):
                 return vector_for_dim(default, n)  # the model's (3D) default, written back out by to_dict()

@@ -6,6 +6,7 @@ clbox.scene.convert checks values by it) how to check a value:
 
     "min" / "max"   inclusive numeric bounds        "choices"   the allowed values
     "len"           a vector's length: an int, or "dim" (the scene's fractal.dim)
+    "optional"      a vector that may also be empty, [] (unset: camera.focus_point)
     "required"      the key must be present in a file (only fractal.dim)
     "number_ok"     a str field that also accepts a TOML number (min_scale)
     "slot"          the kernel reads the value as it is from this slot of the parameter buffer
@@ -78,6 +79,7 @@ class Camera:
     fov: float = _f(43.6028, min=0.01, max=179.0)
     aperture: float = _f(0.0, min=0.0, slot="APERTURE")
     focus_distance: float = _f(0.0, min=0.0)
+    focus_point: tuple[float, ...] = _f((), len=3, optional=True)
     aperture_blades: int = _f(0, min=0, max=64, slot="APERTURE_BLADES")
     aperture_rotation: float = _f(0.0)
     projection: str = _f("perspective", choices=("perspective", "fisheye", "equirect"))
@@ -251,6 +253,8 @@ def check_values(scene: "Scene") -> None:
             length = meta.get("len")
             if isinstance(v, tuple):
                 allowed = (dim, 3) if length == "dim" else (length,) if length else None
+                if allowed and meta.get("optional"):
+                    allowed = (*allowed, 0)
                 if allowed and len(v) not in allowed:
                     raise SceneError(f"{key} needs {allowed[0]} components for a {dim}D scene, got {len(v)}")
                 continue
@@ -281,6 +285,14 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
                                "a 2D frame's colours are display colours already")
     if r.denoise and scene.fractal.dim == 2:
         return "render.denoise", "render.denoise (Open Image Denoise on scene-linear light) is for 3D and 4D scenes"
+    cam = scene.camera
+    if cam.focus_point and scene.fractal.dim >= 3:
+        if cam.focus_distance > 0:
+            return "camera.focus_point", ("camera.focus_point and camera.focus_distance both say where the lens "
+                                          "focuses: set one of them (focus_distance = 0 with a focus_point)")
+        if focus_depth(scene) <= 0:
+            return "camera.focus_point", (f"camera.focus_point {list(cam.focus_point)} is behind the camera "
+                                          f"(seen from camera.eye looking at camera.target)")
     out = scene.output
     if out.view not in ("", "clbox") and scene.fractal.dim >= 3:  # the config, display and view exist
         from ..errors import RenderError
@@ -295,6 +307,19 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
             f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
             f"render.height, got {r.width}x{r.height} (e.g. {2 * r.height}x{r.height})")
     return None
+
+
+def focus_depth(scene: "Scene") -> float:
+    """How far camera.focus_point is: along the view axis (perspective: the plane the thin lens keeps
+    sharp), from the eye for fisheye and equirect (their sharp sphere)."""
+    cam = scene.camera
+    eye = [float(v) for v in cam.eye]
+    d = [float(p) - e for p, e in zip(cam.focus_point, eye)]
+    if cam.projection != "perspective":
+        return math.sqrt(sum(v * v for v in d))
+    f = [float(t) - e for t, e in zip(cam.target, eye)]
+    n = math.sqrt(sum(v * v for v in f)) or 1.0
+    return sum(a * b for a, b in zip(d, f)) / n
 
 
 def vector_for_dim(values, dim: int) -> tuple[float, ...]:
