@@ -12,7 +12,12 @@ Mpix/s the process would get from its CPU time on the device's cores (``cpu Mpix
 program is using the cores, wall-clock numbers fall and the CPU-time ones do not, and ``util`` (the
 CPU time over wall time times cores) says how much of the machine the render got.
 
-Per scene: Mpix/s (packet, scalar, ratio), fold iterations per second (from a counting build of the
+Per scene: Mpix/s (packet, scalar, ratio); for the 3D/4D rows (MARCH_ROWS) also the packet kernel with
+the march as it was before the empty-space bound and cone marching (``old``: both turned off by
+``clbox.engine.bound.disabled()``, bit for bit the earlier kernel's march) and with the bound alone,
+interleaved with the others: ``gain`` (old time over the packet time), ``bound`` (old time over the
+bound-alone time) and march steps per pixel old -> bound alone -> both (``steps``, from counting
+builds); fold iterations per second (from a counting build of the
 same kernel: every fold iteration of every live lane), the fraction of the machine's fp32 FMA peak
 that the fold loop's arithmetic reaches (flops per fold iteration counted by hand from the kernel,
 ``FOLD_FLOPS``; the peak measured here by a vector FMA micro-kernel on the same device), host
@@ -45,8 +50,11 @@ PAPER = REPO / "animations" / "paper"
 #  4D base (the same over four axes)                                                   = 69
 #  ball: 0; cube/hypercube |I| with the unit scaling: linf 2D+1.. -> 3D 25, 4D 31; squircle ~20,
 #  hexagon (atan2, floor, cos: library calls, counted as 40 flops)                      ~55
-FOLD_FLOPS = {"fig3c": 53, "fig3d": 53 + 25, "fig5a": 69 + 31 + 31, "fig3b": 36 + 20 + 55}
+FOLD_FLOPS = {"fig3c": 53, "fig3d": 53 + 25, "fig5a": 69 + 31 + 31, "fig3b": 36 + 20 + 55, "fig1a": 53}
 FOLD_ROWS = ("3c", "3d", "5a")  # the simple 3D/4D rows: where the fold loop's fraction of peak is read
+# rows also timed with the march as it was before issue 12 ("old": no empty-space bound, no cone marching)
+# and with the bound alone
+MARCH_ROWS = ("1a", "3c", "3d", "5a", "1a-full", "3c-full", "3d-full", "5a-full")
 
 
 @dataclass(frozen=True)
@@ -61,11 +69,13 @@ class BenchScene:
 
 
 SCENES = (
+    BenchScene("1a", "3D Fig 1a exterior", "fig1a.toml", (640, 360), fold="fig1a"),
     BenchScene("3c", "3D Fig 3c sphere", "fig3c.toml", (640, 360), fold="fig3c"),
     BenchScene("3d", "3D Fig 3d cube", "fig3d.toml", (640, 360), fold="fig3d"),
     BenchScene("5a", "4D Fig 5a slice", "fig5a.toml", (640, 360), fold="fig5a"),
     BenchScene("3b", "2D Fig 3b", "fig3b.toml", (1024, 1024), fold="fig3b"),
     BenchScene("3c-fine", "3D Fig 3c, scene threshold", "fig3c.toml", (640, 360), peer_threshold=False, fold="fig3c"),
+    BenchScene("1a-full", "3D Fig 1a full, 2x2 AA", "fig1a.toml", (640, 360), full=True, fold="fig1a"),
     BenchScene("3c-full", "3D Fig 3c full, 2x2 AA", "fig3c.toml", (640, 360), full=True, fold="fig3c"),
     BenchScene("3d-full", "3D Fig 3d full, 2x2 AA", "fig3d.toml", (640, 360), full=True, fold="fig3d"),
     BenchScene("5a-full", "4D Fig 5a full, 2x2 AA", "fig5a.toml", (640, 360), full=True, fold="fig5a"),
@@ -162,10 +172,25 @@ def _median(xs):
     return statistics.median(xs) if xs else float("nan")
 
 
-def _timed_render(renderer, scene):
+def march_mode(mode: str):
+    """A context for a march mode: "new" (as configured), "old" (no empty-space bound, no cone marching:
+    the march before issue 12) or "bound" (the bound alone)."""
+    import contextlib
+
+    from .engine import bound
+
+    if mode == "old":
+        return bound.disabled()
+    if mode == "bound":
+        return bound.disabled(bound=False)
+    return contextlib.nullcontext()
+
+
+def _timed_render(renderer, scene, mode: str = "new"):
     c0 = time.process_time()
     t0 = time.perf_counter()
-    f = renderer.render(scene, passes=("RGBA",))
+    with march_mode(mode):
+        f = renderer.render(scene, passes=("RGBA",))
     wall = time.perf_counter() - t0
     return f, wall, time.process_time() - c0
 
@@ -180,15 +205,24 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
         r.render(warm, passes=("RGBA",))  # build + the work-group compile, outside the timing
     _peak_rss_reset()
     rss0 = _peak_rss_mib()
-    runs: dict[str, list[tuple[float, float, float]]] = {"packet": [], "scalar": []}
+    march = b.key in MARCH_ROWS
+    modes = (("packet", packet, "new"), ("old", packet, "old"), ("bound", packet, "bound"), ("scalar", scalar, "new"))
+    runs: dict[str, list[tuple[float, float, float]]] = {m: [] for m, _, mode in modes if march or mode == "new"}
     for i in range(repeats):
-        for name, r in (("packet", packet), ("scalar", scalar)):
+        for name, r, mode in modes:
+            if name not in runs:
+                continue
             if name == "scalar" and i >= 3 and _median([s for s, _, _ in runs["scalar"]]) > 4.0:
                 continue  # a slow scalar row stops at 3 repeats (the median of those)
-            f, wall, cpu = _timed_render(r, scene)
+            f, wall, cpu = _timed_render(r, scene, mode)
             runs[name].append((f.seconds, wall, cpu))
     peak_rss = _peak_rss_mib()
     counted = counter.render(scene, passes=("RGBA",)).meta["counts"]
+    counted_by: dict[str, dict] = {}
+    if march:
+        for mode in ("old", "bound"):
+            with march_mode(mode):
+                counted_by[mode] = counter.render(scene, passes=("RGBA",)).meta["counts"]
     res = {"key": b.key, "title": b.title, "width": W, "height": H, "aa": aa, "scene": str(PAPER / b.file),
            "detail": scene.render.detail if scene.fractal.dim >= 3 else None}
     for name, rs in runs.items():
@@ -199,6 +233,13 @@ def bench_row(b: BenchScene, packet, scalar, counter, *, repeats: int, scale: fl
                      "util": cpu / (k * cores) if k > 0 else None, "host_overhead_ms": (wall - k) * 1e3,
                      "repeats": len(rs), "all_seconds": [s for s, _, _ in rs]}
     res["ratio"] = res["scalar"]["seconds"] / res["packet"]["seconds"]
+    res["march_gain"] = res["old"]["seconds"] / res["packet"]["seconds"] if march else None
+    res["bound_gain"] = res["old"]["seconds"] / res["bound"]["seconds"] if march else None
+    res["steps_per_pixel"] = counted["march_steps"] / px
+    res["fold_per_pixel"] = counted["fold_iterations"] / px
+    for mode, c in counted_by.items():
+        res[f"steps_per_pixel_{mode}"] = c["march_steps"] / px
+        res[f"fold_per_pixel_{mode}"] = c["fold_iterations"] / px
     res["cpu_ratio"] = (res["packet"]["cpu_mpix_s"] / res["scalar"]["cpu_mpix_s"]
                         if res["packet"]["cpu_mpix_s"] and res["scalar"]["cpu_mpix_s"] else None)
     iters = counted["fold_iterations"]
@@ -262,7 +303,7 @@ def _subprocess_checks(device: str | None, quick: bool) -> dict:
         "from clbox.bench import bench_scene, SCENES\n"
         "from clbox.engine import Renderer\n"
         "t1 = time.perf_counter()\n"
-        "r = Renderer(kernel=sys.argv[2]); s = bench_scene(SCENES[0], 0.05)\n"
+        "r = Renderer(kernel=sys.argv[2]); s = bench_scene(next(b for b in SCENES if b.key == '3c'), 0.05)\n"
         "t2 = time.perf_counter(); ep, built = r.program(s); t3 = time.perf_counter()\n"
         "r.render(s); t4 = time.perf_counter()\n"
         "print(json.dumps({'import_s': t1 - t0, 'build_s': t3 - t2, 'first_launch_s': t4 - t3, 'builds': r.builds}))\n"
@@ -350,7 +391,8 @@ def _still_8k(env, tmp: Path) -> dict:
         "import sys, time, json, resource; sys.path.insert(0, sys.argv[1])\n"
         "from clbox.bench import bench_scene, SCENES\n"
         "from clbox.engine import Renderer\n"
-        "s = bench_scene(SCENES[0]).replace(**{'render.width': 7680, 'render.height': 4320})\n"
+        "s = bench_scene(next(b for b in SCENES if b.key == '3c'))\n"
+        "s = s.replace(**{'render.width': 7680, 'render.height': 4320})\n"
         "t0 = time.perf_counter(); f = Renderer().render(s, passes=('RGBA',)); t = time.perf_counter() - t0\n"
         "print(json.dumps({'seconds': t, 'peak_rss_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))\n"
     )
@@ -440,7 +482,7 @@ def run_bench(json: bool = False, quick: bool = False, *, device: str | None = N
 # ---- the table ----------------------------------------------------------------------------------
 
 _COLS = ("scene", "size", "packet", "scalar", "ratio", "cpu pkt", "cpu scl", "util", "Giter/s", "%FMA",
-         "simd", "host ms", "RSS MiB")
+         "simd", "host ms", "RSS MiB", "old", "gain", "bound", "steps")
 
 
 def _header(result) -> str:
@@ -449,9 +491,12 @@ def _header(result) -> str:
             f"fp32 FMA peak {result['fma_peak_gflops']:.0f} GFLOP/s; medians of {result['repeats']}; "
             f"load {result['load_average'][0]:.2f}\n"
             "Mpix/s: wall clock (packet, scalar, ratio) and from CPU time (cpu pkt, cpu scl); util = CPU time / "
-            "(wall x cores)\n"
+            "(wall x cores);\nold: packet Mpix/s of the march before the empty-space bound and cone marching, "
+            "gain: packet over old, bound: the bound alone over old; steps: march steps per pixel, old -> bound -> "
+            "both\n"
             f"{'scene':28s} {'size':>12s} {'packet':>7s} {'scalar':>7s} {'ratio':>6s} {'cpu pkt':>7s} "
-            f"{'cpu scl':>7s} {'util':>5s} {'Giter/s':>7s} {'%FMA':>5s} {'simd':>5s} {'host ms':>7s} {'RSS MiB':>7s}")
+            f"{'cpu scl':>7s} {'util':>5s} {'Giter/s':>7s} {'%FMA':>5s} {'simd':>5s} {'host ms':>7s} {'RSS MiB':>7s} "
+            f"{'old':>7s} {'gain':>5s} {'bound':>5s} {'steps':>19s}")
 
 
 def _format_row(r) -> str:
@@ -462,7 +507,10 @@ def _format_row(r) -> str:
     return (f"{r['title']:28s} {size:>12s} {p['mpix_s']:7.3f} {s['mpix_s']:7.3f} {r['ratio']:6.2f} "
             f"{p['cpu_mpix_s'] or 0:7.3f} {s['cpu_mpix_s'] or 0:7.3f} {p['util'] or 0:5.2f} "
             f"{r['fold_iterations_per_s'] / 1e9:7.3f} {pct:>5s} {eff or 0:5.2f} {p['host_overhead_ms']:7.1f} "
-            f"{r['peak_rss_mib']:7.0f}")
+            f"{r['peak_rss_mib']:7.0f}" + (
+                f" {r['old']['mpix_s']:7.3f} {r['march_gain']:5.2f} {r['bound_gain']:5.2f} "
+                f"{r['steps_per_pixel_old']:5.1f}->{r['steps_per_pixel_bound']:5.1f}->{r['steps_per_pixel']:5.1f}"
+                if r.get("march_gain") else ""))
 
 
 def _format_fold_alone(fa) -> str:
@@ -529,6 +577,12 @@ def targets(result) -> dict:
         add(f"fold loop fraction of FMA peak, loop alone (worst {lo['key']} .. best {hi['key']})",
             100 * lo["fma_peak_fraction"], ">= 25 %", lo["fma_peak_fraction"] >= 0.25,
             "{:.1f} %% .. %.1f %%" % (100 * hi["fma_peak_fraction"]))
+    g1a = rows.get("1a", {}).get("march_gain")
+    add("cone marching + empty space first: Fig 1a exterior against the old march", g1a, ">= 1.3",
+        g1a >= 1.3 if g1a else None)
+    gin = [rows[k]["march_gain"] for k in ("3c", "3d", "5a") if rows.get(k, {}).get("march_gain")]
+    add("cone marching + empty space first: interior views 3c/3d/5a, worst against the old march",
+        min(gin) if gin else None, ">= 0.95 (no loss beyond noise)", min(gin) >= 0.95 if gin else None)
     cli = (result.get("checks") or {}).get("cli_small_render") or {}
     add("warm clbox render small frame, start to file", cli.get("warm_s"), "< 1 s",
         cli["warm_s"] < 1.0 if cli.get("warm_s") else None, "{:.2f} s")
@@ -551,7 +605,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a quarter of the pixels, 3 repeats, no 8K still")
     ap.add_argument("--device", default=None)
     ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--rows", default=None, help="comma-separated row keys (3c,3d,5a,3b,3c-fine,3c-full,...)")
+    ap.add_argument("--rows", default=None,
+                    help="comma-separated row keys (1a,3c,3d,5a,3b,3c-fine,1a-full,3c-full,...)")
     ap.add_argument("--no-checks", action="store_true", help="skip the subprocess checks (builds, CLI, 8K)")
     ap.add_argument("--save", default=None, metavar="FILE", help="also write the results as JSON to FILE")
     a = ap.parse_args(argv)

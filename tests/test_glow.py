@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clbox.engine import Renderer
+from clbox.engine import Renderer, bound
 from clbox.scene.loader import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,7 +15,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_glow_lights_misses_by_their_steps_only():
     s = load_scene(ROOT / "animations" / "paper" / "fig1a.toml").replace(
         **{"render.width": 64, "render.height": 36, "shading.fog": 0.0})
-    plain = Renderer().render(s).passes
+    # glow counts every march step of a miss, so it turns the empty-space bound off (clbox.engine.bound):
+    # the image it adds to is the unbounded march's
+    with bound.disabled():
+        plain = Renderer().render(s).passes
     glowing = s.replace(**{"shading.glow": (1.0, 0.5, 0.2, 0.8), "shading.glow_max": 30.0})
     g = Renderer().render(glowing).passes
     miss = np.isinf(plain["Z"])

@@ -142,7 +142,33 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "PROJECTION": (1, lambda s: PROJECTIONS[s.camera.projection]),
     "FISHEYE_HALF": (1, lambda s: math.radians(s.camera.fisheye_angle) / 2),
     "APERTURE_ROT": (1, lambda s: math.radians(s.camera.aperture_rotation)),
+    # empty space first: the cube and ball outside which nothing can be hit (clbox.engine.bound; 0: none)
+    "BOUND_X": (1, lambda s: _bound_slots(s)[0]),
+    "BOUND_R": (1, lambda s: _bound_slots(s)[1]),
+    # cone marching of 8x4 pixel tiles (kernels/render3d.cl): 1 on, 0 off
+    "CONE": (1, lambda s: _cone_slot(s)),
 }
+
+
+def _cone_slot(scene: Scene):
+    from .bound import cone_slot
+
+    return cone_slot(scene)
+
+
+def _bound_slots(scene: Scene):
+    from .bound import bound_slots
+
+    return bound_slots(scene_bound(scene))
+
+
+def scene_bound(scene: Scene):
+    """The scene's empty-space bound (a clbox.engine.bound.Bound: the cube and ball outside which no
+    point can be a hit, proved for its values), from its checked shapes and min_scale value."""
+    from .bound import scene_bound as prove
+
+    shape, min_shape = compile_scene_shapes(scene)
+    return prove(scene, (shape.shape, min_shape.shape), min_scale_value(scene))
 
 
 def _focus(scene: Scene) -> float | None:

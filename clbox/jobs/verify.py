@@ -7,7 +7,11 @@ since); its frame hash is the manifest's; and a fresh render, written the same w
 manifest's checksum (the writer stamps no time into headers, so it normally has) or else the same
 passes and provenance (a file from another kernel build, or one with an older clbox's timestamp).
 A mismatch reports how far the pixels differ, so a real numerical difference (another device or
-build) can be told from a changed file.
+build) can be told from a changed file. Packet kernels of any width and shape give the same pixels;
+the scalar kernel gives the same pixels as they do except where they march 8x4-pixel tiles as cones
+(interior views of images with small enough pixels, docs/performance.md "Cone marching"): there a
+frame re-rendered by the other kind of kernel differs within the march's tolerance, and is reported
+as differing.
 """
 from __future__ import annotations
 
@@ -136,7 +140,8 @@ def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> F
         return fail("same pixels, but the provenance stored in the file is not what a fresh render records", 0.0)
     why = "a fresh render has other pixels"
     if other_kernel:
-        why += f" (kernel {out.kernel_hash[:12]} here, {str(entry.get('kernel_hash'))[:12]} in the manifest)"
+        why += (f" (kernel {out.kernel_hash[:12]} here, {str(entry.get('kernel_hash'))[:12]} in the manifest; "
+                "packet and scalar kernels differ where the packet kernels march pixel tiles as cones)")
     if diff is not None:
         why += f"; largest pixel difference {diff:.3g}"
     return fail(why, diff)
