@@ -56,3 +56,20 @@ def default_expression(name: str, dim: int) -> str:
         elif spec.default is None:  # a required number: its lower bound, else 1
             parts.append(f"{spec.lo if spec.lo is not None and not spec.lo_open else 1}")
     return f"{name}({', '.join(parts)})" if parts else name
+
+
+def camera_move(path: Path, scene: Path, eyes, targets, frames: int, sets: dict, name: str = "slide") -> Path:
+    """An animation file at ``path``: ``scene`` with its camera eye and target moving linearly from
+    ``eyes[0]``/``targets[0]`` at frame 0 to ``eyes[1]``/``targets[1]`` at the last frame; ``sets``: its [set]."""
+    def vec(v) -> str:
+        return "[" + ", ".join(f"{float(x):.9f}" for x in v) + "]"
+
+    body = "\n".join(f'"{k}" = {v}' for k, v in sets.items())
+    tracks = "".join(f'''[[track]]
+key = "{key}"
+interpolation = "linear"
+keys = [[0, {vec(a)}], [{frames - 1}, {vec(b)}]]
+''' for key, (a, b) in (("camera.eye", eyes), ("camera.target", targets)))
+    path.write_text(f'name = "{name}"\nscene = "{scene.as_posix()}"\nfps = 24\nframes = {frames}\n'
+                    f'[set]\n{body}\n{tracks}')
+    return path

@@ -50,6 +50,22 @@ def renderer():
     return Renderer()
 
 
+@pytest.fixture(scope="session")
+def packet():
+    """A Renderer with the packet kernel, for tests that compare the two kernels."""
+    from clbox.engine import Renderer
+
+    return Renderer(kernel="packet")
+
+
+@pytest.fixture(scope="session")
+def scalar():
+    """A Renderer with the scalar kernel (one pixel per work-item)."""
+    from clbox.engine import Renderer
+
+    return Renderer(kernel="scalar")
+
+
 @pytest.fixture
 def tiny_anim(tmp_path):
     """The path of a fast 2D animation file (3 frames of 24x16; see _support.tiny_animation)."""

@@ -47,16 +47,6 @@ def _same(a, b, what=""):
             f"{what} {name}: {np.sum(x.view(np.uint32) != y.view(np.uint32))} values differ"
 
 
-@pytest.fixture(scope="module")
-def packet():
-    return Renderer(kernel="packet")
-
-
-@pytest.fixture(scope="module")
-def scalar():
-    return Renderer(kernel="scalar")
-
-
 class _ConingScalar(Renderer):
     """The scalar kernel built with CLBOX_CONE_SCALAR: it marches the packet kernels' cones."""
 

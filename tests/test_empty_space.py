@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clbox.engine import Renderer, bound
+from clbox.engine import bound
 from clbox.engine.bound import shape_extent
 from clbox.engine.program import camera_frame, compile_scene_shapes, scene_bound
 from clbox.engine.reference import lift
@@ -66,16 +66,6 @@ PROOF_SCENES = {
     "coarse-detail": paper("fig1a", **{"render.detail": 0.02, "render.max_distance": 60.0}),
     "few-iterations": paper("fig3c", **{"fractal.iterations": 5, "fractal.bailout": 6.0}),
 }
-
-
-@pytest.fixture(scope="module")
-def packet():
-    return Renderer(kernel="packet")
-
-
-@pytest.fixture(scope="module")
-def scalar():
-    return Renderer(kernel="scalar")
 
 
 def _outside_points(scene, b, n, rng):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _support import tiny_animation
+from _support import camera_move, tiny_animation
 from click.testing import CliRunner
 
 from clbox.anim.animation import load_animation
@@ -30,27 +30,8 @@ def _sideways(tmp_path: Path, shutter: float, frames: int = 3) -> Path:
     _, _, right, _ = camera_frame(s.camera)
     eye0, tgt0 = np.array(s.camera.eye), np.array(s.camera.target)
     eye1, tgt1 = eye0 + 0.01 * (frames - 1) * right, tgt0 + 0.01 * (frames - 1) * right
-    fmt = lambda v: "[" + ", ".join(f"{x:.9f}" for x in v) + "]"  # noqa: E731
-    path = tmp_path / f"slide{shutter}.toml"
-    path.write_text(f'''name = "slide"
-scene = "{FIG3C.as_posix()}"
-fps = 24
-frames = {frames}
-[set]
-"render.width" = 72
-"render.height" = 40
-"render.aa" = 3
-"render.shutter" = {shutter}
-[[track]]
-key = "camera.eye"
-interpolation = "linear"
-keys = [[0, {fmt(eye0)}], [{frames - 1}, {fmt(eye1)}]]
-[[track]]
-key = "camera.target"
-interpolation = "linear"
-keys = [[0, {fmt(tgt0)}], [{frames - 1}, {fmt(tgt1)}]]
-''')
-    return path
+    return camera_move(tmp_path / f"slide{shutter}.toml", FIG3C, (eye0, eye1), (tgt0, tgt1), frames,
+                       {"render.width": 72, "render.height": 40, "render.aa": 3, "render.shutter": shutter})
 
 
 def _render(task, kernel="packet"):

@@ -33,16 +33,6 @@ S4 = Scene(fractal=Fractal(dim=4, iterations=20, scale=1.948454, shape="hypercub
 SCENES = {"2d": S2, "3d-sphere": S3, "3d-cube": S3D, "4d": S4}
 
 
-@pytest.fixture(scope="module")
-def scalar():
-    return Renderer(kernel="scalar")
-
-
-@pytest.fixture(scope="module")
-def packet():
-    return Renderer(kernel="packet")
-
-
 def _same(a, b, what=""):
     assert set(a.passes) == set(b.passes)
     for name in a.passes:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from _support import camera_move
 from click.testing import CliRunner
 
 from clbox.cli import cli
@@ -176,25 +177,8 @@ def _slide(tmp_path: Path, frames: int = 3) -> Path:
     _, _, right, up = camera_frame(s.camera)
     eye0, tgt0 = np.array(s.camera.eye), np.array(s.camera.target)
     eye1, tgt1 = eye0 + 0.02 * (frames - 1) * right, tgt0 + 0.3 * (frames - 1) * up
-    fmt = lambda v: "[" + ", ".join(f"{x:.9f}" for x in v) + "]"  # noqa: E731
-    path = tmp_path / "slide.toml"
-    path.write_text(f'''name = "slide"
-scene = "{FIG3D.as_posix()}"
-fps = 24
-frames = {frames}
-[set]
-"render.width" = 96
-"render.height" = 54
-[[track]]
-key = "camera.eye"
-interpolation = "linear"
-keys = [[0, {fmt(eye0)}], [{frames - 1}, {fmt(eye1)}]]
-[[track]]
-key = "camera.target"
-interpolation = "linear"
-keys = [[0, {fmt(tgt0)}], [{frames - 1}, {fmt(tgt1)}]]
-''')
-    return path
+    return camera_move(tmp_path / "slide.toml", FIG3D, (eye0, eye1), (tgt0, tgt1), frames,
+                       {"render.width": 96, "render.height": 54})
 
 
 def test_sequence_frames_carry_rate_timecode_and_motion_vectors(tmp_path):
