@@ -394,18 +394,15 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
     grid = parse_tiles(tiles)
     overrides = _as_sets(_size_overrides(size, aa, noise, samples, (view, display, ocio), denoise)) + list(sets)
-    settings = _settings(ctx)
-    serial = executor in (None, "serial") and workers is None and scheduler is None and not settings.scheduler
-    ex = None if serial else _make_executor(ctx, executor, workers, scheduler)  # no farm imports for a plain still
-    farm = ex is not None and ex.name != "serial"
+    ex = _make_executor(ctx, executor, workers, scheduler)
+    farm = ex.name != "serial"
     try:
-        result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=settings,
+        result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=_settings(ctx),
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
                               max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting())
     finally:
-        if ex is not None:
-            ex.close()
+        ex.close()
     _took_over(result.get("took_over"))
     for note in result.get("notes", ()):
         click.echo(f"note: {note}", err=True)

@@ -6,23 +6,10 @@
 
 See docs/farm.md for running a scheduler and workers on several machines.
 """
-from importlib import import_module
+from .driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy, Rejected, Report
+from .executors import EXECUTORS, DaskExecutor, Executor, LocalExecutor, SerialExecutor, make_executor
+from .tiles import parse_tiles, stitch, tile_grid
 
-# name -> submodule, loaded on first use: a serial still that only parses --tiles does not pay for the
-# executors and the dispatcher (about 35 ms of imports)
-_WHERE = {"DEFAULT_MAX_WORKER_FAILURES": "driver", "DEFAULT_RETRIES": "driver", "Dispatcher": "driver",
-          "Policy": "driver", "Rejected": "driver", "Report": "driver", "EXECUTORS": "executors",
-          "DaskExecutor": "executors", "Executor": "executors", "LocalExecutor": "executors",
-          "SerialExecutor": "executors", "make_executor": "executors", "parse_tiles": "tiles", "stitch": "tiles",
-          "tile_grid": "tiles"}
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(import_module(f".{_WHERE[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted([*globals(), *_WHERE])
+__all__ = ["DEFAULT_MAX_WORKER_FAILURES", "DEFAULT_RETRIES", "EXECUTORS", "DaskExecutor", "Dispatcher", "Executor",
+           "LocalExecutor", "Policy", "Rejected", "Report", "SerialExecutor", "make_executor", "parse_tiles",
+           "stitch", "tile_grid"]
