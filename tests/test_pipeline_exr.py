@@ -14,6 +14,7 @@ from clbox.cli import cli
 from clbox.engine.camera_space import project, timecode, world_to_camera, world_to_ndc
 from clbox.engine.program import camera_frame
 from clbox.engine.view import scene_look
+from clbox.errors import RenderError
 from clbox.output import read_image, read_metadata, write_image
 from clbox.output.colour import srgb_encode
 from clbox.output.view import reference_look, resolve_view
@@ -146,9 +147,9 @@ def test_views_listing_and_bad_views():
     r = CliRunner().invoke(cli, ["views"])
     assert r.exit_code == 0 and ACES in r.output and "sRGB - Display" in r.output and "clbox" in r.output
     assert resolve_view("clbox") is None
-    with pytest.raises(Exception, match="no view 'Nope'.*ACES 2.0"):
+    with pytest.raises(RenderError, match="no view 'Nope'.*ACES 2.0"):
         resolve_view("Nope")
-    with pytest.raises(Exception, match="no display 'Nowhere'"):
+    with pytest.raises(RenderError, match="no display 'Nowhere'"):
         resolve_view(ACES, "Nowhere")
 
 
@@ -249,8 +250,6 @@ def test_encode_applies_a_view_to_exr_frames(tmp_path):
 
 
 def test_write_image_refuses_a_beauty_of_another_shape(tmp_path):
-    from clbox.errors import RenderError
-
     rgba = np.ones((4, 6, 4), np.float32)
     with pytest.raises(RenderError, match="'beauty'"):
         write_image(tmp_path / "a.exr", {"RGBA": rgba, "beauty": np.ones((4, 5, 4), np.float32)})

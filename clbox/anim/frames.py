@@ -108,16 +108,16 @@ def frame_hash(scene, path: Path, times=None, following=None) -> str:
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
 
 
-def _following(anim: Animation, scene: Scene, path: Path, index: int, extra: dict | None) -> Scene | None:
+def _following(anim: Animation, scene_at, scene: Scene, path: Path, index: int) -> Scene | None:
     """The next frame's scene where an EXR frame gets motion vectors: a perspective 3D/4D camera that
     moves between this frame and the next. The last frame (whose tracks end there) goes on at the speed
     it came with: its camera extrapolated from the frame before."""
     if path.suffix.lower() != ".exr" or scene.fractal.dim < 3 or scene.camera.projection != "perspective":
         return None
     if index + 1 < anim.frames or index < 1:
-        following = anim.scene_at(index + 1, extra)
+        following = scene_at(index + 1)
     else:
-        cam, before = scene.camera, anim.scene_at(index - 1, extra).camera
+        cam, before = scene.camera, scene_at(index - 1).camera
 
         def ahead(now, then):
             return tuple(2 * a - b for a, b in zip(now, then))
@@ -139,11 +139,18 @@ def plan(anim: Animation, output: str | None = None, frames: list[int] | None = 
     check_output(frame_path(pattern, 0))  # the pattern and its image format, before any folder exists
     indices = list(range(anim.frames)) if frames is None else frames
     tasks = []
+    scenes: dict[float, Scene] = {}
+
+    def scene_at(t: float) -> Scene:  # each frame's scene once: motion vectors ask for the neighbours too
+        if t not in scenes:
+            scenes[t] = anim.scene_at(t, extra)
+        return scenes[t]
+
     for i in indices:
-        scene = anim.scene_at(i, extra)
+        scene = scene_at(i)
         path = frame_path(pattern, i)
-        times = tuple(anim.scene_at(t, extra) for t in shutter_times(scene, i)) or None
-        following = _following(anim, scene, path, i, extra)
+        times = tuple(scene_at(t) for t in shutter_times(scene, i)) or None
+        following = _following(anim, scene_at, scene, path, i)
         tasks.append(FrameTask(i, scene, path, frame_hash(scene, path, times, following), times, following))
     folder = frame_path(pattern, 0).parent
     return Job(anim, pattern, folder, tasks, dict(extra or {}))

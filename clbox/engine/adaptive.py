@@ -39,33 +39,33 @@ _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 NEIGHBOUR_SHARE = 0.5
 
 
-def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
-    """The standard error of the mean from the sum and the sum of squares of n samples (inf below 2)."""
-    n = np.maximum(taken, 2).astype(np.float64)
-    var = np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)
-    return np.where(taken >= 2, np.sqrt(var / n), np.inf)
-
-
 def sample_spread(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
     """The sample standard deviation of each pixel's samples (0 below 2 samples)."""
     n = np.maximum(taken, 2).astype(np.float64)
     return np.where(taken >= 2, np.sqrt(np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)), 0.0)
 
 
-def neighbourhood_max(values: np.ndarray) -> np.ndarray:
-    """The maximum over each pixel's 3x3 neighbourhood (edges repeated)."""
+def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
+    """The standard error of the mean from the sum and the sum of squares of n samples (inf below 2)."""
+    return np.where(taken >= 2, sample_spread(s1, s2, taken) / np.sqrt(np.maximum(taken, 2)), np.inf)
+
+
+def _neighbourhood(values: np.ndarray) -> np.ndarray:
+    """(9, H, W): each pixel's 3x3 neighbourhood (edges repeated)."""
     h, w = values.shape
     p = np.pad(values, 1, mode="edge")
-    return np.max([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)], axis=0)
+    return np.array([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)])
+
+
+def neighbourhood_max(values: np.ndarray) -> np.ndarray:
+    """The maximum over each pixel's 3x3 neighbourhood."""
+    return _neighbourhood(values).max(axis=0)
 
 
 def neighbourhood_spread(values: np.ndarray) -> np.ndarray:
-    """The standard deviation of the values in each pixel's 3x3 neighbourhood (edges repeated): what
-    a pixel with one sample assumes its own spread to be (open sky: 0; an edge: the jump across it)."""
-    h, w = values.shape
-    p = np.pad(values, 1, mode="edge")
-    stack = np.array([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)])
-    return stack.std(axis=0, ddof=1)
+    """The standard deviation of the values in each pixel's 3x3 neighbourhood: what a pixel with one
+    sample assumes its own spread to be (open sky: 0; an edge: the jump across it)."""
+    return _neighbourhood(values).std(axis=0, ddof=1)
 
 
 def apron(region: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:

@@ -12,10 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import RenderError
-from ..output.colour import srgb_decode
-from ..output.view import reference_look
 from ..scene.model import Scene
-from .view import scene_look, scene_view
+from .view import picture, scene_view
 
 INPUTS = ("beauty", "background", "albedo", "N")  # what the denoiser reads
 NOISY = "noisy"  # the raw beauty, beside the denoised one
@@ -60,12 +58,8 @@ def denoise_passes(scene: Scene, passes: dict[str, np.ndarray], keep: tuple[str,
     clean[..., :3] = denoise_rgb(beauty[..., :3], passes["albedo"] * alpha, passes["N"])
     clean[..., :3] *= alpha > 0  # no light where no sample hit: the colour stays premultiplied
     clean[..., 3] = beauty[..., 3]
-    light = clean[..., :3] + passes["background"]
-    view = scene_view(scene)
-    code = reference_look(light, scene_look(scene)) if view is None else np.clip(view.apply(light), 0.0, 1.0)
-    picture = np.ones(beauty.shape, np.float32)
-    srgb_decode(code, out=picture[..., :3])
-    done = {**passes, "RGBA": picture, "beauty": clean, NOISY: beauty}
+    rgba = picture(clean[..., :3] + passes["background"], scene, scene_view(scene))
+    done = {**passes, "RGBA": rgba, "beauty": clean, NOISY: beauty}
     if keep is None:
         return done
     names = keep + ((NOISY,) if "beauty" in keep else ())

@@ -229,7 +229,7 @@ class Renderer:
             frame.passes = denoiser.denoise_passes(scene, frame.passes, wanted)
             frame.meta["denoise_seconds"] = time.perf_counter() - t0
         elif view is not None and not denoise:
-            frame.passes = apply_view(frame.passes, view, wanted)
+            frame.passes = apply_view(frame.passes, scene, view, wanted)
         frame.meta["passes"] = tuple(frame.passes)
         return frame
 

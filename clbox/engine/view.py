@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import RenderError, SceneError
 from ..output.colour import srgb_decode
-from ..output.view import Look, OcioView, resolve_view
+from ..output.view import Look, OcioView, reference_look, resolve_view
 from ..scene.model import Scene
 
 
@@ -29,12 +29,18 @@ def scene_look(scene: Scene) -> Look:
     return Look(s.tone, s.exposure, s.brightness, s.saturation, s.contrast, s.gamma)
 
 
-def apply_view(passes: dict[str, np.ndarray], view: OcioView, wanted: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """``wanted`` passes, RGBA computed by ``view`` from beauty and background (the view's code values,
-    decoded with the sRGB curve that the image writers encode with, so a PNG holds exactly them)."""
-    light = passes["beauty"][..., :3] + passes["background"]
-    code = np.clip(view.apply(light), 0.0, 1.0)
+def picture(light: np.ndarray, scene: Scene, view: OcioView | None) -> np.ndarray:
+    """The RGBA pass of scene-linear ``light`` (H, W, 3) through ``view`` (None: the reference look of the
+    scene's [shading], in float64 on the host): the view's code values decoded with the sRGB curve that
+    the image writers encode with, so a PNG holds exactly them; alpha 1."""
+    code = reference_look(light, scene_look(scene)) if view is None else np.clip(view.apply(light), 0.0, 1.0)
     rgba = np.ones(light.shape[:2] + (4,), np.float32)
     srgb_decode(code, out=rgba[..., :3])
-    out = {"RGBA": rgba}
-    return {p: out[p] if p == "RGBA" else passes[p] for p in wanted}
+    return rgba
+
+
+def apply_view(passes: dict[str, np.ndarray], scene: Scene, view: OcioView,
+               wanted: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """``wanted`` passes, RGBA computed by ``view`` from beauty and background."""
+    rgba = picture(passes["beauty"][..., :3] + passes["background"], scene, view)
+    return {p: rgba if p == "RGBA" else passes[p] for p in wanted}
