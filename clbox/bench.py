@@ -19,8 +19,9 @@ interleaved with the others: ``gain`` (old time over the packet time), ``bound``
 bound-alone time) and march steps per pixel old -> bound alone -> both (``steps``, from counting
 builds); fold iterations per second (from a counting build of the
 same kernel: every fold iteration of every live lane), the fraction of the machine's fp32 FMA peak
-that the fold loop's arithmetic reaches (flops per fold iteration counted by hand from the kernel,
-``FOLD_FLOPS``; the peak measured here by a vector FMA micro-kernel on the same device), host
+that the fold loop's arithmetic reaches (flops per fold iteration counted by hand for the loop's general
+form, ``FOLD_FLOPS``, and for what its specialised loops execute, ``FOLD_FLOPS_EXECUTED``; the peak
+measured here by a vector FMA micro-kernel on the same device), host
 overhead per frame (render() wall time minus kernel time) and peak memory (the process's peak RSS
 while the scene rendered). Once per run: cold and warm build times (a fresh process with an empty,
 then the same, PoCL cache), a small `clbox render` from process start to file written, and a
@@ -42,15 +43,25 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "animations" / "paper"
 
-# Fold-loop floating-point operations per lane-iteration, counted from kernels/mandelbox.h and the
-# shapes' generated code: an FMA counts 2, every add, multiply, divide, square root, min, max and compare
-# counts 1; loop-invariant work (a ball's constant radius, squared once) is hoisted and not counted.
+# Fold-loop floating-point operations per lane-iteration, counted by hand for the loop's general form
+# (both centres subtracted and added back, every shape as its radius |I| = rho(q)): an FMA counts 2,
+# every add, multiply, divide, square root, min, max and compare counts 1; loop-invariant work (a
+# ball's constant radius, squared once) is hoisted and not counted.
 #  3D base (box fold 12, q and q_min 6, |q|^2 and |q_min|^2 10, region tests 2, max 1, divide 1,
 #  scale q and dr 4, add centre 3, S*q + C 6, dr*|S| + 1 2, |P|^2 5, bailout 1)      = 53
 #  4D base (the same over four axes)                                                   = 69
 #  ball: 0; cube/hypercube |I| with the unit scaling: linf 2D+1.. -> 3D 25, 4D 31; squircle ~20,
 #  hexagon (atan2, floor, cos: library calls, counted as 40 flops)                      ~55
+# These are the units in which every earlier %FMA was reported, so FOLD_FLOPS stays the work of the
+# definition: since issue 12 the loop does the same work in fewer operations (centres at the origin
+# skip their subtractions, norm shapes fold by their squared gauge: no square root, one division) and
+# FOLD_FLOPS_EXECUTED counts what the loop now executes, the fraction of peak it really uses:
+#  3c (centred, balls): 53 - q, q_min 6 - |q_min|^2 5 - max 1 - add centre 3 + the tiny in |q|^2 1 = 39
+#  3d (centred, cube gauge, ball min): 39 + linf 2, x 1/h 1, g^2 1, max(g^2, tiny) 1            = 44
+#  5a (centres apart; gauges: union of ball and cube, cube min; |q|^2 and |q_min|^2 unused):
+#     69 - |q|^2 7 - |q_min|^2 7 - max 1 + ball gauge 8, cube gauges 5 + 5, min 1, max 1        = 74
 FOLD_FLOPS = {"fig3c": 53, "fig3d": 53 + 25, "fig5a": 69 + 31 + 31, "fig3b": 36 + 20 + 55, "fig1a": 53}
+FOLD_FLOPS_EXECUTED = {"fig3c": 39, "fig3d": 44, "fig5a": 74, "fig1a": 39}
 FOLD_ROWS = ("3c", "3d", "5a")  # the simple 3D/4D rows: where the fold loop's fraction of peak is read
 # rows also timed with the march as it was before issue 12 ("old": no empty-space bound, no cone marching)
 # and with the bound alone
@@ -287,8 +298,10 @@ def fold_loop_alone(renderer, b: BenchScene, peak: float, *, points: int = 1 << 
     seconds = _median(times)
     flops = FOLD_FLOPS[b.fold]
     gflops = points * FOLD_ALONE_ITERS * flops / seconds / 1e9
+    executed = FOLD_FLOPS_EXECUTED.get(b.fold)
     return {"key": b.key, "title": b.title, "points": points, "iterations": FOLD_ALONE_ITERS, "seconds": seconds,
-            "all_seconds": times, "live_fraction": live, "fold_gflops": gflops, "fma_peak_fraction": gflops / peak}
+            "all_seconds": times, "live_fraction": live, "fold_gflops": gflops, "fma_peak_fraction": gflops / peak,
+            "executed_fma_peak_fraction": gflops * executed / flops / peak if executed else None}
 
 
 def _subprocess_checks(device: str | None, quick: bool) -> dict:
@@ -518,7 +531,9 @@ def _format_fold_alone(fa) -> str:
         return f"fold loop alone, {fa['title']}: {fa['error']}"
     return (f"fold loop alone, {fa['title']:18s}: {fa['points']} points x {fa['iterations']} iterations "
             f"in {fa['seconds'] * 1e3:.1f} ms, {fa['fold_gflops']:.1f} GFLOP/s = {100 * fa['fma_peak_fraction']:.1f} "
-            f"% of peak (lanes live {100 * fa['live_fraction']:.0f} %)")
+            f"% of peak (lanes live {100 * fa['live_fraction']:.0f} %)"
+            + (f"; executed flops {100 * fa['executed_fma_peak_fraction']:.1f} %"
+               if fa.get("executed_fma_peak_fraction") else ""))
 
 
 def _footer(result) -> str:

@@ -13,20 +13,39 @@ from .runtime import get_runtime
 def shape_source(checked: CheckedShape):
     """The sampler program for one shape: its C source and slot layout."""
     prog = emit_shapes({"main": checked}, checked.dim)
-    return assemble(checked.dim, prog.source, "sample_rho.cl"), prog
+    defines = {"CLBOX_GAUGE_MAIN": 1} if "main" in prog.gauges else {}
+    return assemble(checked.dim, prog.source, "sample_rho.cl", defines), prog
+
+
+def has_gauge_form(checked: CheckedShape) -> bool:
+    """Whether the fold takes this shape in its squared-gauge form (``Primitive.gauge2``)."""
+    return "main" in emit_shapes({"main": checked}, checked.dim).gauges
 
 
 def device_rho(checked: CheckedShape, directions: np.ndarray, params: Mapping[str, float] | None = None,
                *, double: bool = False, device: str | None = None) -> np.ndarray:
     """rho(u) for each row of directions (N, dim), computed by the generated OpenCL code."""
+    return _sample(checked, directions, params, double, device, "clbox_sample_rho")
+
+
+def device_gauge2(checked: CheckedShape, points: np.ndarray, params: Mapping[str, float] | None = None,
+                  *, double: bool = False, device: str | None = None) -> np.ndarray:
+    """The squared gauge |q|^2 / rho(q)^2 at each row of points (N, dim), by the generated code the
+    fold uses for a shape in gauge form (``has_gauge_form``)."""
+    if not has_gauge_form(checked):
+        raise ValueError(f"{checked.source.text!r} has no gauge form")
+    return _sample(checked, points, params, double, device, "clbox_sample_gauge2")
+
+
+def _sample(checked: CheckedShape, rows: np.ndarray, params, double: bool, device, name: str) -> np.ndarray:
     import pyopencl as cl
 
     rt = get_runtime(device)
     source, prog = shape_source(checked)
     dtype = np.float64 if double else np.float32
     program = rt.build(source, ("-DCLBOX_DOUBLE",) if double else (), save_as="shape")
-    kernel = rt.kernel(program, "clbox_sample_rho")
-    dirs = np.ascontiguousarray(directions, dtype=dtype).reshape(-1, checked.dim)
+    kernel = rt.kernel(program, name)
+    dirs = np.ascontiguousarray(rows, dtype=dtype).reshape(-1, checked.dim)
     n = len(dirs)
     slots = prog.layout.values(params or {}, dtype)
     mf = cl.mem_flags

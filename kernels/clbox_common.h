@@ -204,6 +204,12 @@ static real clbox_hsum_lanes(lane_t v) {
 #endif
 #define MASK_TRUE ((mask_t)(-1))
 #define MASK_FALSE ((mask_t)(0))
+/* A mask_t holding whole numbers (a counter) as lanes of reals. */
+#if CLBOX_W == 1
+#define CLBOX_MASK_TO_LANE(m) ((real)(m))
+#else
+#define CLBOX_MASK_TO_LANE(m) __builtin_convertvector((m), lane_t)
+#endif
 
 #ifndef CLBOX_DIM
 #error "CLBOX_DIM must be defined before clbox_common.h"

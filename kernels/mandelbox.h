@@ -27,6 +27,7 @@ typedef struct {
     real fold, scale, abs_scale, bail2, min_scale, min_factor, abs_sm1, de_tail, z1, z2;
     real shape_c[4], min_c[4], julia[4];
     int iters, color_iters, rotate;
+    int centred;           /* both centres at the origin: the fold loop skips their subtractions */
     real rot[9];           /* row-major: 3x3 in 3D, 2x2 (first 4) in 2D; unused in 4D */
     real sl[16];           /* 4D slice map: P4 = x*sl[0..3] + y*sl[4..7] + z*sl[8..11] + sl[12..15] */
 } clbox_frac_t;
@@ -46,10 +47,12 @@ static void clbox_load_frac(clbox_frac_t *F, __global const real *restrict P) {
     F->de_tail = P[CLBOX_SL_DE_TAIL];
     F->z1 = P[CLBOX_SL_Z1];
     F->z2 = P[CLBOX_SL_Z2];
+    F->centred = 1;
     for (int k = 0; k < 4; k++) {
         F->shape_c[k] = P[CLBOX_SL_SHAPE_C + k];
         F->min_c[k] = P[CLBOX_SL_MIN_C + k];
         F->julia[k] = P[CLBOX_SL_JULIA + k];
+        F->centred = F->centred && F->shape_c[k] == (real)0 && F->min_c[k] == (real)0;
     }
     F->iters = (int)P[CLBOX_SL_ITERS];
     F->color_iters = (int)P[CLBOX_SL_COLOR_ITERS];
@@ -150,25 +153,83 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
 #undef E_
 
 #if CLBOX_DIM >= 3
+/* The fold's region tests and its factors, from the radius |I| or |K| (clbox_rho_*) or, where the
+ * generated code has one (CLBOX_GAUGE_MAX / CLBOX_GAUGE_MIN), the squared gauge g^2 = |q|^2 / |I|^2
+ * (clbox_gauge2_*): for the norm shapes (cube: g = max|q_i| / h) it needs no square root and no
+ * division, so |q| < |I| is g^2 < 1 and I^2 / |q|^2 is 1 / g^2. Each shape gives its region test and
+ * the numerator and denominator of its factor (one division per lane for all the regions):
+ * inside the inversion shape R = I^2 / |q|^2 = num_max / den_max; inside the min shape the constant
+ * min_scale, or (CLBOX_MIN_RATIO) I^2 / K^2 = CLBOX_RATIO_NUM_ / CLBOX_RATIO_DEN_ (I^2 = |q|^2 / g^2,
+ * K^2 = |q_m|^2 / g_m^2 for a shape in gauge form). */
+#ifdef CLBOX_GAUGE_MAX
+#define CLBOX_MAX_TERMS_(q, r2)                                                             \
+    const lane_t g2 = clbox_gauge2_max(q, P);                                               \
+    const mask_t below_max = g2 < (real)1;                                                  \
+    const lane_t num_max = L(1), den_max = L_FMAX(g2, L(REAL_TINY));
+#else
+#define CLBOX_MAX_TERMS_(q, r2)                                                             \
+    const lane_t I = clbox_rho_max(q, P);                                                   \
+    const lane_t num_max = I * I;                                                           \
+    const mask_t below_max = (r2) < num_max;                                                \
+    const lane_t den_max = (r2); /* never 0: clbox_norm2_tiny */
+#endif
+#ifdef CLBOX_GAUGE_MIN
+#define CLBOX_MIN_TERMS_(qm, m2)                                                            \
+    const lane_t gm2 = clbox_gauge2_min(qm, P);                                             \
+    const mask_t in_min = gm2 < (real)1;
+#else
+#define CLBOX_MIN_TERMS_(qm, m2)                                                            \
+    const lane_t K = clbox_rho_min(qm, P);                                                  \
+    const lane_t K2 = K * K;                                                                \
+    const mask_t in_min = (m2) < K2;
+#endif
+#if defined(CLBOX_GAUGE_MAX) && defined(CLBOX_GAUGE_MIN)
+/* I^2 / K^2 = gm2 r2 / (g2 m2) */
+#define CLBOX_RATIO_NUM_ (gm2 * r2)
+#define CLBOX_RATIO_DEN_ L_FMAX(g2 * m2, L(REAL_TINY))
+#elif defined(CLBOX_GAUGE_MAX)
+/* I^2 / K^2 = r2 / (g2 K2) */
+#define CLBOX_RATIO_NUM_ r2
+#define CLBOX_RATIO_DEN_ L_FMAX(g2 * K2, L(REAL_TINY))
+#elif defined(CLBOX_GAUGE_MIN)
+/* I^2 / K^2 = I2 gm2 / m2 */
+#define CLBOX_RATIO_NUM_ (num_max * gm2)
+#define CLBOX_RATIO_DEN_ L_FMAX(m2, L(REAL_TINY))
+#else
+#define CLBOX_RATIO_NUM_ num_max
+#define CLBOX_RATIO_DEN_ K2
+#endif
+
+/* |q|^2 + REAL_TINY with the roundings of v_dot (clang contracts x*x + y*y + ... into FMAs from the
+ * right: fma(z, z, fma(x, x, y*y))), the tiny added to the first product: the same value as v_dot's
+ * wherever |q|^2 is above ~1e-31, and never 0, so the divisions by it need no max(r2, tiny) on the fold
+ * loop's critical path. */
+#if CLBOX_DIM == 3
+#define clbox_norm2_tiny(q) (((q).x * (q).x + ((q).y * (q).y + (real)REAL_TINY)) + (q).z * (q).z)
+#else
+#define clbox_norm2_tiny(q) ((((q).x * (q).x + ((q).y * (q).y + (real)REAL_TINY)) + (q).z * (q).z) + (q).w * (q).w)
+#endif
+
 /* Shape fold about the inversion centre (3D/4D): scales p and *dr by the same factor R, chosen per lane
  * by region (inside the min shape / inside the inversion shape / outside: R = 1, exact). One division
- * per lane: R = I^2 / (K^2 or |q|^2). */
+ * per lane. `centred` (a constant where it is inlined): both centres are the origin, so q = q_m = p and
+ * the subtractions and the add-back are left out (x - 0 = x; only the sign of a zero can differ). */
 CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_t sc, vec_t mc,
-                                __global const real *restrict P) {
-    vec_t q = v_sub(p, sc);
-    vec_t qm = v_sub(p, mc);
-    lane_t r2 = v_dot(q, q);
-    lane_t m2 = v_dot(qm, qm);
-    lane_t K = clbox_rho_min(qm, P);
-    lane_t K2 = K * K;
-    mask_t in_min = m2 < K2;
+                                __global const real *restrict P, const int centred) {
+    vec_t q = centred ? p : v_sub(p, sc);
+    vec_t qm = centred ? p : v_sub(p, mc);
+    lane_t r2 = clbox_norm2_tiny(q);
+    lane_t m2 = centred ? r2 : v_dot(qm, qm);
+    CLBOX_MIN_TERMS_(qm, m2)
 #if CLBOX_W == 1
     /* The scalar kernel branches (speculation hides the division's latency outside the shapes and the
      * shape function is skipped where it is not needed); the arithmetic is the packet kernel's. */
     if (in_min) {
 #ifdef CLBOX_MIN_RATIO
-        lane_t I = clbox_rho_max(q, P);
-        lane_t R = (I * I) / K2;
+        CLBOX_MAX_TERMS_(q, r2)
+        (void)below_max;
+        (void)den_max;
+        lane_t R = CLBOX_RATIO_NUM_ / CLBOX_RATIO_DEN_;
         R = R * F->min_factor;
 #else
         lane_t R = F->min_scale * F->min_factor;
@@ -176,41 +237,59 @@ CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_
         q = v_muls(q, R);
         *dr = *dr * R;
     } else {
-        lane_t I = clbox_rho_max(q, P);
-        lane_t I2 = I * I;
-        if (r2 < I2) {
-            lane_t R = I2 / L_FMAX(r2, L(REAL_TINY));
+        CLBOX_MAX_TERMS_(q, r2)
+        if (below_max) {
+            lane_t R = num_max / den_max;
             q = v_muls(q, R);
             *dr = *dr * R;
         }
     }
-    return v_add(q, sc);
+    return centred ? q : v_add(q, sc);
 #else
 #ifdef CLBOX_MIN_RATIO
-    lane_t I = clbox_rho_max(q, P);
-    lane_t I2 = I * I;
+    CLBOX_MAX_TERMS_(q, r2)
 #else
-    /* the constant min scale needs |I| only outside the min shape: skip it when no lane is there */
-    lane_t I2 = L(0);
+    /* the constant min scale needs the inversion shape only outside the min shape: skip it when no
+     * lane is there (every lane's factor is then the constant) */
+#ifdef CLBOX_GAUGE_MAX
+    lane_t g2 = L(1), num_max = L(1);
+    if (L_ANY(!in_min)) g2 = clbox_gauge2_max(q, P);
+    const mask_t below_max = g2 < (real)1;
+    const lane_t den_max = L_FMAX(g2, L(REAL_TINY));
+#else
+#ifdef CLBOX_CONSTANT_MAX
+    /* the same radius in every direction (a ball): computed unconditionally, so hoisted out of the loop */
+    const lane_t I = clbox_rho_max(q, P);
+    const lane_t num_max = I * I;
+#else
+    lane_t num_max = L(0);
     if (L_ANY(!in_min)) {
         lane_t I = clbox_rho_max(q, P);
-        I2 = I * I;
+        num_max = I * I;
     }
 #endif
-    mask_t in_max = !in_min & (r2 < I2);
+    const mask_t below_max = r2 < num_max;
+    const lane_t den_max = r2;
+#endif
+#endif
+    mask_t in_max = !in_min & below_max;
 #ifdef CLBOX_MIN_RATIO
-    lane_t R = I2 / L_SEL(in_min, K2, L_FMAX(r2, L(REAL_TINY))); /* q = 0 stays 0: no NaN */
+    lane_t R = L_SEL(in_min, CLBOX_RATIO_NUM_, num_max) / L_SEL(in_min, CLBOX_RATIO_DEN_, den_max); /* q = 0 stays 0: no NaN */
     R = L_SEL(in_min, R * F->min_factor, R);
 #else
-    lane_t R = I2 / L_FMAX(r2, L(REAL_TINY));
+    lane_t R = num_max / den_max;
     R = L_SEL(in_min, L(F->min_scale * F->min_factor), R);
 #endif
     R = L_SEL(in_min | in_max, R, L(1)); /* outside: R = 1, q * 1 = q exactly */
     q = v_muls(q, R);
     *dr = *dr * R;
-    return v_add(q, sc);
+    return centred ? q : v_add(q, sc);
 #endif
 }
+#undef CLBOX_MAX_TERMS_
+#undef CLBOX_MIN_TERMS_
+#undef CLBOX_RATIO_NUM_
+#undef CLBOX_RATIO_DEN_
 
 /* Trap lanes: running min of (|x|, |y|, |z|, |P|^2) after the box fold. */
 typedef struct { lane_t x, y, z, w; } clbox_trap_t;
@@ -224,7 +303,7 @@ CLBOX_FN clbox_trap_t clbox_trap_start(void) {
 /* One fold iteration of the live lanes `act`: rotate, box fold, (trap), shape fold, scale and add c;
  * then the bailout test. Lanes not in `act` keep p, dr and r2; `act` loses the lanes that bail out. */
 #if CLBOX_DIM == 3
-#define CLBOX_ROTATE_ if (rotate) q = clbox_rotate(q, F->rot);
+#define CLBOX_ROTATE_ q = clbox_rotate(q, F->rot);
 #else
 #define CLBOX_ROTATE_
 #endif
@@ -239,23 +318,23 @@ CLBOX_FN clbox_trap_t clbox_trap_start(void) {
 #define CLBOX_COUNT_
 #endif
 #if CLBOX_W == 1
-#define CLBOX_COMMIT_ p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2); it += L_SEL(act, L(1), L(0));
+#define CLBOX_COMMIT_ p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2); it += act;
 #else
 #define CLBOX_COMMIT_                                                                       \
     p = v_sel(act, q, p);                                                                   \
     dr = L_SEL(act, ndr, dr);                                                               \
     r2 = v_dot(p, p);                                                                       \
     act = act & !(r2 > bail2);                                                              \
-    it += L_SEL(act, L(1), L(0));
+    it -= act; /* an integer counter: a live lane's mask is -1 */
 #endif
-#define CLBOX_FOLD_STEP_(TRAP)                                                              \
+#define CLBOX_FOLD_STEP_(TRAP, ROTATE, CENTRED)                                             \
     {                                                                                       \
         vec_t q = p;                                                                        \
-        CLBOX_ROTATE_                                                                       \
+        ROTATE                                                                              \
         q = clbox_box_fold(q, fold);                                                        \
         TRAP                                                                                \
         lane_t ndr = dr;                                                                    \
-        q = clbox_shape_fold(q, &ndr, F, sc, mc, P);                                        \
+        q = clbox_shape_fold(q, &ndr, F, sc, mc, P, CENTRED);                               \
         q = v_fmas(q, L(scale), c);                                                         \
         ndr = ndr * abs_scale + (real)1;                                                    \
         CLBOX_COUNT_                                                                        \
@@ -283,23 +362,36 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
     clbox_trap_t t = *trap;
     lane_t dr = L(1);
     lane_t r2 = v_dot(p, p);
-    lane_t it = L(0);
+    mask_t it = MASK_FALSE; /* iterations, counted in the mask's integers (one instruction a step) */
     mask_t act = live;
 #ifdef CLBOX_COUNT
     work->de += L_SEL(live, L(1), L(0));
     work->calls += (real)1;
 #endif
     int i = 0;
-    for (; i < ci; i++) {
-        if (!L_ANY(act)) break;
-        CLBOX_FOLD_STEP_(CLBOX_TRAP_)
-    }
-    for (; i < n; i++) {
-        if (!L_ANY(act)) break;
-        CLBOX_FOLD_STEP_()
+    /* Two copies of the loops: the common case (centres at the origin, no per-iteration rotation) with
+     * neither in its body, and the general one; the same arithmetic, so the same bits. */
+    if (F->centred && !rotate) {
+        for (; i < ci; i++) {
+            if (!L_ANY(act)) break;
+            CLBOX_FOLD_STEP_(CLBOX_TRAP_, , 1)
+        }
+        for (; i < n; i++) {
+            if (!L_ANY(act)) break;
+            CLBOX_FOLD_STEP_(, , 1)
+        }
+    } else {
+        for (; i < ci; i++) {
+            if (!L_ANY(act)) break;
+            CLBOX_FOLD_STEP_(CLBOX_TRAP_, if (rotate) { CLBOX_ROTATE_ }, 0)
+        }
+        for (; i < n; i++) {
+            if (!L_ANY(act)) break;
+            CLBOX_FOLD_STEP_(, if (rotate) { CLBOX_ROTATE_ }, 0)
+        }
     }
     *trap = t;
-    *iters = it;
+    *iters = CLBOX_MASK_TO_LANE(it);
     return (L_SQRT(r2) - F->abs_sm1) / L_ABS(dr) - F->de_tail;
 }
 

@@ -17,3 +17,22 @@ __kernel void clbox_sample_rho(__global const real *restrict dirs, __global real
 #endif
     out[i] = L_LANE(clbox_rho_main(q, P), 0);
 }
+
+#ifdef CLBOX_GAUGE_MAIN
+/* The shape's squared gauge (|q|^2 / rho^2, the fold's form of a norm shape) at points, not directions:
+ * packed DIM reals apiece, as above. */
+__kernel void clbox_sample_gauge2(__global const real *restrict pts, __global real *restrict out,
+                                  __global const real *restrict P, const int n) {
+    int i = get_global_id(0);
+    if (i >= n) return;
+    __global const real *d = pts + i * CLBOX_DIM;
+#if CLBOX_DIM == 2
+    vec_t q = v_make(d[0], d[1]);
+#elif CLBOX_DIM == 3
+    vec_t q = v_make(d[0], d[1], d[2]);
+#else
+    vec_t q = v_make(d[0], d[1], d[2], d[3]);
+#endif
+    out[i] = L_LANE(clbox_gauge2_main(q, P), 0);
+}
+#endif

@@ -162,6 +162,8 @@ class ShapeProgram:
     source: str
     layout: SlotLayout
     entries: dict[str, str]
+    gauges: dict[str, str] = field(default_factory=dict)  # name -> clbox_gauge2_<name>, where emitted
+    constant: frozenset[str] = frozenset()  # the shapes whose radius is the same in every direction
 
     @property
     def params(self) -> set[str]:
@@ -176,10 +178,11 @@ class _Emitter:
         self.out: list[str] = []
         self.count = 0
 
-    def node(self, node: ir.Shape, source: Source) -> str:
+    def node(self, node: ir.Shape, source: Source) -> tuple[str, str | None]:
+        """The node's radius function and, where it and every child have one, its squared gauge."""
         kids = [self.node(c, source) for c in node.children]
         prim = registry.REGISTRY[node.kind]
-        fname = f"clbox_s{self.count}"
+        n = self.count
         self.count += 1
         leaves: list[ir.Scalar] = []
         offset = self.layout.size
@@ -189,13 +192,24 @@ class _Emitter:
         else:
             self.layout.size += prim.slot_count(self.dim)
         self.layout.entries.append(_SlotEntry(offset, node, prim, source, leaves))
-        ctx = _Ctx(self.dim, self.vec, offset, kids, node, leaves)
-        body = prim.emit(ctx)
         line = node.span.line + source.line_offset if node.span else 1
-        fname_file = _SAFE_NAME.sub("_", source.name) or "expr"
-        self.out.append(f"#line {line} \"{fname_file}\"\n"
-                        f"CLBOX_FN lane_t {fname}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
-        return fname
+        where = f"#line {line} \"{_SAFE_NAME.sub('_', source.name) or 'expr'}\"\n"
+        body = prim.emit(_Ctx(self.dim, self.vec, offset, [k[0] for k in kids], node, leaves))
+        self.out.append(f"{where}CLBOX_FN lane_t clbox_s{n}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
+        gauge = None
+        if prim.gauge2 is not None and all(k[1] for k in kids):
+            body = prim.gauge2(_Ctx(self.dim, self.vec, offset, [k[1] or "" for k in kids], node, leaves))
+            gauge = f"clbox_g{n}"
+            self.out.append(f"{where}CLBOX_FN lane_t {gauge}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
+        return f"clbox_s{n}", gauge
+
+
+def _radius_varies(node: ir.Shape) -> bool:
+    """Whether the radius depends on the direction: a tree of balls alone (under scale, rotate,
+    union, ...) has a constant radius, whose form (I^2 / |q|^2, I hoisted) beats the gauge's."""
+    if not node.children:
+        return node.kind != "ball"
+    return any(_radius_varies(c) for c in node.children)
 
 
 def _chain(fn: str):
@@ -304,21 +318,29 @@ class _Ctx:
 
 def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout | None = None) -> ShapeProgram:
     """C functions ``clbox_rho_<name>(vec_t q, P)`` for each named shape, guarded against q = 0
-    and non-finite results, plus the slot layout (appended to the engine's reserved one)."""
+    and non-finite results, plus the slot layout (appended to the engine's reserved one); and
+    ``clbox_gauge2_<name>(vec_t q, P)`` (the squared gauge, ``Primitive.gauge2``) for the shapes
+    whose every node has one and whose radius varies with the direction."""
     layout = layout or SlotLayout()
     layout.dim = dim
     em = _Emitter(dim, layout)
     entries: dict[str, str] = {}
+    gauges: dict[str, str] = {}
     for name, checked in shapes.items():
         if not name.isidentifier():
             raise ValueError(f"bad entry name {name!r}")
         if checked.dim != dim:
             raise ValueError(f"shape {name} was checked for {checked.dim}D, not {dim}D")
-        root = em.node(checked.shape, checked.source)
+        root, gauge = em.node(checked.shape, checked.source)
         entry = f"clbox_rho_{name}"
         em.out.append(f"CLBOX_FN lane_t {entry}(vec_t q, __global const real *restrict P) "
                       f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
         entries[name] = entry
+        if gauge and _radius_varies(checked.shape):
+            gauges[name] = f"clbox_gauge2_{name}"
+            em.out.append(f"CLBOX_FN lane_t {gauges[name]}(vec_t q, __global const real *restrict P) "
+                          f"{{ return {gauge}(q, P); }}\n")
     code = "".join(em.out)
     code += "#line 1 \"clbox-kernel\"\n"
-    return ShapeProgram(code, layout, entries)
+    constant = frozenset(name for name, checked in shapes.items() if not _radius_varies(checked.shape))
+    return ShapeProgram(code, layout, entries, gauges, constant)

@@ -360,6 +360,10 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
         defines["CLBOX_JULIA"] = 1
     if st.ratio:
         defines["CLBOX_MIN_RATIO"] = 1
+    for name in prog.gauges:  # the shape fold takes these shapes in their squared-gauge form
+        defines[f"CLBOX_GAUGE_{name.upper()}"] = 1
+    for name in prog.constant:  # and these radii out of the loop (the same in every direction)
+        defines[f"CLBOX_CONSTANT_{name.upper()}"] = 1
     defines["CLBOX_W"] = cfg.lanes
     defines["CLBOX_PW"] = cfg.pw
     defines["CLBOX_PH"] = cfg.ph

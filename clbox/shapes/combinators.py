@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from .registry import ParamSpec, Primitive, register
+from .registry import ParamSpec, Primitive, inv2, register
 
 _SHAPES = ParamSpec("shapes", kind="shapes")
 
@@ -29,12 +29,14 @@ def _fold_ref(np_fn):
 register(Primitive(
     name="union", params=[_SHAPES], category="combinator",
     emit=lambda c: _fold("L_MAX", c), reference=_fold_ref(np.maximum),
+    gauge2=lambda c: _fold("L_MIN", c),  # the largest radius is the smallest gauge
     doc="union of star shapes: the largest radius in each direction (also written a | b)",
 ))
 
 register(Primitive(
     name="intersect", params=[_SHAPES], category="combinator",
     emit=lambda c: _fold("L_MIN", c), reference=_fold_ref(np.minimum),
+    gauge2=lambda c: _fold("L_MAX", c),
     doc="intersection of star shapes: the smallest radius in each direction (also written a & b)",
 ))
 
@@ -53,6 +55,7 @@ register(Primitive(
     params=[ParamSpec("s", kind="shape"), ParamSpec("k", default=1.0, lo=0.0, lo_open=True, doc="factor")],
     category="transform",
     emit=lambda c: f"return {c.slot(0)} * {c.child(0)};",
+    gauge2=lambda c: f"return {c.child(0)} * {inv2(c.slot(0))};",
     reference=lambda q, v, kids, dim, **_: v[0] * kids[0](q),
     doc="the shape s enlarged by the factor k about its centre",
 ))
@@ -103,7 +106,7 @@ def _rotate_ref(q, v, kids, dim, **_):
 
 register(Primitive(
     name="rotate", params=_rotate_params, category="transform",
-    emit=_rotate_emit, reference=_rotate_ref,
+    emit=_rotate_emit, reference=_rotate_ref, gauge2=_rotate_emit,
     pack=lambda dim, v: rotation_matrix(dim, v).reshape(-1).tolist(),
     nslots=lambda dim: dim * dim,
     doc="the shape s evaluated at the rotated point, exactly as the reference shaders do: "

@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 
 from .planar import SIZE
-from .registry import ParamSpec, Primitive, norm, register
+from .registry import ParamSpec, Primitive, inv, norm, register, squared
 
 FOUR_D = frozenset({4})
 
@@ -32,6 +32,7 @@ register(Primitive(
     params=[ParamSpec("h", default=1.0, **SIZE, doc="inradius (centre to facet)")],
     # The tesseract |x_i| <= h intersected with the 16-cell L1 <= 2h.
     emit=lambda c: f"return {c.slot(0)} * v_len(q) / L_MAX(clbox_linf(q), (real)0.5 * clbox_l1(q));",
+    gauge2=lambda c: squared(f"L_MAX(clbox_linf(q), (real)0.5 * clbox_l1(q)) * {inv(c.slot(0))}"),
     reference=_cell24_ref,
     doc="the 24-cell with inradius h: the tesseract of half-side h cut by the 16-cell L1 <= 2h, with its "
         "24 vertices at the permutations of (+-h, +-h, 0, 0) (circumradius h*sqrt(2))",

@@ -5,13 +5,14 @@ from typing import Any
 
 import numpy as np
 
-from .registry import ParamSpec, Primitive, l1, linf, norm, register
+from .registry import ParamSpec, Primitive, inv, inv2, l1, linf, norm, register, squared
 
 _POS: dict[str, Any] = dict(lo=0.0, lo_open=True)
 
 register(Primitive(
     name="ball", params=[ParamSpec("r", default=1.0, **_POS, doc="radius")],
     emit=lambda c: f"return {c.lane(c.slot(0))};",
+    gauge2=lambda c: f"return v_dot(q, q) * {inv2(c.slot(0))};",
     reference=lambda q, v, kids, dim, **_: np.full(len(q), v[0]),
     doc="circle / sphere / hypersphere of radius r: plain sphere inversion",
     aliases={"circle": {2}, "sphere": {3}, "hypersphere": {4}},
@@ -20,6 +21,7 @@ register(Primitive(
 register(Primitive(
     name="cube", params=[ParamSpec("h", default=1.0, **_POS, doc="half-side")],
     emit=lambda c: f"return {c.slot(0)} * v_len(q) / clbox_linf(q);",
+    gauge2=lambda c: squared(f"clbox_linf(q) * {inv(c.slot(0))}"),
     reference=lambda q, v, kids, dim, **_: v[0] * norm(q) / linf(q),
     doc="square / cube / tesseract of half-side h (the paper's cube inversion: |I| = h|q|/max|q_i|)",
     aliases={"square": {2}, "hypercube": {4}},
@@ -29,6 +31,7 @@ register(Primitive(
     name="cross",
     params=[ParamSpec("h", default=1.0, **_POS, doc="vertex radius (vertices at distance h on the axes)")],
     emit=lambda c: f"return {c.slot(0)} * v_len(q) / clbox_l1(q);",
+    gauge2=lambda c: squared(f"clbox_l1(q) * {inv(c.slot(0))}"),
     reference=lambda q, v, kids, dim, **_: v[0] * norm(q) / l1(q),
     doc="L1 ball |x|_1 <= h: diamond / octahedron / 16-cell with vertices on the axes at distance h "
         "(h is the vertex radius; octahedron(h) is the same solid given by its inradius)",

@@ -87,6 +87,7 @@ class EmitContext(Protocol):
     def slot(self, i: int) -> str: ...  # C expression reading packed slot i of this node (a real)
     def lane(self, expr: str) -> str: ...  # a real C expression widened to lane_t
     def child(self, j: int, q: str = "q") -> str: ...  # C expression: radius of child j at point q
+    # (in a gauge2 emitter: the squared gauge of child j at point q)
     def children(self) -> int: ...
     def formula(self, q: str = "q") -> str: ...  # gauge: C expression of the formula at point q
 
@@ -95,7 +96,12 @@ class EmitContext(Protocol):
 class Primitive:
     """A shape. ``emit`` returns C statements over ``q`` (this node's point, never zero) that
     ``return`` the radial distance rho(q/|q|). ``reference`` computes the same in float64 NumPy from
-    the user-facing values (not the packed slots), so the two are independent implementations."""
+    the user-facing values (not the packed slots), so the two are independent implementations.
+
+    ``gauge2`` (optional) returns the same shape as its squared gauge g(q)^2, g = |q| / rho(q), for any
+    point q (not made unit): the fold needs only I^2/|q|^2 = 1/g^2 and the test |q| < I, i.e. g^2 < 1,
+    and for the norm shapes (cube: g = max|q_i|/h) that is a few min/max and one multiply where the
+    radius form needs |q| (a square root) and a division, both on the fold loop's critical path."""
 
     name: str
     params: Callable[[int], Sequence[ParamSpec]] | Sequence[ParamSpec]
@@ -107,6 +113,7 @@ class Primitive:
     doc: str = ""
     category: str = "primitive"  # primitive | combinator | transform
     aliases: dict[str, Set[int]] = field(default_factory=dict)  # name -> dims it is valid in
+    gauge2: Callable[[EmitContext], str] | None = None  # C statements returning g(q)^2 (see above)
 
     def params_for(self, dim: int) -> tuple[ParamSpec, ...]:
         return tuple(self.params(dim) if callable(self.params) else self.params)
@@ -152,6 +159,21 @@ def lookup(name: str) -> tuple[Primitive, frozenset[int]] | None:
         kind, dims = ALIASES[name]
         return REGISTRY[kind], dims
     return None
+
+
+def inv(slot: str) -> str:
+    """1/slot as a lane (loop-invariant: the compiler hoists it out of the fold loop)."""
+    return f"L((real)1 / {slot})"
+
+
+def inv2(slot: str) -> str:
+    """1/slot^2 as a lane (loop-invariant)."""
+    return f"L((real)1 / ({slot} * {slot}))"
+
+
+def squared(expr: str) -> str:
+    """C statements returning the square of a gauge expression."""
+    return f"lane_t g = {expr}; return g * g;"
 
 
 def all_names() -> list[str]:

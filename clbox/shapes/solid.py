@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .planar import EXPONENT, SIZE, gielis_log_c, gielis_ref, lit
-from .registry import ParamSpec, Primitive, norm, register
+from .registry import ParamSpec, Primitive, inv, norm, register, squared
 
 THREE_D = frozenset({3})
 PHI = (1.0 + math.sqrt(5.0)) / 2.0
@@ -52,6 +52,16 @@ def _normals_emit(normals, paired: bool):
         for n in normals[1:]:
             body += f"d = L_MAX(d, {term(n)}); "
         return body + f"return {c.slot(0)} * v_len(q) / d;"
+    return emit
+
+
+def _normals_gauge2(normals, paired: bool):
+    """g = max_n (q . n) / h, squared."""
+    radius = _normals_emit(normals, paired)
+
+    def emit(c) -> str:
+        body = radius(c)
+        return body[:body.rindex("return")] + squared(f"d * {inv(c.slot(0))}")
     return emit
 
 
@@ -112,6 +122,8 @@ register(Primitive(
     emit=lambda c: (f"vec_t d = v_div(v_abs(q), "
                     f"v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
                     f"return v_len(q) / v_hmax(d);"),
+    gauge2=lambda c: squared(f"v_hmax(v_mul(v_abs(q), v_make({inv(c.slot(0))}, {inv(c.slot(1))}, "
+                             f"{inv(c.slot(2))})))"),
     reference=_box_ref,
     doc="axis-aligned box with half-extents a, b, c along x, y, z (box(h, h, h) is cube(h))",
 ))
@@ -130,6 +142,8 @@ register(Primitive(
             ParamSpec("c", default=1.0, **SIZE, doc="semi-axis along z")],
     emit=lambda c: (f"vec_t w = v_div(q, v_make({c.lane(c.slot(0))}, {c.lane(c.slot(1))}, {c.lane(c.slot(2))})); "
                     f"return v_len(q) / v_len(w);"),
+    gauge2=lambda c: (f"vec_t w = v_mul(q, v_make({inv(c.slot(0))}, {inv(c.slot(1))}, {inv(c.slot(2))})); "
+                      f"return v_dot(w, w);"),
     reference=_ellipsoid_ref,
     doc="ellipsoid (x/a)^2 + (y/b)^2 + (z/c)^2 = 1 with semi-axes a, b, c along x, y, z",
 ))
@@ -144,6 +158,7 @@ register(Primitive(
     name="octahedron", dims=THREE_D, params=_H,
     # max |q . (+-1, +-1, +-1)/sqrt3| = L1(q)/sqrt3: the reference's octahedron, L1 <= sqrt3 h.
     emit=lambda c: f"return {lit(SQRT3)} * {c.slot(0)} * v_len(q) / clbox_l1(q);",
+    gauge2=lambda c: squared(f"clbox_l1(q) * L((real)1 / ({lit(SQRT3)} * {c.slot(0)}))"),
     reference=_polytope_ref("octahedron"),
     doc="regular octahedron with inradius h (the reference's platonic octahedron): vertices on the axes "
         "at sqrt(3)*h, i.e. |x| + |y| + |z| <= sqrt(3)*h",
@@ -152,6 +167,7 @@ register(Primitive(
 register(Primitive(
     name="tetrahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["tetrahedron"], paired=False),
+    gauge2=_normals_gauge2(C_NORMALS["tetrahedron"], paired=False),
     reference=_polytope_ref("tetrahedron"),
     doc="regular tetrahedron with inradius h: face normals (1,1,1), (1,-1,-1), (-1,1,-1), (-1,-1,1) "
         "over sqrt(3); vertices at 3h opposite them",
@@ -160,6 +176,7 @@ register(Primitive(
 register(Primitive(
     name="dodecahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["dodecahedron"], paired=True),
+    gauge2=_normals_gauge2(C_NORMALS["dodecahedron"], paired=True),
     reference=_polytope_ref("dodecahedron"),
     doc="regular dodecahedron with inradius h: 12 faces with normals along (0, +-1, +-phi) and its "
         "cyclic permutations (phi the golden ratio)",
@@ -168,6 +185,7 @@ register(Primitive(
 register(Primitive(
     name="icosahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["icosahedron"], paired=True),
+    gauge2=_normals_gauge2(C_NORMALS["icosahedron"], paired=True),
     reference=_polytope_ref("icosahedron"),
     doc="regular icosahedron with inradius h: 20 faces with normals along (+-1, +-1, +-1) and "
         "(0, +-1/phi, +-phi) with its cyclic permutations",
