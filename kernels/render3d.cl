@@ -417,10 +417,12 @@ CLBOX_FN void clbox_store_passes(const clbox_sample3d_t *best, int k, int o, int
     }
 }
 
-/* The camera of one time stratum (its parameter set). */
+/* The camera of one time stratum (its parameter set). Stereo renders one eye per launch (a packed frame
+ * eye by eye, each at its own size and pixel coordinates): a perspective eye's `eye` is its own position
+ * and `shift` its sensor shift, an omni-directional eye's `ods` its signed half separation (0: mono). */
 typedef struct {
     real3 eye, fwd, right, up;
-    real fov, aperture, focus, half_angle, blade_rot;
+    real fov, aperture, focus, half_angle, blade_rot, shift, ods;
     int projection, blades;
 } clbox_cam_t;
 
@@ -436,6 +438,8 @@ CLBOX_FN void clbox_load_cam(clbox_cam_t *c, __global const real *restrict P) {
     c->projection = (int)P[CLBOX_SL_PROJECTION];
     c->blades = (int)P[CLBOX_SL_APERTURE_BLADES];
     c->blade_rot = P[CLBOX_SL_APERTURE_ROT];
+    c->shift = P[CLBOX_SL_EYE_SHIFT];
+    c->ods = P[CLBOX_SL_EYE_OFFSET];
 }
 
 /* The per-pixel rotations of a pixel's sample sequences (salt: which sequence), one per lane. */
@@ -448,21 +452,27 @@ CLBOX_FN lane_t clbox_lane_hash(lane_t px, lane_t py, uint salt) {
 
 /* The eye ray of a sample at image point (fx, fy) in [0, 1]^2 with lens point (uk, vk): its origin (the
  * eye, or a point of the lens), unit direction, screen coordinate (cx, cy) for the background gradient,
- * and which lanes see the scene at all (a fisheye's circle). (ru, rv): the pixel's lens rotation. */
+ * and which lanes see the scene at all (a fisheye's circle). (ru, rv): the pixel's lens rotation.
+ * Stereo (one eye): perspective, off-axis parallel stereo: the ray leaves the eye's own position (cam->eye)
+ * toward the point where the rig centre's ray meets the convergence plane, direction f + (cx - shift) r +
+ * cy u; fisheye and equirect, omni-directional stereo: the direction stays the mono one, d = a r + b u + c f,
+ * and the origin moves by ods (c r - a f), sideways along the horizontal circle of radius
+ * |ods| cos(elevation) (the lens, if any, moves with it). */
 static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
                             lane_t ru, lane_t rv,
                             mask_t valid, clbox_lanes3_t *from, lane_t *pdx, lane_t *pdy, lane_t *pdz,
                             lane_t *pcx, lane_t *pcy) {
     const real3 fwd = cam->fwd, right = cam->right, up = cam->up;
-    lane_t cx, cy, dx, dy, dz;
+    lane_t cx, cy, dx, dy, dz, ox = L(0), oy = L(0), oz = L(0);
     mask_t inside = valid;
     if (cam->projection == 0) {
         /* perspective: screen coordinates in [-1, 1] (x times the aspect ratio), times FOV = tan(fov/2) */
         cx = (((real)2 * fx - (real)1) * aspect) * cam->fov;
         cy = ((real)1 - (real)2 * fy) * cam->fov;
-        dx = fwd.x + cx * right.x + cy * up.x;
-        dy = fwd.y + cx * right.y + cy * up.y;
-        dz = fwd.z + cx * right.z + cy * up.z;
+        const lane_t sx = cx - cam->shift;  /* a stereo eye's shifted sensor (mono: shift 0, sx = cx) */
+        dx = fwd.x + sx * right.x + cy * up.x;
+        dy = fwd.y + sx * right.y + cy * up.y;
+        dz = fwd.z + sx * right.z + cy * up.z;
         lane_t dl = L_SQRT(dx * dx + dy * dy + dz * dz);
         dx = dx / dl;
         dy = dy / dl;
@@ -492,6 +502,11 @@ static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane
         dx = c * fwd.x + a * right.x + b * up.x;
         dy = c * fwd.y + a * right.y + b * up.y;
         dz = c * fwd.z + a * right.z + b * up.z;
+        if (cam->ods != (real)0) {
+            ox = cam->ods * (c * right.x - a * fwd.x);
+            oy = cam->ods * (c * right.y - a * fwd.y);
+            oz = cam->ods * (c * right.z - a * fwd.z);
+        }
     }
     from->x = L(cam->eye.x);
     from->y = L(cam->eye.y);
@@ -500,6 +515,11 @@ static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane
         const lane_t t = cam->projection == 0 ? cam->focus / (dx * fwd.x + dy * fwd.y + dz * fwd.z) : L(cam->focus);
         clbox_thin_lens(uk, vk, ru, rv, cam->aperture, cam->blades, cam->blade_rot, t, cam->eye, right, up, &dx, &dy,
                         &dz, from);
+    }
+    if (cam->ods != (real)0) {  /* the ODS eye: the ray (and its lens) moved sideways, its direction kept */
+        from->x = from->x + ox;
+        from->y = from->y + oy;
+        from->z = from->z + oz;
     }
     *pdx = dx;
     *pdy = dy;
@@ -683,9 +703,10 @@ static lane_t clbox_cone_start(const clbox_cam_t *cam, real aspect, const clbox_
     if (!px->cone || P[CLBOX_SL_CONE] == (real)0) return start;
     const real bx = P[CLBOX_SL_BOUND_X], br = P[CLBOX_SL_BOUND_R];
     if (bx > (real)0 || br > (real)0) {
-        /* every origin (the eye, or a lens point within the aperture of it) well inside the bound */
+        /* every origin (the eye, or a lens point within the aperture of it; an ODS eye's within |ods|
+         * more) well inside the bound */
         const vec_t e = clbox_lift(L(cam->eye.x), L(cam->eye.y), L(cam->eye.z), F);
-        const real m = cam->aperture;
+        const real m = cam->aperture + fabs(cam->ods);
         if (bx > (real)0 && !(L_LANE(v_hmax(v_abs(e)), 0) + m < bx * (real)0.999)) return start;
         if (br > (real)0 && !(L_LANE(v_len(e), 0) + m < br * (real)0.999)) return start;
     }

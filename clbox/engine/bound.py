@@ -6,8 +6,8 @@ in 4D both are taken in the 4D space, through the slice): a ray starts where it 
 leaves, instead of marching from the eye to render.max_distance. The bound is a proof, not a guess,
 that no hit is lost: every point P outside it has a distance estimate the march can never take for
 a surface, DE(P) * fudge >= detail / (1 - detail) * t for every ray distance t <= max_distance at which
-a ray of this camera can reach P (t <= |eye| + aperture + |P|). See docs/performance.md, "Empty space
-first and cone marching", for the argument and measurements.
+a ray of this camera can reach P (t <= |eye| + aperture + |P|, + eye_separation / 2 in stereo). See
+docs/performance.md, "Empty space first and cone marching", for the argument and measurements.
 
     from clbox.engine.program import scene_bound
     scene_bound(scene)               # Bound(box=6.367..., ball=0.0, reason='') for Fig. 1a
@@ -367,7 +367,8 @@ def scene_bound(scene, shapes: tuple[ir.Shape, ir.Shape], min_scale: float | Non
         "mc": list(f.min_center), "rotate": f.dim == 3 and f.rotation_angle % 360.0 != 0.0,
         "params": sorted(scene.params.items()), "detail": scene.render.detail, "fudge": scene.render.fudge,
         "max_dist": scene.render.max_distance,
-        "reach": float(np.linalg.norm(np.asarray(scene.camera.eye, dtype=np.float64))) + scene.camera.aperture,
+        "reach": float(np.linalg.norm(np.asarray(scene.camera.eye, dtype=np.float64))) + scene.camera.aperture
+        + (scene.camera.eye_separation / 2 if scene.camera.stereo != "off" else 0.0),  # stereo eyes' origins
     }
     return _bound(json.dumps(key, sort_keys=True), shapes[0], shapes[1])
 

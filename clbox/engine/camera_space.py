@@ -8,6 +8,14 @@ y down. clbox's perspective camera maps a camera-space point to the image point
 vertical), which is what ``world_to_ndc`` encodes (its third output is 1/z). Imath multiplies row vectors
 (p' = p M), so a column-vector NumPy matrix is written transposed (``exr_matrix``).
 Matrices are for the 3D view space: for a 4D scene, the slice's 3D space.
+
+Stereo (camera.stereo, docs/pipeline.md): a "left" or "right" perspective frame's camera is its eye's,
+at the eye's own position with the rig's axes, and its worldToNDC is the eye's off-axis frustum (exact:
+the shifted sensor adds shift / (2 a F) to fx). A packed frame (over-under, side-by-side) holds two
+cameras: its header carries the rig centre's worldToCamera (whose z is the Z of either half: the eyes
+move along x only) and no worldToNDC; its motion vectors are computed eye by eye, each half with its
+own eye's projection. An omni-directional eye (fisheye, equirect) has no single position: its camera is
+the rig centre's.
 """
 from __future__ import annotations
 
@@ -17,7 +25,8 @@ from fractions import Fraction
 import numpy as np
 
 from ..scene.model import Scene
-from .program import camera_frame
+from ..scene.stereo import STEREO_PACKED, eye_scene, eye_size, stereo_eyes
+from .program import camera_frame, convergence_distance, eye_position, eye_shift
 
 # NTSC-family rates as broadcast writes them (24000/1001, not a float's nearest fraction)
 _NTSC = {23.976: (24000, 1001), 29.97: (30000, 1001), 47.952: (48000, 1001), 59.94: (60000, 1001),
@@ -25,8 +34,10 @@ _NTSC = {23.976: (24000, 1001), 29.97: (30000, 1001), 47.952: (48000, 1001), 59.
 
 
 def world_to_camera(scene: Scene) -> np.ndarray:
-    """4x4 (column vectors) from world to camera space: rows right, up, forward, then the eye's translation."""
-    eye, fwd, right, up = camera_frame(scene.camera)
+    """4x4 (column vectors) from world to camera space: rows right, up, forward, then the eye's translation
+    (a perspective stereo eye's own position; a packed frame's or an omni-directional eye's: the rig's)."""
+    _, fwd, right, up = camera_frame(scene.camera)
+    eye = eye_position(scene)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = right, up, fwd
     m[:3, 3] = -m[:3, :3] @ eye
@@ -34,10 +45,13 @@ def world_to_camera(scene: Scene) -> np.ndarray:
 
 
 def camera_to_ndc(scene: Scene) -> np.ndarray:
-    """4x4 (column vectors) from camera space to NDC (homogeneous: divide by the fourth output, z)."""
-    a = scene.render.width / scene.render.height
+    """4x4 (column vectors) from camera space to NDC (homogeneous: divide by the fourth output, z); a
+    stereo eye's image is its own (its size; a perspective eye's shifted sensor moves fx by shift / (2 a F))."""
+    w, h = eye_size(scene)
+    a = w / h
     f = math.tan(math.radians(scene.camera.fov) / 2)
-    return np.array([[1 / (2 * a * f), 0.0, 0.5, 0.0],
+    shift = eye_shift(scene) or 0.0
+    return np.array([[1 / (2 * a * f), 0.0, 0.5 + shift / (2 * a * f), 0.0],
                      [0.0, -1 / (2 * f), 0.5, 0.0],
                      [0.0, 0.0, 0.0, 1.0],
                      [0.0, 0.0, 1.0, 0.0]])
@@ -88,12 +102,20 @@ def timecode(frame: int, fps: float) -> tuple[int, int]:
 
 def exr_header(scene: Scene, *, fps: float | None = None, frame: int | None = None) -> dict[str, tuple[str, object]]:
     """The standard EXR attributes of a frame: worldToCamera (3D/4D), worldToNDC (perspective only: the
-    fisheye and equirect maps are not projective), framesPerSecond and timeCode (sequence frames)."""
+    fisheye and equirect maps are not projective; not for a packed stereo frame, which has two),
+    framesPerSecond and timeCode (sequence frames); a stereo frame's clbox:stereo (the layout or the eye),
+    clbox:eyeSeparation and (perspective) clbox:convergence."""
     header: dict[str, tuple[str, object]] = {}
     if scene.fractal.dim >= 3:
+        cam = scene.camera
         header["worldToCamera"] = ("matrix", exr_matrix(world_to_camera(scene)))
-        if scene.camera.projection == "perspective":
+        if cam.projection == "perspective" and cam.stereo not in STEREO_PACKED:
             header["worldToNDC"] = ("matrix", exr_matrix(world_to_ndc(scene)))
+        if cam.stereo != "off":
+            header["clbox:stereo"] = ("string", cam.stereo)
+            header["clbox:eyeSeparation"] = ("float", float(cam.eye_separation))
+            if cam.projection == "perspective":
+                header["clbox:convergence"] = ("float", float(convergence_distance(scene) or 0.0))
     if fps:
         header["framesPerSecond"] = ("rational", frame_rate(fps))
         if frame is not None:
@@ -105,7 +127,14 @@ def motion_vectors(scene: Scene, following: Scene, position: np.ndarray, hit: np
     """(H, W, 2) screen-space motion in pixels per frame, from this frame to ``following`` (the next
     frame's scene), of the world points ``position`` (the P pass) seen by a perspective camera:
     X to the right, Y up (Nuke's convention); 0 where ``hit`` is False. Only the camera's motion moves a
-    point (the set itself has no trackable surface points)."""
+    point (the set itself has no trackable surface points). A packed stereo frame: each eye's half with
+    that eye's camera, this frame's and the following's."""
+    if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
+        mv = np.zeros(position.shape[:2] + (2,), np.float32)
+        for name, (x0, y0, ew, eh) in stereo_eyes(scene):
+            part = (slice(y0, y0 + eh), slice(x0, x0 + ew))
+            mv[part] = motion_vectors(eye_scene(scene, name), eye_scene(following, name), position[part], hit[part])
+        return mv
     w, h = scene.render.width, scene.render.height
     now = project(position, world_to_ndc(scene))
     then = project(position, world_to_ndc(following))

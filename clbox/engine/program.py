@@ -131,7 +131,7 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "ROTATE": (1, lambda s: 1.0 if _rotate(s) else 0.0),
     "ROT": (9, _rotation),
     "SLICE": (16, _slice),
-    "EYE": (3, lambda s: _camera(s, 0)),
+    "EYE": (3, lambda s: eye_position(s) if s.fractal.dim >= 3 else None),
     "DIR": (3, lambda s: _camera(s, 1)),
     "RIGHT": (3, lambda s: _camera(s, 2)),
     "UP": (3, lambda s: _camera(s, 3)),
@@ -147,7 +147,60 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "BOUND_R": (1, lambda s: _bound_slots(s)[1]),
     # cone marching of 8x4 pixel tiles (kernels/render3d.cl): 1 on, 0 off
     "CONE": (1, lambda s: _cone_slot(s)),
+    # stereo, one eye ("left"/"right"; a packed frame is rendered eye by eye): the perspective eye's
+    # shifted sensor, and the omni-directional (fisheye, equirect) eye's signed offset (0: mono)
+    "EYE_SHIFT": (1, lambda s: eye_shift(s)),
+    "EYE_OFFSET": (1, lambda s: eye_offset(s)),
 }
+
+#: camera.stereo's single eyes: the side of the rig centre each is on, along the camera's right vector
+EYE_SIGN = {"left": -1.0, "right": 1.0}
+
+
+def _eye_sign(scene: Scene) -> float:
+    return EYE_SIGN.get(scene.camera.stereo, 0.0) if scene.fractal.dim >= 3 else 0.0
+
+
+def convergence_distance(scene: Scene) -> float | None:
+    """The depth along the view axis of the plane where a perspective stereo pair's images coincide
+    (zero parallax): camera.convergence, else (0) the focus distance as the thin lens resolves it
+    (focus_point's depth, focus_distance, the target's distance)."""
+    if scene.fractal.dim < 3:
+        return None
+    c = float(scene.camera.convergence)
+    return c if c > 0 else _focus(scene)
+
+
+def eye_position(scene: Scene) -> np.ndarray:
+    """Where the eye's rays start (the lens centre): camera.eye; for a perspective stereo eye, moved by
+    eye_separation / 2 along the camera's right vector (the left eye at minus). An omni-directional eye
+    (fisheye, equirect) has no one position: each ray's origin is on a circle about camera.eye."""
+    eye, fwd, right, up = camera_frame(scene.camera)
+    sign = _eye_sign(scene)
+    if sign and scene.camera.projection == "perspective":
+        return eye + sign * (float(scene.camera.eye_separation) / 2) * right
+    return eye
+
+
+def eye_shift(scene: Scene) -> float | None:
+    """A perspective stereo eye's sensor shift in the screen's tan units (the kernel's cx): its rays
+    are aimed at the points where the rig centre's rays meet the convergence plane, so they run
+    f + (cx - shift) r + cy u from the eye, shift = sign x (eye_separation / 2) / convergence. None: mono."""
+    sign = _eye_sign(scene)
+    converge = convergence_distance(scene)
+    if not sign or scene.camera.projection != "perspective" or converge is None:
+        return None
+    return sign * (float(scene.camera.eye_separation) / 2) / converge
+
+
+def eye_offset(scene: Scene) -> float | None:
+    """An omni-directional stereo eye's (fisheye, equirect) signed half separation: each ray with mono
+    direction d = a r + b u + c f starts at camera.eye + offset (c r - a f), eye_separation / 2 x
+    cos(elevation) along the horizontal perpendicular of d (the right/forward plane). None: mono."""
+    sign = _eye_sign(scene)
+    if not sign or scene.camera.projection == "perspective":
+        return None
+    return sign * float(scene.camera.eye_separation) / 2
 
 
 def _cone_slot(scene: Scene):

@@ -23,6 +23,7 @@ from ..config import Settings, SettingsError
 from ..errors import RenderError
 from ..output.colour import srgb_decode
 from ..scene.model import Scene, check_values
+from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
 from . import denoise as denoiser
 from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
@@ -194,6 +195,8 @@ class Renderer:
         ``output.view``, RGBA is that view of beauty + background. With ``render.denoise``, a whole frame
         comes denoised (and with the raw beauty as ``noisy`` when beauty is asked for); a region comes
         with the denoiser's inputs, to be denoised once stitched (``denoise.denoise_passes``)."""
+        if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
+            return self._render_stereo(scene, passes, progress, region, times)
         t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim
@@ -231,6 +234,60 @@ class Renderer:
         elif view is not None and not denoise:
             frame.passes = apply_view(frame.passes, scene, view, wanted)
         frame.meta["passes"] = tuple(frame.passes)
+        return frame
+
+    def _render_stereo(self, scene: Scene, passes: tuple[str, ...] | None,
+                       progress: Callable[[int, int], None] | None, region: tuple[int, int, int, int] | None,
+                       times: Sequence[Scene] | None) -> Frame:
+        """A packed stereo frame (camera.stereo "over-under" or "side-by-side"): each eye's part of the
+        region rendered as that eye alone ("left"/"right" at the eye's size, in its own pixel coordinates:
+        its sample hashes, cone tiles and adaptive neighbourhoods are the eye's, so a packed frame's half
+        is the single-eye render bit for bit), placed in the frame. Denoising is per eye, once the whole
+        frame is there (denoise.denoise_passes splits it), as a tiled render's job does it."""
+        t_start = time.perf_counter()
+        validate_scene(scene)
+        W, H = int(scene.render.width), int(scene.render.height)
+        rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
+        if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
+            raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+        denoise = denoiser.wanted(scene)
+        inner = passes
+        if denoise and passes is not None:
+            inner = denoiser.with_inputs(tuple(dict.fromkeys(passes)))
+        parts = []
+        for name, (ex, ey, ew, eh) in stereo_eyes(scene):
+            x0, y0 = max(rx, ex), max(ry, ey)
+            x1, y1 = min(rx + rw, ex + ew), min(ry + rh, ey + eh)
+            if x1 > x0 and y1 > y0:
+                parts.append((name, (x0, y0, x1 - x0, y1 - y0), (x0 - ex, y0 - ey)))
+        out: dict[str, np.ndarray] = {}
+        frames = []
+        for k, (name, (x0, y0, w, h), (lx, ly)) in enumerate(parts):
+            def one(scn: Scene, _name=name) -> Scene:
+                eye = eye_scene(scn, _name)
+                return eye.replace(**{"render.denoise": False}) if denoise else eye
+
+            step = None if progress is None else (lambda i, n, _k=k: progress(_k * n + i, len(parts) * n))
+            sub = self.render(one(scene), passes=inner, progress=step, region=(lx, ly, w, h),
+                              times=[one(t) for t in times] if times else times)
+            frames.append(sub)
+            for p, v in sub.passes.items():
+                if p not in out:
+                    out[p] = np.zeros((rh, rw) + v.shape[2:], dtype=v.dtype)
+                out[p][y0 - ry:y0 - ry + h, x0 - rx:x0 - rx + w] = v
+        first = frames[0]
+        frame = Frame(out, first.kernel_hash, sum(f.seconds for f in frames), scene, sum(f.tiles for f in frames),
+                      first.device, {**first.meta, "stereo": scene.camera.stereo,
+                                     "eyes": tuple(name for name, _, _ in parts)})
+        if all("counts" in f.meta for f in frames):  # the work of both eyes (the benchmark's counters)
+            self.last_counts = frame.meta["counts"] = {k: sum(f.meta["counts"][k] for f in frames)
+                                                       for k in first.meta["counts"]}
+        if denoise and (rx, ry, rw, rh) == (0, 0, W, H):
+            t0 = time.perf_counter()
+            frame.passes = denoiser.denoise_passes(scene, frame.passes, passes)
+            frame.meta["denoise_seconds"] = time.perf_counter() - t0
+        frame.meta["passes"] = tuple(frame.passes)
+        frame.meta["wall_seconds"] = time.perf_counter() - t_start
         return frame
 
     def _render_grid(self, scene: Scene, ep: EngineProgram, built, wanted: tuple[str, ...], mask: int,

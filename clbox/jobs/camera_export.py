@@ -8,6 +8,15 @@ rotation is Euler XYZ (X applied first, then Y, then Z: R = Rz . Ry . Rx), the o
 importer assumes by default; pick XYZ in Nuke's camera (rot_order) when importing there. The scene's
 own axes are the world's: no axis is swapped. ``.jsonl`` writes the same, plus eye, target, up and
 the 4x4 camera-to-world matrix, one JSON object per frame, for scripts.
+
+Stereo (camera.stereo): a packed frame (over-under, side-by-side) holds two cameras and is refused; export
+each eye (``--set camera.stereo=left``, then ``=right``). A perspective eye's camera is at the eye's own
+position with the rig's orientation and an off-axis frustum: ``.jsonl`` adds ``stereo``,
+``eye_separation``, ``convergence`` and ``shift_x``, the frustum's horizontal shift in image widths
+(positive: it looks to the right; Blender's camera shift_x for a landscape frame), which ``.chan`` cannot
+hold, so a ``.chan`` of a perspective eye with a non-zero shift is refused. An omni-directional eye
+(fisheye, equirect) starts each ray on a circle about the rig's centre: its export is the rig's camera,
+``.jsonl`` saying ``stereo`` and ``eye_separation``.
 """
 from __future__ import annotations
 
@@ -27,10 +36,11 @@ FORMATS = (".chan", ".jsonl")
 
 def camera_to_world(scene) -> np.ndarray:
     """The camera's 4x4 camera-to-world matrix (columns: right, up, back, eye), as the renderer builds
-    the camera (clbox.engine.program.camera_frame)."""
-    from ..engine.program import camera_frame
+    the camera (clbox.engine.program.camera_frame; a perspective stereo eye at its own position)."""
+    from ..engine.program import camera_frame, eye_position
 
-    eye, fwd, right, up = camera_frame(scene.camera)
+    _, fwd, right, up = camera_frame(scene.camera)
+    eye = eye_position(scene)
     m = np.eye(4)
     m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, up, -fwd, eye
     return m
@@ -58,17 +68,32 @@ def rotation_xyz(rx: float, ry: float, rz: float) -> np.ndarray:
 
 
 def camera_rows(anim, frames: list[int], extra: dict | None = None) -> list[dict]:
-    """One row per frame: frame, translate, rotate (Euler XYZ degrees), vfov, eye, target, up, matrix."""
+    """One row per frame: frame, translate, rotate (Euler XYZ degrees), vfov, eye, target, up, matrix;
+    a stereo eye's also stereo, eye_separation and (perspective) convergence and shift_x."""
+    from ..engine.program import convergence_distance, eye_shift
+    from ..scene.stereo import STEREO_PACKED, eye_size
+
     if anim.base.fractal.dim == 2:
         raise ClboxError(f"{anim.name} is a 2D animation: it has a view window, not a camera to export")
     rows = []
     for i in frames:
         scene = anim.scene_at(i, extra)
-        m = camera_to_world(scene)
         cam = scene.camera
-        rows.append({"frame": i, "translate": [float(v) for v in m[:3, 3]], "rotate": list(euler_xyz(m[:3, :3])),
-                     "vfov": float(cam.fov), "eye": list(cam.eye), "target": list(cam.target), "up": list(cam.up),
-                     "matrix": m.tolist()})
+        if cam.stereo in STEREO_PACKED:
+            raise ClboxError(f"{anim.name}: camera.stereo = \"{cam.stereo}\" packs two cameras in one frame; export "
+                             f"each eye's camera: --set camera.stereo=left, then --set camera.stereo=right")
+        m = camera_to_world(scene)
+        row = {"frame": i, "translate": [float(v) for v in m[:3, 3]], "rotate": list(euler_xyz(m[:3, :3])),
+               "vfov": float(cam.fov), "eye": list(cam.eye), "target": list(cam.target), "up": list(cam.up),
+               "matrix": m.tolist()}
+        if cam.stereo != "off":
+            row.update(stereo=cam.stereo, eye_separation=float(cam.eye_separation))
+            if cam.projection == "perspective":
+                w, h = eye_size(scene)
+                span = 2 * (w / h) * math.tan(math.radians(cam.fov) / 2)  # the image's width in tan units
+                row.update(convergence=float(convergence_distance(scene) or 0.0),
+                           shift_x=-float(eye_shift(scene) or 0.0) / span + 0.0)  # + 0.0: no -0.0
+        rows.append(row)
     return rows
 
 
@@ -79,6 +104,11 @@ def export_camera(anim, path: Path, frames: list[int], extra: dict | None = None
     if suffix not in FORMATS:
         raise ClboxError(f"--export-camera {path}: write a .chan (Nuke, Blender) or .jsonl file")
     rows = camera_rows(anim, frames, extra)
+    if suffix == ".chan" and any(r.get("shift_x") for r in rows):
+        eye = rows[0]["stereo"]
+        raise ClboxError(f"--export-camera {path}: a .chan has no lens shift, and the {eye} eye's off-axis "
+                         f"camera needs one (shift_x {rows[0]['shift_x']:.6g} image widths); write a .jsonl, "
+                         f"which has it")
     if suffix == ".chan":
         text = "".join("\t".join([str(r["frame"]), *(f"{v:.9f}" for v in (*r["translate"], *r["rotate"], r["vfov"]))])
                        + "\n" for r in rows)

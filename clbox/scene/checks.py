@@ -3,7 +3,9 @@
 Shape expressions compile for the scene's dimension (errors point into the file, inside the string),
 every $param they use is bound, their $param-dependent arguments are valid with the scene's values,
 ``fractal.min_scale`` is "ratio", a positive number or a number expression, the camera can look
-somewhere, and the model's rules between values hold (``model.combination_error``).
+somewhere, the model's rules between values hold (``model.combination_error``), and a stereo camera
+says how far apart its eyes are (``camera.eye_separation`` written in the file or a --set: a fractal
+has no natural scale, so no separation is assumed).
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ def check_scene(scene, dim: int, layer: Layer, top_loc: Loc) -> None:
     _check_expressions(scene, dim, layer)
     _check_camera(scene, dim, layer)
     _check_combinations(scene, layer, top_loc)
+    _check_stereo(scene, dim, layer, top_loc)
 
 
 def _get(scene, path: tuple[str, ...]):
@@ -191,3 +194,22 @@ def _check_combinations(scene, layer: Layer, top_loc: Loc) -> None:
         e = layer.entries.get((section, key))
         raise (e.loc if e is not None else layer.sections.get(section, top_loc)).error(found[1])
 
+
+def _check_stereo(scene, dim: int, layer: Layer, top_loc: Loc) -> None:
+    """camera.stereo on needs camera.eye_separation from the file (or an override, or a scene it
+    includes), never the default: 0 is a legitimate value (both eyes at the centre, a flat pair) but
+    not one to get by forgetting the key."""
+    cam = getattr(scene, "camera", None)
+    if dim not in (3, 4) or cam is None or getattr(cam, "stereo", "off") == "off":
+        return
+    if ("camera", "eye_separation") in layer.entries:
+        return
+    e = layer.entries.get(("camera", "stereo"))
+    loc = e.loc if e is not None else layer.sections.get("camera", top_loc)
+    d = math.sqrt(sum((t - a) ** 2 for t, a in zip(cam.target, cam.eye)))
+    focus = cam.focus_distance or d
+    example = f"{focus / 30:.3g}"
+    raise loc.error(f"camera.stereo = {show_value(cam.stereo)} needs camera.eye_separation, the distance between "
+                    f"the eyes in scene units (none is assumed: a fractal has no natural scale), e.g. "
+                    f"eye_separation = {example}, 1/30 of the {focus:.3g} to the focus plane; 0 puts both eyes "
+                    f"at the centre (a flat pair)")

@@ -28,6 +28,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from .stereo import STEREO_EYES, STEREO_PACKED, stereo_error
+
 
 def _f(default, **meta):
     if isinstance(default, dict):
@@ -84,6 +86,10 @@ class Camera:
     aperture_rotation: float = _f(0.0)
     projection: str = _f("perspective", choices=("perspective", "fisheye", "equirect"))
     fisheye_angle: float = _f(180.0, min=1.0, max=360.0)
+    # stereo (docs/pipeline.md, "Stereo"): the layout of the two eyes, or one eye at the full size
+    stereo: str = _f("off", choices=("off", *STEREO_PACKED, *STEREO_EYES))
+    eye_separation: float = _f(0.0, min=0.0)  # scene units; written out whenever stereo is on (scene.checks)
+    convergence: float = _f(0.0, min=0.0)  # perspective: the zero-parallax plane's depth; 0 = the focus distance
 
 
 @dataclass(frozen=True)
@@ -302,7 +308,11 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
             resolve_view(out.view, out.display, out.ocio)
         except RenderError as err:
             return "output.view", str(err)
-    if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and r.width != 2 * r.height:
+    found = stereo_error(scene)
+    if found:
+        return found
+    if scene.fractal.dim >= 3 and scene.camera.projection == "equirect" and cam.stereo not in STEREO_PACKED \
+            and r.width != 2 * r.height:
         return "camera.projection", (
             f"camera.projection = \"equirect\" covers 360 x 180 degrees: render.width must be 2 x "
             f"render.height, got {r.width}x{r.height} (e.g. {2 * r.height}x{r.height})")
