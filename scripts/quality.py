@@ -69,7 +69,8 @@ def reference(r: Renderer, scene, ref_aa: int, cache: Path) -> np.ndarray:
     return img
 
 
-def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache: Path) -> dict:
+def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache: Path,
+                 min_samples: tuple[int, ...] = (4,)) -> dict:
     base = load_scene(REPO / "animations" / "paper" / f"{name}.toml").replace(
         **{"render.width": size[0], "render.height": size[1]})
     ref = reference(r, base, ref_aa, cache)
@@ -80,14 +81,19 @@ def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache:
         sec, f = timed(r, s, repeats)
         e = rmse(display(f), ref)
         rows.append({"mode": f"aa {aa}", "seconds": sec, "spp": aa * aa, "rmse": e, "psnr": psnr(e)})
-    for noise in NOISE:
-        s = base.replace(**{"render.noise": noise, "render.min_samples": 4, "render.max_samples": 64})
-        r.render(s.replace(**{"render.width": 8, "render.height": 8}))
-        sec, f = timed(r, s, repeats)
-        e = rmse(display(f), ref)
-        rows.append({"mode": f"noise {noise:g}", "seconds": sec, "spp": f.meta["mean_samples"], "rmse": e,
-                     "psnr": psnr(e)})
-    return {"scene": name, "rows": rows, "adaptive_vs_aa3": _match(rows)}
+    for lo in min_samples:
+        for noise in NOISE:
+            s = base.replace(**{"render.noise": noise, "render.min_samples": lo, "render.max_samples": 64})
+            r.render(s.replace(**{"render.width": 8, "render.height": 8}))
+            sec, f = timed(r, s, repeats)
+            e = rmse(display(f), ref)
+            mode = f"noise {noise:g}" + ("" if lo == 4 else f" min {lo}")
+            rows.append({"mode": mode, "min_samples": lo, "seconds": sec, "spp": f.meta["mean_samples"], "rmse": e,
+                         "psnr": psnr(e)})
+    matches = {lo: _match([row for row in rows if row.get("min_samples") in (None, lo)]) for lo in min_samples}
+    best = min(matches, key=lambda lo: matches[lo]["fraction_of_aa3"] or math.inf)
+    return {"scene": name, "rows": rows, "adaptive_vs_aa3": matches[best] | {"min_samples": best},
+            "adaptive_vs_aa3_by_min_samples": {str(lo): m for lo, m in matches.items()}}
 
 
 def _match(rows: list[dict]) -> dict:
@@ -205,12 +211,15 @@ def main(argv=None) -> int:
                     "on ('' for none).")
     ap.add_argument("--cache", default=str(Path.home() / ".cache" / "clbox-quality"))
     ap.add_argument("--json", default=None, metavar="FILE")
+    ap.add_argument("--min-samples", default="4", help="adaptive rows for each of these render.min_samples "
+                    "(comma-separated); the target line reports the best")
     a = ap.parse_args(argv)
     size = tuple(int(v) for v in a.size.lower().split("x"))
     r = Renderer()
     result: dict = {"device": r.describe(), "size": a.size, "ref_samples": a.ref_aa ** 2, "scenes": []}
     for name in a.scenes.split(","):
-        q = quality_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache))
+        q = quality_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache),
+                         tuple(int(v) for v in a.min_samples.split(",")))
         result["scenes"].append(q)
         print(f"\n{name} ({a.size}, reference {a.ref_aa}x{a.ref_aa})")
         print(f"  {'mode':<12} {'seconds':>8} {'spp':>6} {'RMSE':>8} {'PSNR':>6}")
@@ -218,7 +227,11 @@ def main(argv=None) -> int:
             print(f"  {row['mode']:<12} {row['seconds']:8.3f} {row['spp']:6.1f} {row['rmse']:8.4f} {row['psnr']:6.1f}")
         m = q["adaptive_vs_aa3"]
         frac = m["fraction_of_aa3"]
-        print(f"  adaptive at 3x3's RMSE: {'n/a' if frac is None else f'{frac:.0%} of its time'} {m.get('note', '')}")
+        for lo, mm in q["adaptive_vs_aa3_by_min_samples"].items():
+            f2 = mm["fraction_of_aa3"]
+            print(f"  adaptive (min_samples {lo}) at 3x3's RMSE: {'n/a' if f2 is None else f'{f2:.0%} of its time'} "
+                  f"{mm.get('note', '')}")
+        print(f"  best: {'n/a' if frac is None else f'{frac:.0%}'} (min_samples {m['min_samples']})")
     if a.denoise_scenes:
         result["denoise"] = []
         for name in a.denoise_scenes.split(","):

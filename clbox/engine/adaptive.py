@@ -131,8 +131,10 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     seconds, rounds, j0, count = 0.0, 0, 0, lo
     host_sum = np.empty(tile_px * SUMS, np.float32)
     orders: dict[tuple[int, int], np.ndarray] = {}
+    log: list[tuple[int, int, float]] = []  # per round: pixels sampled, samples each, kernel seconds
     while count > 0 and active.any():
         rounds += 1
+        round_px, round_s = int(active.sum()), seconds
         for x0, y0 in tiles:
             tw, th = min(tw_max, rx + rw - x0), min(th_max, ry + rh - y0)
             ox, oy = x0 - rx, y0 - ry
@@ -163,6 +165,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                 if nearer is None:
                     nearer = tile_active & ((v < kept) if j0 else True)
                 kept[nearer] = v[nearer]
+        log.append((round_px, count, seconds - round_s))
         taken[active] += count
         err = error_estimate(sums[..., 3], sums[..., 4], taken)
         if rounds == 1:  # the first round's spread of the noisiest neighbour, or of the pixel itself
@@ -198,7 +201,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         out[SAMPLES_PASS] = taken.astype(np.float32)
     meta = {"structure": ep.structure, "passes": wanted, "kernel": cfg.mode, "lanes": cfg.lanes,
             "packet": (cfg.pw, cfg.ph), "wall_seconds": time.perf_counter() - t_start, "rounds": rounds,
-            "mean_samples": float(taken.mean())}
+            "mean_samples": float(taken.mean()), "round_log": log}
     return Frame(out, ep.kernel_hash, seconds, scene, len(tiles), rt.describe(), meta)
 
 
