@@ -74,22 +74,27 @@ def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache:
     base = load_scene(REPO / "animations" / "paper" / f"{name}.toml").replace(
         **{"render.width": size[0], "render.height": size[1]})
     ref = reference(r, base, ref_aa, cache)
-    rows = []
-    for aa in (1, 2, 3, 4):
-        s = base.replace(**{"render.aa": aa})
-        r.render(s.replace(**{"render.width": 8, "render.height": 8}))  # build outside the timing
-        sec, f = timed(r, s, repeats)
-        e = rmse(display(f), ref)
-        rows.append({"mode": f"aa {aa}", "seconds": sec, "spp": aa * aa, "rmse": e, "psnr": psnr(e)})
+    cases = [({"mode": f"aa {aa}", "spp": aa * aa}, base.replace(**{"render.aa": aa})) for aa in (1, 2, 3, 4)]
     for lo in min_samples:
         for noise in NOISE:
             s = base.replace(**{"render.noise": noise, "render.min_samples": lo, "render.max_samples": 64})
-            r.render(s.replace(**{"render.width": 8, "render.height": 8}))
-            sec, f = timed(r, s, repeats)
-            e = rmse(display(f), ref)
-            mode = f"noise {noise:g}" + ("" if lo == 4 else f" min {lo}")
-            rows.append({"mode": mode, "min_samples": lo, "seconds": sec, "spp": f.meta["mean_samples"], "rmse": e,
-                         "psnr": psnr(e)})
+            cases.append(({"mode": f"noise {noise:g}" + ("" if lo == 4 else f" min {lo}"), "min_samples": lo}, s))
+    for _, s in cases:  # build outside the timing
+        r.render(s.replace(**{"render.width": 8, "render.height": 8}))
+    # every repeat renders every row once, in turn: a load that comes and goes on a shared machine then
+    # falls on all rows alike, and the ratios between rows (adaptive against 3x3) survive it
+    times: list[list[float]] = [[] for _ in cases]
+    frames: list = [None] * len(cases)
+    for _ in range(repeats):
+        for k, (_, s) in enumerate(cases):
+            t0 = time.perf_counter()
+            frames[k] = r.render(s, passes=("RGBA",))
+            times[k].append(time.perf_counter() - t0)
+    rows = []
+    for (row, _), ts, f in zip(cases, times, frames):
+        e = rmse(display(f), ref)
+        rows.append(row | {"seconds": statistics.median(ts), "spp": row.get("spp", f.meta.get("mean_samples")),
+                           "rmse": e, "psnr": psnr(e)})
     matches = {lo: _match([row for row in rows if row.get("min_samples") in (None, lo)]) for lo in min_samples}
     best = min(matches, key=lambda lo: matches[lo]["fraction_of_aa3"] or math.inf)
     return {"scene": name, "rows": rows, "adaptive_vs_aa3": matches[best] | {"min_samples": best},
@@ -125,12 +130,14 @@ def effect_costs(r: Renderer, size, repeats: int) -> dict:
     times = [s.replace(**{"camera.eye": tuple(np.add(s.camera.eye, right * 0.01 * (k + 0.5) / 9)),
                           "camera.target": tuple(np.add(s.camera.target, right * 0.01 * (k + 0.5) / 9))})
              for k in range(9)]
-    r.render(s)
-    plain, _ = timed(r, s, repeats)
-    blur, _ = timed(r, s, repeats, times=times)
     dof_s = s.replace(**{"camera.aperture": 0.01})
+    r.render(s)
     r.render(dof_s)
-    dof, _ = timed(r, dof_s, repeats)
+    ts: dict[str, list[float]] = {"plain": [], "blur": [], "dof": []}
+    for _ in range(repeats):  # interleaved, as the quality rows are
+        for key, scene, kw in (("plain", s, {}), ("blur", s, {"times": times}), ("dof", dof_s, {})):
+            ts[key].append(timed(r, scene, 1, **kw)[0])
+    plain, blur, dof = (statistics.median(ts[k]) for k in ("plain", "blur", "dof"))
     return {"plain_s": plain, "motion_blur_s": blur, "motion_blur_ratio": blur / plain, "dof_s": dof,
             "dof_ratio": dof / plain}
 
