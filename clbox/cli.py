@@ -2,6 +2,8 @@
 message on stderr and a non-zero exit in one place; anything else is a bug and keeps its traceback."""
 from __future__ import annotations
 
+import atexit
+import os
 import sys
 from pathlib import Path
 
@@ -62,8 +64,39 @@ def _settings(ctx):
     return obj["settings"]
 
 
+# The finished command's exit status, for _end_process (None: it did not end by SystemExit with a number).
+_STATUS: list[int | None] = [None]
+
+
+def _end_process() -> None:
+    """End the process with the command's status, skipping Python's own shutdown (tearing down every
+    module's objects, then the OpenCL libraries' destructors): ~65 ms from the last hook to the exit
+    of a 1280x720 still (strace), work that changes nothing outside this process. It runs last of the
+    atexit hooks, after Python has joined the non-daemon threads and run every hook registered during
+    the command (logging, weakref.finalize, multiprocessing's, Dask's)."""
+    if _STATUS[0] is None:
+        return  # a traceback to print, or a message: Python's own exit reports it
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:  # None: started without that file descriptor
+                stream.flush()
+    except (OSError, ValueError):  # a closed pipe or stream: Python's own exit reports it
+        return
+    os._exit(_STATUS[0])
+
+
 def main() -> None:
-    cli(prog_name="clbox")
+    # Only where main() is the program (the console script, python -m clbox), and only with no atexit
+    # hook registered yet (coverage, a wrapper's): hooks run last-in first-out, so _end_process, first
+    # registered, runs after every other one and would skip none.
+    if sys._getframe(1).f_globals.get("__name__") == "__main__" and atexit._ncallbacks() == 0:
+        atexit.register(_end_process)
+    try:
+        cli(prog_name="clbox")
+    except SystemExit as exc:
+        if exc.code is None or isinstance(exc.code, int):
+            _STATUS[0] = exc.code or 0
+        raise
 
 
 # ------------------------------------------------------------------------------------------------

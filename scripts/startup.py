@@ -181,12 +181,15 @@ def main(argv: list[str] | None = None) -> int:
             for v in variants if still else []:
                 prof[v.label] = phases(v, still[0], tmp)
         info = {"python": sys.version.split()[0], "cpus": os.cpu_count(), "device": device,
-                "repeats": args.repeats, "load": os.getloadavg()[0]}
+                "repeats": args.repeats, "load": os.getloadavg()[0], "bytecode": not sys.flags.dont_write_bytecode}
         if args.json:
             print(json.dumps({"info": info, "rows": rows, "phases": prof}, indent=2))
             return 0
         print(f"clbox start-up: medians of {args.repeats} alternating rounds, {info['cpus']} CPUs, "
               f"load {info['load']:.2f}; still on {device or '?'}")
+        if not info["bytecode"]:  # every run then compiles clbox's ~60 modules from source: part of "overhead"
+            print("note: PYTHONDONTWRITEBYTECODE is set, so no run reuses compiled bytecode (an installed clbox "
+                  "would); PYTHONPYCACHEPREFIX=DIR without it measures that")
         many = len(variants) > 1
         head = f"{'variant':24} " if many else ""
         print(f"{head}{'command':34} {'whole s':>8} {'render s':>9} {'overhead s':>11} {'(min)':>6} "

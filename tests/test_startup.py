@@ -68,6 +68,47 @@ def test_devices_imports_no_dask_dsl_or_images(tmp_path):
     assert not mods & {"distributed", "dask", "lark", "OpenImageIO"}, sorted(mods)
 
 
+# A __main__ module that calls main() (as the console script does); an object in its globals says,
+# from its __del__, when Python's own shutdown tears the module down.
+_ENTRY = """
+import atexit, os, sys
+class Finalised:
+    def __del__(self):
+        os.write(2, b"[finalised]")
+if sys.argv[1] == "hooked":
+    atexit.register(lambda: os.write(2, b"[hook]"))
+marker = Finalised()
+sys.argv = ["clbox", *sys.argv[2:]]
+from clbox.cli import main
+main()
+"""
+
+
+@pytest.mark.parametrize("args,status,out", [(["--version"], 0, "clbox, version"), (["shape", "check", "cube("], 1, ""),
+                                             (["no-such-command"], 2, ""), (["shape", "check", "cube(2)"], 0, "cube(h=2)")])
+def test_the_program_ends_with_its_status_and_output_but_without_python_shutdown(tmp_path, args, status, out):
+    runs = {how: subprocess.run([sys.executable, "-c", _ENTRY, how, *args], cwd=tmp_path, env=_env(tmp_path),
+                                capture_output=True, text=True, timeout=120) for how in ("plain", "hooked")}
+    for how, p in runs.items():
+        assert p.returncode == status, (how, p.stderr)
+        assert out in p.stdout and (status == 0 or "rror" in p.stderr), (how, p.stdout, p.stderr)
+    assert "[finalised]" not in runs["plain"].stderr  # _end_process ended it after the atexit hooks
+    # a hook registered before main() (coverage, a wrapper) runs, and Python shuts down as usual
+    assert "[hook]" in runs["hooked"].stderr and "[finalised]" in runs["hooked"].stderr
+    assert runs["plain"].stdout == runs["hooked"].stdout
+
+
+def test_main_called_from_a_module_leaves_the_shutdown_alone(tmp_path):
+    (tmp_path / "wrapper.py").write_text(
+        "import atexit, sys\nfrom clbox.cli import main\n\n\ndef run():\n    try:\n        main()\n"
+        "    except SystemExit as e:\n        print('status', e.code, 'hooks', atexit._ncallbacks())\n    sys.exit(3)\n")
+    p = subprocess.run([sys.executable, "-c", "import sys, wrapper; sys.argv = ['clbox', '--version']; wrapper.run()"],
+                       cwd=tmp_path, env=_env(tmp_path, PYTHONPATH=os.pathsep.join([str(ROOT), str(tmp_path)])),
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 3, p.stderr
+    assert "status 0 hooks 0" in p.stdout
+
+
 # ------------------------------------------------------------------------------------- parser cache
 
 GOOD = ["cube(2)", "rotate(cube(2.5), y=$spin) | sphere(2.8)", "let a = 2; blend(hypersphere(a), hypercube(2), 0.3)",
@@ -331,18 +372,42 @@ def test_strip_encoding_writes_the_bytes_of_one_write(tmp_path, monkeypatch, ext
     np.testing.assert_array_equal(images.read_image(striped)["RGBA"][..., 3], dequantise(whole[..., 3]))
 
 
-def test_png_level_trades_a_little_size_for_write_time_and_keeps_pixels(tmp_path):
-    """Level 4 (not OIIO's default 6): the same pixels as a default-level file, a slightly larger file."""
+@pytest.mark.parametrize("bits", [8, 16])
+def test_png_level_trades_a_little_size_for_write_time_and_keeps_pixels(tmp_path, bits):
+    """Level 2 with the none/up row filters (not OIIO's default level 6 with all five): the pixels of a
+    default file, and the settings reach the encoder (the file differs from the default one)."""
     import OpenImageIO as oiio
 
     from clbox.output import images
 
-    assert images._PNG_LEVEL == 4
+    assert (images._PNG_LEVEL, images._PNG_FILTERS) == (2, 0x28)
     rgba = _awkward((30, 40, 4), seed=9)
-    ours = images.write_image(tmp_path / "ours.png", {"RGBA": rgba}, {"clbox_version": "t"})
-    spec, pixels = images._build(ours, "png", {"RGBA": rgba}, {"clbox_version": "t"}, None, None)
+    ours = images.write_image(tmp_path / "ours.png", {"RGBA": rgba}, {"clbox_version": "t"}, bits=bits)
+    spec, pixels = images._build(ours, "png", {"RGBA": rgba}, {"clbox_version": "t"}, bits, None)
     plain = oiio.ImageSpec(spec)
     plain.erase_attribute("png:compressionLevel")
+    plain.erase_attribute("png:filter")
     default = tmp_path / "default.png"
-    images._encode(default, str(default), plain, images._encode_integer(rgba, np.uint8))
+    images._encode(default, str(default), plain, images._encode_integer(rgba, pixels.dtype))
     np.testing.assert_array_equal(images.read_image(ours)["RGBA"], images.read_image(default)["RGBA"])
+    assert ours.read_bytes() != default.read_bytes()
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_png_colour_space_left_unnamed_writes_the_same_bytes(tmp_path, bits):
+    """write_image leaves a PNG's colour space unnamed (naming it makes OIIO load its colour
+    configuration, ~33 ms): OIIO's PNG writer must take that as sRGB, the same file byte for byte."""
+    import OpenImageIO as oiio
+
+    from clbox.output import images
+
+    rgba = _awkward((30, 40, 4), seed=bits)
+    ours = images.write_image(tmp_path / "ours.png", {"RGBA": rgba}, {"clbox_version": "t"}, bits=bits)
+    spec, pixels = images._build(ours, "png", {"RGBA": rgba}, {"clbox_version": "t"}, bits, None)
+    assert spec.getattribute("oiio:ColorSpace") is None
+    named = oiio.ImageSpec(spec)
+    named.attribute("oiio:ColorSpace", images._SRGB_CS)
+    other = tmp_path / "named.png"
+    images._encode(other, str(other), named, images._encode_integer(rgba, pixels.dtype))
+    assert ours.read_bytes() == other.read_bytes()
+    assert b"sRGB" in ours.read_bytes()[:200]  # the sRGB chunk, right after IHDR

@@ -211,13 +211,16 @@ def _metadata_json(metadata: Mapping | None, path: Path) -> tuple[str, str]:
     return text, f"clbox {version}"
 
 
-# zlib level of PNG files: 4, chosen over OIIO's (and zlib's) default 6 for the write time of a still
-# (the largest host cost after imports) at a few per cent of size. Measured on 1280x720 renders (OIIO
-# 3.2, min of 9, every row filter tried per row as OIIO does by default): level 6 -> 4 encodes Fig. 3c
-# diffuse in 114 ms instead of 274 (+4.4% bytes), Fig. 3d full shading 80 instead of 117 (+0.7%),
-# Fig. 3b 2D 107 instead of 165 (+0.3%); level 1 93 / 70 / 94 ms (+11.7 / +5.3 / +4.4%). One filter
-# for every row (png:filter) is faster still but costs +13% bytes on the gallery's frames.
-_PNG_LEVEL = 4
+# How PNG files are compressed: zlib level 2 and, for each row, the better of two filters (none, up)
+# instead of OIIO's (libpng's) level 6 trying all five filters on every row; the encoder is most of a
+# still's write time. Measured on 1280x720 renders (OIIO 3.2.2, encoder CPU ms, median of 5), against
+# the level 4 with every filter used before: Fig. 3c diffuse 102 -> 57 ms (+5.0% bytes), Fig. 3c full
+# 87 -> 50 (+3.8%), Fig. 3d 70 -> 40 (+4.7%), Fig. 3b 2D 98 -> 54 (-5.0%), Fig. 5a 88 -> 54 (+9.0%);
+# 11 images with the docs' strips and contact sheet: 804 -> 452 ms, +3.3% bytes in all (level 6 with
+# every filter: 1412 ms, -1.5%). Up alone is faster again but costs +45% on a 2D strip; the pixels
+# never change.
+_PNG_LEVEL = 2
+_PNG_FILTERS = 0x08 | 0x20  # libpng's PNG_FILTER_NONE | PNG_FILTER_UP
 
 _STRIP_PIXELS = 1 << 20  # a bound on one conversion strip (jobs.preflight budgets memory for strips this large)
 _PIPE_PIXELS = (1 << 16) // 3  # pixels per strip handed to the encoder: one colour block of RGB values
@@ -346,11 +349,16 @@ def _build(path: Path, fmt: str, passes, metadata, bits, compression, header=Non
             spec.alpha_channel = 3
             # Our alpha is straight; without this OIIO would un-premultiply PNG/TIFF colour.
             spec.attribute("oiio:UnassociatedAlpha", 1)
-        spec.attribute("oiio:ColorSpace", _SRGB_CS)
+        if fmt != "png":
+            # A PNG's colour space goes unnamed: OIIO's PNG writer takes that as sRGB and writes the same
+            # sRGB/gAMA/cHRM chunks, the same bytes (a test holds it), while naming it makes OIIO load its
+            # colour configuration first (~33 ms, most of a still's write after the encoder).
+            spec.attribute("oiio:ColorSpace", _SRGB_CS)
         if compression:
             spec.attribute("compression", compression)
         if fmt == "png":
             spec.attribute("png:compressionLevel", _PNG_LEVEL)
+            spec.attribute("png:filter", _PNG_FILTERS)
         if fmt in ("tiff", "jpeg"):
             spec.attribute("ImageDescription", params)  # TIFF drops custom attributes
     spec.attribute(_PARAMS_ATTR, params)
