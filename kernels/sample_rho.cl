@@ -3,19 +3,23 @@
  * direction per work-item (a scalar build, CLBOX_W = 1). */
 #include "clbox_shapes.h"
 
+/* Row i of a batch of points packed DIM reals apiece. */
+CLBOX_FN vec_t clbox_row(__global const real *restrict rows, int i) {
+    __global const real *d = rows + i * CLBOX_DIM;
+#if CLBOX_DIM == 2
+    return v_make(d[0], d[1]);
+#elif CLBOX_DIM == 3
+    return v_make(d[0], d[1], d[2]);
+#else
+    return v_make(d[0], d[1], d[2], d[3]);
+#endif
+}
+
 __kernel void clbox_sample_rho(__global const real *restrict dirs, __global real *restrict out,
                                __global const real *restrict P, const int n) {
     int i = get_global_id(0);
     if (i >= n) return;
-    __global const real *d = dirs + i * CLBOX_DIM;
-#if CLBOX_DIM == 2
-    vec_t q = v_make(d[0], d[1]);
-#elif CLBOX_DIM == 3
-    vec_t q = v_make(d[0], d[1], d[2]);
-#else
-    vec_t q = v_make(d[0], d[1], d[2], d[3]);
-#endif
-    out[i] = L_LANE(clbox_rho_main(q, P), 0);
+    out[i] = L_LANE(clbox_rho_main(clbox_row(dirs, i), P), 0);
 }
 
 #ifdef CLBOX_GAUGE_MAIN
@@ -25,14 +29,6 @@ __kernel void clbox_sample_gauge2(__global const real *restrict pts, __global re
                                   __global const real *restrict P, const int n) {
     int i = get_global_id(0);
     if (i >= n) return;
-    __global const real *d = pts + i * CLBOX_DIM;
-#if CLBOX_DIM == 2
-    vec_t q = v_make(d[0], d[1]);
-#elif CLBOX_DIM == 3
-    vec_t q = v_make(d[0], d[1], d[2]);
-#else
-    vec_t q = v_make(d[0], d[1], d[2], d[3]);
-#endif
-    out[i] = L_LANE(clbox_gauge2_main(q, P), 0);
+    out[i] = L_LANE(clbox_gauge2_main(clbox_row(pts, i), P), 0);
 }
 #endif

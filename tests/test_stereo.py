@@ -26,6 +26,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 from click.testing import CliRunner
+from test_cone_march import _ConingScalar
 
 from clbox.cli import cli
 from clbox.engine import Renderer, bound
@@ -321,20 +322,6 @@ def test_side_by_side_regions_across_the_seam():
     whole = r.render(s).passes
     part = r.render(s, region=(27, 3, 11, 9)).passes
     assert _same(part, {p: v[3:12, 27:38] for p, v in whole.items()})
-
-
-class _ConingScalar(Renderer):
-    """The scalar kernel built with CLBOX_CONE_SCALAR (tests/test_cone_march.py): the packet cones."""
-
-    def program(self, scene):
-        import dataclasses
-
-        from clbox.engine import program as prog_mod
-
-        ep = prog_mod.build_source(scene, config=self.config(scene.render.precision, scene))
-        ep = dataclasses.replace(ep, options=ep.options + ("-DCLBOX_CONE_SCALAR",),
-                                 kernel_hash=ep.kernel_hash + "+cone")
-        return ep, self.runtime.build(ep.source, ep.options, save_as="render_cone_scalar")
 
 
 @pytest.mark.parametrize("layout, size", [("over-under", (24, 14)), ("side-by-side", (30, 8))])
