@@ -200,10 +200,10 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
 #define CLBOX_RATIO_DEN_ K2
 #endif
 
-/* |q|^2 + REAL_TINY with the roundings of v_dot (clang contracts x*x + y*y + ... into FMAs from the
- * right: fma(z, z, fma(x, x, y*y))), the tiny added to the first product: the same value as v_dot's
- * wherever |q|^2 is above ~1e-31, and never 0, so the divisions by it need no max(r2, tiny) on the fold
- * loop's critical path. */
+/* |q|^2 + REAL_TINY, the tiny added inside the first FMA: v_dot's |q|^2 to within its last bit wherever
+ * |q|^2 is above ~1e-31 (the FMAs may pair the terms in another order: shipped sphere scenes moved by at
+ * most 4e-6 in colour), and never 0, so the divisions by it need no max(r2, tiny) on the fold loop's
+ * critical path (llvm-mca: 4 of its ~67 cycles). */
 #if CLBOX_DIM == 3
 #define clbox_norm2_tiny(q) (((q).x * (q).x + ((q).y * (q).y + (real)REAL_TINY)) + (q).z * (q).z)
 #else
