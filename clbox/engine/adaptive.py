@@ -2,7 +2,11 @@
 
 Every pixel starts with ``min_samples`` samples of its own low-discrepancy sequence (the kernel
 ``clbox_render3d_seq``); after each round the pixels whose estimated error is still above ``noise``
-take ``min_samples`` more, up to ``max_samples``. The error of a pixel is the standard error of the
+take ``ROUND_SAMPLES`` (or ``min_samples``, if more) more, up to ``max_samples``: a small first round
+lets open sky stop at one sample, and rounds of at least four keep the number of rounds (each a pass
+over the still-active pixels, thinner and dearer a sample as they thin out) small (scripts/quality.py,
+interleaved: on Fig. 3d min_samples 1 reached 3x3's RMSE in 111% of its time with one-sample rounds,
+84% with four-sample rounds; min_samples 4 91%). The error of a pixel is the standard error of the
 mean of its samples' display luminance (the sample standard deviation over sqrt(n)), on the scale a
 viewer sees (display values in [0, 1]). (Two interleaved half-means were tried first: their
 difference is a one-degree-of-freedom estimate, and too many noisy pixels stopped early by chance.)
@@ -37,6 +41,7 @@ _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 # How much of the noisiest neighbour's first-round spread a pixel assumes for itself (see the module
 # docstring). Measured with scripts/quality.py at 320x180 against 16x16-sample references (docs/performance.md).
 NEIGHBOUR_SHARE = 0.5
+ROUND_SAMPLES = 4  # the fewest samples a round after the first adds to each still-active pixel
 
 
 def sample_spread(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
@@ -178,7 +183,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         err = np.maximum(err, spread / np.sqrt(np.maximum(taken, 1)))
         active &= (err > noise) & (taken < hi)
         j0 += count
-        count = min(lo, hi - j0)
+        count = min(max(lo, ROUND_SAMPLES), hi - j0)
         if progress is not None:
             progress(rounds, rounds + int(active.any()))
     sums, taken = sums[cut], taken[cut]
