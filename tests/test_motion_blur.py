@@ -99,6 +99,10 @@ def test_a_still_says_once_that_the_shutter_does_nothing(tmp_path):
     (["render.shutter=1.5"], "render.shutter must be <= 1.0, got 1.5"),
     (["render.shutter_offset=middle"], 'render.shutter_offset must be one of "centered", "start", "end"'),
     (["render.shutter=0.5", "render.time_samples=9"], "render.time_samples = 9 needs as many samples per pixel"),
+    (["render.shutter=0.5", "render.noise=0.05", "render.min_samples=1"],
+     "render.min_samples = 1 with render.shutter > 0"),
+    (["render.shutter=0.5", "render.noise=0.05", "render.min_samples=2", "render.time_samples=4"],
+     "would see only part of the shutter"),
 ])
 def test_bad_shutter_values_are_errors_before_anything_is_written(tmp_path, sets, message):
     out = tmp_path / "out"

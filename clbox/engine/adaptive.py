@@ -3,13 +3,14 @@
 Every pixel starts with ``min_samples`` samples of its own low-discrepancy sequence (the kernel
 ``clbox_render3d_seq``); after each round the pixels whose estimated error is still above ``noise``
 take ``ROUND_SAMPLES`` (or ``min_samples``, if more) more, up to ``max_samples``: a small first round
-lets open sky stop at one sample, and rounds of at least four keep the number of rounds (each a pass
-over the still-active pixels, thinner and dearer a sample as they thin out) small (scripts/quality.py,
-interleaved: on Fig. 3d min_samples 1 reached 3x3's RMSE in 111% of its time with one-sample rounds,
-84% with four-sample rounds; min_samples 4 91%). The error of a pixel is the standard error of the
-mean of its samples' display luminance (the sample standard deviation over sqrt(n)), on the scale a
-viewer sees (display values in [0, 1]). (Two interleaved half-means were tried first: their
-difference is a one-degree-of-freedom estimate, and too many noisy pixels stopped early by chance.)
+lets open sky stop at one sample, and larger later rounds keep the number of rounds (each a pass over
+the still-active pixels, thinner and dearer a sample as they thin out) small, at the price of some
+samples beyond the noise level (scripts/quality.py, interleaved, Fig. 3d with min_samples 1 at 3x3's
+RMSE: rounds of 1 sample 111% of 3x3's time, of 4 84-89%, of 8 79% (twice), of 16 93%). The error
+of a pixel is the standard error of the mean of its samples' display luminance (the sample standard
+deviation over sqrt(n)), on the scale a viewer sees (display values in [0, 1]). (Two interleaved
+half-means were tried first: their difference is a one-degree-of-freedom estimate, and too many noisy
+pixels stopped early by chance.)
 A spread estimated from a few samples still lets a noisy pixel whose first samples happened to agree
 stop early; so the error also takes NEIGHBOUR_SHARE of the largest first-round spread in the pixel's
 3x3 neighbourhood (a fractal's noise is local: a pixel beside a noisy one is likely noisy too):
@@ -41,7 +42,7 @@ _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 # How much of the noisiest neighbour's first-round spread a pixel assumes for itself (see the module
 # docstring). Measured with scripts/quality.py at 320x180 against 16x16-sample references (docs/performance.md).
 NEIGHBOUR_SHARE = 0.5
-ROUND_SAMPLES = 4  # the fewest samples a round after the first adds to each still-active pixel
+ROUND_SAMPLES = 8  # the fewest samples a round after the first adds to each still-active pixel
 
 
 def sample_spread(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:

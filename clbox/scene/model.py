@@ -282,6 +282,17 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
     if r.noise > 0 and r.min_samples > r.max_samples:
         return "render.min_samples", (f"render.min_samples ({r.min_samples}) must not exceed render.max_samples "
                                       f"({r.max_samples})")
+    if r.noise > 0 and r.shutter > 0 and scene.fractal.dim >= 3:
+        # a pixel may stop after its first round: that round has to see the whole shutter
+        if r.time_samples > r.min_samples:
+            return "render.time_samples", (
+                f"render.time_samples = {r.time_samples} with adaptive sampling: a pixel that stops after its first "
+                f"round (render.min_samples = {r.min_samples}) would see only part of the shutter; use at most "
+                f"{r.min_samples} time strata, or raise min_samples")
+        if r.min_samples == 1:
+            return "render.min_samples", (
+                "render.min_samples = 1 with render.shutter > 0: a pixel that stops after one sample sees one "
+                "time, so motion blur would be lost; use min_samples >= 2 (its time strata) or shutter = 0")
     if r.noise == 0 and r.time_samples > r.aa * r.aa:
         return "render.time_samples", (
             f"render.time_samples = {r.time_samples} needs as many samples per pixel: render.aa = {r.aa} "
