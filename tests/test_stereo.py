@@ -409,24 +409,31 @@ def test_python_built_scenes_get_the_stereo_rules(renderer):
         renderer.render(s.replace(**{"camera.stereo": "left", "camera.eye_separation": -1.0}))
 
 
+_HEADER_KEYS = ("clbox:stereo", "clbox:eyeSeparation", "clbox:convergence", "worldToNDC", "worldToCamera")
+
+
+def _render_exr(out: Path, size: str, *sets: str):
+    """`clbox render FIG3D --size SIZE --set ... -o OUT`: its passes and the stereo header attributes."""
+    args = ["render", str(FIG3D), "--size", size, *[a for s in sets for a in ("--set", s)], "-o", str(out), "-q"]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    inp = oiio.ImageInput.open(str(out))
+    try:
+        header = {k: inp.spec().getattribute(k) for k in _HEADER_KEYS}
+    finally:
+        inp.close()
+    return read_image(out), header
+
+
 def test_set_makes_a_stereo_frame_and_the_header_says_which(tmp_path):
     out = tmp_path / "ou.exr"
-    r = CliRunner().invoke(cli, ["render", str(FIG3D), "--size", "32x36", "--set", "camera.stereo=over-under",
-                                 "--set", "camera.eye_separation=0.05", "-o", str(out), "-q"])
-    assert r.exit_code == 0, r.output
-    p = read_image(out)
+    p, h = _render_exr(out, "32x36", "camera.stereo=over-under", "camera.eye_separation=0.05")
     assert p["beauty"].shape == (36, 32, 4)
-    spec = oiio.ImageInput.open(str(out))
-    try:
-        s = spec.spec()
-        assert s.getattribute("clbox:stereo") == "over-under"
-        assert s.getattribute("clbox:eyeSeparation") == pytest.approx(0.05)
-        assert s.getattribute("worldToNDC") is None  # two cameras: no one projection
-        rig = load_scene(FIG3D)
-        cam_m = np.array(s.getattribute("worldToCamera"), dtype=np.float64).reshape(4, 4).T
-        assert np.allclose(cam_m, world_to_camera(rig))  # the rig's centre camera
-    finally:
-        spec.close()
+    assert h["clbox:stereo"] == "over-under"
+    assert h["clbox:eyeSeparation"] == pytest.approx(0.05)
+    assert h["worldToNDC"] is None  # two cameras: no one projection
+    cam_m = np.array(h["worldToCamera"], dtype=np.float64).reshape(4, 4).T
+    assert np.allclose(cam_m, world_to_camera(load_scene(FIG3D)))  # the rig's centre camera
     # the file's provenance renders the same frame again
     again = tmp_path / "again.exr"
     r = CliRunner().invoke(cli, ["render", "--from", str(out), "-o", str(again), "-q"])
@@ -440,20 +447,10 @@ def test_set_makes_a_stereo_frame_and_the_header_says_which(tmp_path):
 
 
 def test_a_single_eye_frame_has_its_own_camera_in_the_header(tmp_path):
-    out = tmp_path / "left.exr"
-    r = CliRunner().invoke(cli, ["render", str(FIG3D), "--size", "48x27", "--set", "camera.stereo=left",
-                                 "--set", "camera.eye_separation=0.08", "-o", str(out), "-q"])
-    assert r.exit_code == 0, r.output
-    p = read_image(out)
-    spec = oiio.ImageInput.open(str(out))
-    try:
-        s = spec.spec()
-        assert s.getattribute("clbox:stereo") == "left"
-        ndc_m = np.array(s.getattribute("worldToNDC"), dtype=np.float64).reshape(4, 4).T
-        assert s.getattribute("clbox:convergence") == pytest.approx(
-            convergence_distance(load_scene(FIG3D)), rel=1e-6)
-    finally:
-        spec.close()
+    p, h = _render_exr(tmp_path / "left.exr", "48x27", "camera.stereo=left", "camera.eye_separation=0.08")
+    assert h["clbox:stereo"] == "left"
+    ndc_m = np.array(h["worldToNDC"], dtype=np.float64).reshape(4, 4).T
+    assert h["clbox:convergence"] == pytest.approx(convergence_distance(load_scene(FIG3D)), rel=1e-6)
     hit = np.isfinite(p["Z"])
     ndc = project(p["P"], ndc_m)
     ys, xs = np.mgrid[0:27, 0:48]
