@@ -25,23 +25,25 @@ def has_gauge_form(checked: CheckedShape) -> bool:
 def device_rho(checked: CheckedShape, directions: np.ndarray, params: Mapping[str, float] | None = None,
                *, double: bool = False, device: str | None = None) -> np.ndarray:
     """rho(u) for each row of directions (N, dim), computed by the generated OpenCL code."""
-    return _sample(checked, directions, params, double, device, "clbox_sample_rho")
+    return _sample(checked, shape_source(checked), directions, params, double, device, "clbox_sample_rho")
 
 
 def device_gauge2(checked: CheckedShape, points: np.ndarray, params: Mapping[str, float] | None = None,
                   *, double: bool = False, device: str | None = None) -> np.ndarray:
     """The squared gauge |q|^2 / rho(q)^2 at each row of points (N, dim), by the generated code the
     fold uses for a shape in gauge form (``has_gauge_form``)."""
-    if not has_gauge_form(checked):
+    built = shape_source(checked)
+    if "main" not in built[1].gauges:
         raise ValueError(f"{checked.source.text!r} has no gauge form")
-    return _sample(checked, points, params, double, device, "clbox_sample_gauge2")
+    return _sample(checked, built, points, params, double, device, "clbox_sample_gauge2")
 
 
-def _sample(checked: CheckedShape, rows: np.ndarray, params, double: bool, device, name: str) -> np.ndarray:
+def _sample(checked: CheckedShape, built, rows: np.ndarray, params, double: bool, device, name: str) -> np.ndarray:
+    """Run kernel ``name`` of the sampler program ``built`` (shape_source's) on the rows."""
     import pyopencl as cl
 
     rt = get_runtime(device)
-    source, prog = shape_source(checked)
+    source, prog = built
     dtype = np.float64 if double else np.float32
     program = rt.build(source, ("-DCLBOX_DOUBLE",) if double else (), save_as="shape")
     kernel = rt.kernel(program, name)

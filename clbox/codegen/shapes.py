@@ -326,6 +326,7 @@ def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout
     em = _Emitter(dim, layout)
     entries: dict[str, str] = {}
     gauges: dict[str, str] = {}
+    varies = {name: _radius_varies(checked.shape) for name, checked in shapes.items()}
     for name, checked in shapes.items():
         if not name.isidentifier():
             raise ValueError(f"bad entry name {name!r}")
@@ -336,11 +337,10 @@ def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout
         em.out.append(f"CLBOX_FN lane_t {entry}(vec_t q, __global const real *restrict P) "
                       f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
         entries[name] = entry
-        if gauge and _radius_varies(checked.shape):
+        if gauge and varies[name]:
             gauges[name] = f"clbox_gauge2_{name}"
             em.out.append(f"CLBOX_FN lane_t {gauges[name]}(vec_t q, __global const real *restrict P) "
                           f"{{ return {gauge}(q, P); }}\n")
     code = "".join(em.out)
     code += "#line 1 \"clbox-kernel\"\n"
-    constant = frozenset(name for name, checked in shapes.items() if not _radius_varies(checked.shape))
-    return ShapeProgram(code, layout, entries, gauges, constant)
+    return ShapeProgram(code, layout, entries, gauges, frozenset(n for n, v in varies.items() if not v))

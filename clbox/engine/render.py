@@ -45,6 +45,15 @@ _PASS_BITS_3D = {"RGBA": 1, "Z": 2, "N": 4, "steps": 8, "trap": 16, "beauty": 32
 _PASS_CHANNELS = PASS_CHANNELS
 
 
+def _region(region: tuple[int, int, int, int] | None, W: int, H: int) -> tuple[int, int, int, int]:
+    """The rectangle a render computes: ``region`` (x0, y0, w, h), checked to lie inside the image, or
+    the whole W x H image."""
+    rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
+    if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
+        raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+    return rx, ry, rw, rh
+
+
 def validate_scene(scene: Scene) -> None:
     """The scene's values against the model's declared rules (a Scene built in Python has not been
     through the loader): one set of rules and messages, clbox.scene.model.check_values."""
@@ -209,9 +218,7 @@ class Renderer:
             raise RenderError(f"unknown pass {unknown[0]!r} for a {dim}D scene; passes are {', '.join(known)}"
                               if unknown else "no passes requested")
         W, H = int(scene.render.width), int(scene.render.height)
-        rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
-        if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
-            raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+        rx, ry, rw, rh = _region(region, W, H)
         view = scene_view(scene) if "RGBA" in wanted else None
         # an OpenColorIO view: the kernels give the scene-linear light, the host the picture
         inner = wanted if view is None else tuple(dict.fromkeys(
@@ -247,9 +254,7 @@ class Renderer:
         t_start = time.perf_counter()
         validate_scene(scene)
         W, H = int(scene.render.width), int(scene.render.height)
-        rx, ry, rw, rh = region if region is not None else (0, 0, W, H)
-        if min(rw, rh) < 1 or rx < 0 or ry < 0 or rx + rw > W or ry + rh > H:
-            raise RenderError(f"region {(rx, ry, rw, rh)} is not inside the {W}x{H} image")
+        rx, ry, rw, rh = _region(region, W, H)
         denoise = denoiser.wanted(scene)
         inner = passes
         if denoise and passes is not None:

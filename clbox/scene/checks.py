@@ -18,7 +18,7 @@ from ..errors import DslError, SceneError, SourceError
 from ..span import Source
 from .convert import is_number
 from .layering import Layer
-from .model import combination_error, show_value
+from .model import combination_error, focus_depth, show_value
 from .positions import Loc
 from .schema import PARAM_NAME, SCALAR_EXPR_KEYS, SHAPE_KEYS, close
 
@@ -206,8 +206,8 @@ def _check_stereo(scene, dim: int, layer: Layer, top_loc: Loc) -> None:
         return
     e = layer.entries.get(("camera", "stereo"))
     loc = e.loc if e is not None else layer.sections.get("camera", top_loc)
-    d = math.sqrt(sum((t - a) ** 2 for t, a in zip(cam.target, cam.eye)))
-    focus = cam.focus_distance or d
+    # the focus plane as the thin lens finds it: focus_point's depth, focus_distance, the target's distance
+    focus = (focus_depth(scene) if cam.focus_point else cam.focus_distance) or math.dist(cam.target, cam.eye)
     example = f"{focus / 30:.3g}"
     raise loc.error(f"camera.stereo = {show_value(cam.stereo)} needs camera.eye_separation, the distance between "
                     f"the eyes in scene units (none is assumed: a fractal has no natural scale), e.g. "
