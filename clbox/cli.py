@@ -386,6 +386,14 @@ def _farm_options(f):
     return f
 
 
+def _plainly_serial(ctx, executor, workers, scheduler) -> bool:
+    """Whether the options leave a still in this process with nothing to check (make_executor's
+    rule): then the farm is not imported at all."""
+    if executor not in (None, "serial") or workers or scheduler:
+        return False
+    return executor == "serial" or not _settings(ctx).scheduler
+
+
 def _make_executor(ctx, executor, workers, scheduler):
     """The executor the options ask for (CLBOX_SCHEDULER, in the settings, is ignored when another
     executor is named)."""
@@ -427,15 +435,17 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
         raise click.UsageError("give a SCENE file or --from IMAGE (one of them)")
     grid = parse_tiles(tiles)
     overrides = _as_sets(_size_overrides(size, aa, noise, samples, (view, display, ocio), denoise)) + list(sets)
-    ex = _make_executor(ctx, executor, workers, scheduler)
-    farm = ex.name != "serial"
+    ex = None if _plainly_serial(ctx, executor, workers, scheduler) else _make_executor(ctx, executor, workers,
+                                                                                        scheduler)
+    farm = ex is not None and ex.name != "serial"
     try:
         result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=_settings(ctx),
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
                               max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting())
     finally:
-        ex.close()
+        if ex is not None:
+            ex.close()
     _took_over(result.get("took_over"))
     for note in result.get("notes", ()):
         click.echo(f"note: {note}", err=True)

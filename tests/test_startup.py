@@ -25,7 +25,8 @@ HEAVY = ("numpy", "pyopencl", "distributed", "dask", "lark", "OpenImageIO")
 _PROBE = """
 import atexit, json, sys
 out = sys.argv[1]
-atexit.register(lambda: open(out, "w").write(json.dumps(sorted({m.split(".")[0] for m in sys.modules}))))
+full = sys.argv.pop(2) == "full"
+atexit.register(lambda: open(out, "w").write(json.dumps(sorted({m if full else m.split(".")[0] for m in sys.modules}))))
 sys.argv = ["clbox", *sys.argv[2:]]
 from clbox.cli import main
 main()
@@ -40,10 +41,11 @@ def _env(tmp_path: Path, **extra) -> dict:
     return env
 
 
-def _imported(tmp_path: Path, *args: str) -> tuple[set[str], subprocess.CompletedProcess]:
+def _imported(tmp_path: Path, *args: str, full: bool = False) -> tuple[set[str], subprocess.CompletedProcess]:
+    """The top-level packages (``full``: every module) a clbox command imported."""
     out = tmp_path / "modules.json"
-    p = subprocess.run([sys.executable, "-c", _PROBE, str(out), *args], cwd=tmp_path, env=_env(tmp_path),
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run([sys.executable, "-c", _PROBE, str(out), "full" if full else "top", *args], cwd=tmp_path,
+                       env=_env(tmp_path), capture_output=True, text=True, timeout=120)
     return set(json.loads(out.read_text())), p
 
 
@@ -66,6 +68,24 @@ def test_devices_imports_no_dask_dsl_or_images(tmp_path):
     assert p.returncode == 0, p.stderr  # this project always has PoCL (pyopencl[pocl])
     assert "pyopencl" in mods
     assert not mods & {"distributed", "dask", "lark", "OpenImageIO"}, sorted(mods)
+
+
+def test_serial_still_imports_no_farm_machinery(tmp_path):
+    """A still in this process (no --executor, --workers or scheduler) needs the tile grid only: not the
+    driver, the executors or Dask; the farm package's names load on first use."""
+    mods, p = _imported(tmp_path, "render", str(ROOT / "animations" / "paper" / "fig3c.toml"), "--size", "32x18",
+                        "-q", "-o", str(tmp_path / "still.png"), full=True)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "still.png").is_file()
+    assert "clbox.farm.tiles" in mods
+    assert not mods & {"clbox.farm.driver", "clbox.farm.executors", "clbox.farm.tasks", "distributed", "dask"}, \
+        sorted(m for m in mods if m.startswith(("clbox.farm", "dask", "distributed")))
+    import clbox.farm
+
+    assert clbox.farm.make_executor.__module__ == "clbox.farm.executors"  # the lazy names still resolve
+    assert set(clbox.farm.__all__) <= set(dir(clbox.farm))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        clbox.farm.nope  # noqa: B018
 
 
 # A __main__ module that calls main() (as the console script does); an object in its globals says,

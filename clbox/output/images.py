@@ -36,11 +36,10 @@ from .colour import THREAD_NAME as COLOUR_THREAD
 from .colour import dequantise, quantise_rgba, srgb_decode, to_display
 from .colour import pool as colour_pool
 
-oiio: Any  # the OpenImageIO module (untyped here, see pyproject.toml), or None where it is missing
-try:  # tolerate a missing OIIO at import time so the CLI can report it as a RenderError
-    import OpenImageIO as oiio
-except ImportError:  # pragma: no cover - exercised only on broken installs
-    oiio = None
+# The OpenImageIO module (untyped here, see pyproject.toml), imported on first use (_require_oiio): the
+# commands that write no image (shape check, devices, estimate) do not load its libraries (~35 ms), and
+# a missing OIIO is a RenderError the CLI reports, not an ImportError at start-up.
+_OIIO: Any = None
 
 __all__ = [
     "SUPPORTED_EXTENSIONS",
@@ -74,9 +73,15 @@ _PARAMS_ATTR = "clbox:params"
 # --------------------------------------------------------------------------------------------- utils
 
 def _require_oiio():
-    if oiio is None:  # pragma: no cover
-        raise RenderError("OpenImageIO is not installed; cannot read or write images (pip install OpenImageIO)")
-    return oiio
+    global _OIIO
+    if _OIIO is None:
+        try:
+            import OpenImageIO
+        except ImportError:  # pragma: no cover - exercised only on broken installs
+            raise RenderError("OpenImageIO is not installed; cannot read or write images "
+                              "(pip install OpenImageIO)") from None
+        _OIIO = OpenImageIO
+    return _OIIO
 
 
 def _format_of(path: Path) -> str:
@@ -111,8 +116,8 @@ def _oiio_error(obj=None) -> str:
             text = obj.geterror()
         except Exception:  # pragma: no cover
             text = ""
-    if not text and oiio is not None:
-        text = oiio.geterror()
+    if not text and _OIIO is not None:
+        text = _OIIO.geterror()
     return text.strip() or "no error text from OpenImageIO"
 
 

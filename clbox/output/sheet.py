@@ -17,13 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import RenderError
-from .images import read_image, write_image
-
-oiio: Any  # the OpenImageIO module (untyped here, see pyproject.toml), or None where it is missing
-try:
-    import OpenImageIO as oiio
-except ImportError:  # pragma: no cover
-    oiio = None
+from .images import _require_oiio, read_image, write_image
 
 __all__ = ["contact_sheet", "justified_sheet", "justified_rows", "tile_origin", "GAP", "GAP_COLOUR", "LABEL_HEIGHT",
            "TITLE_HEIGHT", "MISSING_COLOUR"]
@@ -76,6 +70,7 @@ def _label_text(path: Path, index: int) -> str:
 
 
 def _text_width(text: str, size: int) -> int | None:
+    oiio = _require_oiio()
     roi = oiio.ImageBufAlgo.text_size(text, size, "")
     if not roi.defined:
         oiio.geterror()
@@ -104,6 +99,7 @@ def _draw_text(canvas: np.ndarray, x: int, y: int, width: int, height: int, text
     if width <= 1 or height <= 3 or not text:
         return
     text, size = _fit(text, min(size or height - 3, height - 3), width - 2)
+    oiio = _require_oiio()
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, "float"))
     if not oiio.ImageBufAlgo.render_text(buf, 1, height - 3, text, size, "", tuple(colour)):
         oiio.geterror()  # clear the pending error; a sheet without labels is still useful

@@ -258,7 +258,7 @@ def check_values(scene: "Scene") -> None:
             key, v, meta = f"{section}.{f.name}", getattr(obj, f.name), f.metadata
             length = meta.get("len")
             if isinstance(v, tuple):
-                allowed = (dim, 3) if length == "dim" else (length,) if length else None
+                allowed: tuple[int, ...] | None = (dim, 3) if length == "dim" else (length,) if length else None
                 if allowed and meta.get("optional"):
                     allowed = (*allowed, 0)
                 if allowed and len(v) not in allowed:
