@@ -19,6 +19,14 @@
 #ifndef CLBOX_COMMON_H
 #define CLBOX_COMMON_H
 
+#ifdef __clang__
+/* A packet wider than the device's vectors (16 float lanes on AVX2: two ymm registers, the default
+ * there) passes lane_t to functions in memory rather than registers, and clang says so for every such
+ * function (-Wpsabi). Ours are all static and inlined within one program, so no ABI is crossed; the
+ * warning would only turn into pyopencl's CompilerWarning on every build. */
+#pragma clang diagnostic ignored "-Wpsabi"
+#endif
+
 #ifdef CLBOX_DOUBLE
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;

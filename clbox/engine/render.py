@@ -61,15 +61,19 @@ def validate_scene(scene: Scene) -> None:
 
 
 def device_lanes(device, precision: str = "float") -> int:
-    """The packet width for a device: 32 float lanes (two 16-wide halves whose independent dependency
-    chains the core interleaves: the fold loop is latency-bound) where it prefers 16-wide float
-    vectors (AVX-512), else 8 (doubles: 8 where it prefers 8-wide double vectors, else 4).
+    """The packet width for a device: two of its preferred vectors of lanes, whose independent
+    dependency chains the core interleaves (the fold loop is latency-bound): 32 float lanes where it
+    prefers 16-wide float vectors (AVX-512), 16 where it prefers 8 (AVX2); doubles 8 where it prefers
+    4 or more, else 4.
     Measured on AVX-512 (docs/performance.md): 32 lanes 8x4 against 16 lanes 4x4, +53% Fig. 3c,
-    +57% Fig. 3d, +14% Fig. 5a, +20-35% with full shading."""
+    +57% Fig. 3d, +14% Fig. 5a, +20-35% with full shading. On AVX2 (2026-12-22, 640x360, the scenes'
+    own shading, medians of 3 interleaved): 16 lanes against 8, Fig. 3c 1.16x, 3d 1.15x, 4b 1.18x, 5a
+    1.02x, 1a 0.97x, 1b 1.27x, 2b (2D) 1.35x; 32 lanes 0.91-1.15x; doubles 8 against 4, 1.14-1.19x."""
     try:
         if precision == "double":
-            return 8 if int(device.preferred_vector_width_double) >= 8 else 4
-        return 32 if int(device.preferred_vector_width_float) >= 16 else 8
+            return 8 if int(device.preferred_vector_width_double) >= 4 else 4
+        width = int(device.preferred_vector_width_float)
+        return 32 if width >= 16 else 16 if width >= 8 else 8
     except Exception:  # pragma: no cover - an exotic device without the query
         return 8
 
