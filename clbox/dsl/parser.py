@@ -27,6 +27,7 @@ from lark import Lark, Token, Transformer_NonRecursive, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from ..errors import DslError
+from ..fsutil import user_cache_dir
 from ..span import Source, Span
 from . import ast
 
@@ -76,13 +77,8 @@ def cache_path(grammar: str | None = None) -> Path | None:
     home for it."""
     if grammar is None:
         grammar = resources.files(__package__).joinpath("grammar.lark").read_text()
-    base = os.environ.get("XDG_CACHE_HOME") or ""
-    if not os.path.isabs(base):  # the XDG rule: a relative value is ignored
-        home = os.path.expanduser("~")
-        if not os.path.isabs(home):
-            return None
-        base = os.path.join(home, ".cache")
-    return Path(base) / "clbox" / f"dsl-parser-{_cache_key(grammar)[:24].decode()}.pickle"
+    base = user_cache_dir()
+    return None if base is None else base / f"dsl-parser-{_cache_key(grammar)[:24].decode()}.pickle"
 
 
 class _DataOnly(pickle.Unpickler):

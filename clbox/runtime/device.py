@@ -137,6 +137,7 @@ class Runtime:
     context: Any = None
     queue: Any = None
     builds: int = 0
+    binary_hits: int = 0  # programs of this process made from the on-disk binary cache
     _programs: dict = field(default_factory=dict)
     _kernels: dict = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -169,17 +170,56 @@ class Runtime:
                 return prg
             opts = [*options, "-I", str(kernels_dir())]
             t0 = time.perf_counter()
-            try:
-                prg = cl.Program(self.context, source).build(options=opts)
-            except cl.RuntimeError as err:
-                path = _save_failed_source(source, save_as, key)
-                raise KernelBuildError(
-                    f"OpenCL could not build the generated kernel; this is a clbox bug if the scene was "
-                    f"accepted. Source saved to {path}\n{_build_log_tail(str(err))}") from None
+            prg = self._from_binary_cache(key, opts)
+            if prg is None:
+                try:
+                    prg = cl.Program(self.context, source).build(options=opts)
+                except cl.RuntimeError as err:
+                    path = _save_failed_source(source, save_as, key)
+                    raise KernelBuildError(
+                        f"OpenCL could not build the generated kernel; this is a clbox bug if the scene was "
+                        f"accepted. Source saved to {path}\n{_build_log_tail(str(err))}") from None
+                self._to_binary_cache(key, prg)
             self.builds += 1
             log.debug("built %s in %.3f s (%s)", save_as, time.perf_counter() - t0, key[:12])
             self._programs[key] = prg
             return prg
+
+    @property
+    def caches_binaries(self) -> bool:
+        """Whether built programs are kept as binaries (clbox.runtime.program_cache): on PoCL, whose
+        own cache still preprocesses every source it is given."""
+        return "portable computing language" in self.device.platform.name.lower()
+
+    def _from_binary_cache(self, key: str, opts: list[str]):
+        """The program built from its cached binary, or None (not cached, or the driver refused it)."""
+        if not self.caches_binaries:
+            return None
+        from . import program_cache
+
+        binary = program_cache.load(key)
+        if binary is None:
+            return None
+        cl = _cl()
+        try:
+            prg = cl.Program(self.context, [self.device], [binary]).build(options=opts)
+        except cl.Error as err:  # another driver build behind the same version strings, say
+            log.debug("cached program %s refused by the driver: %s", key[:12], err)
+            return None
+        self.binary_hits += 1
+        return prg
+
+    def _to_binary_cache(self, key: str, prg) -> None:
+        if not self.caches_binaries:
+            return
+        from . import program_cache
+
+        try:
+            binary = prg.get_info(_cl().program_info.BINARIES)[0]
+        except Exception as err:  # pragma: no cover - a driver without binaries
+            log.debug("no binary for program %s: %s", key[:12], err)
+            return
+        program_cache.save(key, bytes(binary))
 
     def kernel(self, program, name: str):
         """The one Kernel object per (program, name): pyopencl warns on repeated retrieval."""
