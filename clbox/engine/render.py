@@ -24,7 +24,7 @@ from ..errors import RenderError
 from ..output.colour import srgb_decode
 from ..scene.model import Scene, check_values
 from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
-from . import denoise as denoiser
+from . import finish as finisher
 from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
@@ -205,9 +205,10 @@ class Renderer:
         stitch into exactly the whole frame (the farm's tiled stills). ``times``: motion blur, the
         scene at each time stratum of the shutter (same structure, other values): the frame's aa x aa
         samples are shared among them in order, so it costs no extra samples. With an OpenColorIO
-        ``output.view``, RGBA is that view of beauty + background. With ``render.denoise``, a whole frame
-        comes denoised (and with the raw beauty as ``noisy`` when beauty is asked for); a region comes
-        with the denoiser's inputs, to be denoised once stitched (``denoise.denoise_passes``)."""
+        ``output.view``, RGBA is that view of beauty + background. With ``render.denoise`` or
+        ``shading.bloom``, a whole frame comes finished (denoised, with the raw beauty as ``noisy`` when
+        beauty is asked for; the picture bloomed); a region comes with their inputs, to be finished once
+        stitched (``finish.finish_passes``)."""
         if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
             return self._render_stereo(scene, passes, progress, region, times)
         t_start = time.perf_counter()
@@ -228,9 +229,9 @@ class Renderer:
         inner = wanted if view is None else tuple(dict.fromkeys(
             [p for p in wanted if p != "RGBA"] + ["beauty", "background"]))
         whole = (rx, ry, rw, rh) == (0, 0, W, H)
-        denoise = denoiser.wanted(scene)
-        if denoise:  # the denoiser's inputs; a tile returns them for the job to denoise the stitched frame
-            inner = denoiser.with_inputs(wanted)
+        finish = finisher.wanted(scene)  # denoise, bloom: steps that need the whole frame
+        if finish:  # their inputs; a tile returns them for the job to finish the stitched frame
+            inner = finisher.with_inputs(wanted, scene)
         mask = 0
         for p in inner:
             mask |= bits[p]
@@ -238,11 +239,11 @@ class Renderer:
             frame = render_adaptive(self, scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress)
         else:
             frame = self._render_grid(scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress, t_start)
-        if denoise and whole:
+        if finish and whole:
             t0 = time.perf_counter()
-            frame.passes = denoiser.denoise_passes(scene, frame.passes, wanted)
-            frame.meta["denoise_seconds"] = time.perf_counter() - t0
-        elif view is not None and not denoise:
+            frame.passes = finisher.finish_passes(scene, frame.passes, wanted)
+            frame.meta["finish_seconds"] = time.perf_counter() - t0
+        elif view is not None and not finish:
             frame.passes = apply_view(frame.passes, scene, view, wanted)
         frame.meta["passes"] = tuple(frame.passes)
         return frame
@@ -253,16 +254,16 @@ class Renderer:
         """A packed stereo frame (camera.stereo "over-under" or "side-by-side"): each eye's part of the
         region rendered as that eye alone ("left"/"right" at the eye's size, in its own pixel coordinates:
         its sample hashes, cone tiles and adaptive neighbourhoods are the eye's, so a packed frame's half
-        is the single-eye render bit for bit), placed in the frame. Denoising is per eye, once the whole
-        frame is there (denoise.denoise_passes splits it), as a tiled render's job does it."""
+        is the single-eye render bit for bit), placed in the frame. Denoising and bloom are per eye, once
+        the whole frame is there (finish.finish_passes splits it), as a tiled render's job does it."""
         t_start = time.perf_counter()
         validate_scene(scene)
         W, H = int(scene.render.width), int(scene.render.height)
         rx, ry, rw, rh = _region(region, W, H)
-        denoise = denoiser.wanted(scene)
+        finish = finisher.wanted(scene)
         inner = passes
-        if denoise and passes is not None:
-            inner = denoiser.with_inputs(tuple(dict.fromkeys(passes)))
+        if finish and passes is not None:
+            inner = finisher.with_inputs(tuple(dict.fromkeys(passes)), scene)
         parts = []
         for name, (ex, ey, ew, eh) in stereo_eyes(scene):
             x0, y0 = max(rx, ex), max(ry, ey)
@@ -274,7 +275,7 @@ class Renderer:
         for k, (name, (x0, y0, w, h), (lx, ly)) in enumerate(parts):
             def one(scn: Scene, _name=name) -> Scene:
                 eye = eye_scene(scn, _name)
-                return eye.replace(**{"render.denoise": False}) if denoise else eye
+                return eye.replace(**{"render.denoise": False, "shading.bloom": 0.0}) if finish else eye
 
             step = None if progress is None else (lambda i, n, _k=k: progress(_k * n + i, len(parts) * n))
             sub = self.render(one(scene), passes=inner, progress=step, region=(lx, ly, w, h),
@@ -291,10 +292,10 @@ class Renderer:
         if all("counts" in f.meta for f in frames):  # the work of both eyes (the benchmark's counters)
             self.last_counts = frame.meta["counts"] = {k: sum(f.meta["counts"][k] for f in frames)
                                                        for k in first.meta["counts"]}
-        if denoise and (rx, ry, rw, rh) == (0, 0, W, H):
+        if finish and (rx, ry, rw, rh) == (0, 0, W, H):
             t0 = time.perf_counter()
-            frame.passes = denoiser.denoise_passes(scene, frame.passes, passes)
-            frame.meta["denoise_seconds"] = time.perf_counter() - t0
+            frame.passes = finisher.finish_passes(scene, frame.passes, passes)
+            frame.meta["finish_seconds"] = time.perf_counter() - t0
         frame.meta["passes"] = tuple(frame.passes)
         frame.meta["wall_seconds"] = time.perf_counter() - t_start
         return frame

@@ -188,8 +188,8 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
                   renderer, chunk, retries, max_worker_failures, times=None) -> dict:
     """The still as tile tasks on an executor, stitched here and written once."""
     from ..engine.camera_space import exr_header
-    from ..engine.denoise import denoise_passes
-    from ..engine.denoise import wanted as denoise_wanted
+    from ..engine.finish import finish_passes
+    from ..engine.finish import wanted as finish_wanted
     from ..errors import RenderError
     from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
     from ..farm.executors import SerialExecutor
@@ -240,8 +240,8 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
     seconds = time.perf_counter() - t0
     kernel_hash = results[0]["kernel_hash"]
     image = stitch(W, H, [(grid[i], results[i]["passes"]) for i in range(len(grid))])
-    if len(grid) > 1 and denoise_wanted(scene):  # tiles bring the denoiser's inputs: denoise the whole frame once
-        image = denoise_passes(scene, image, passes)
+    if len(grid) > 1 and finish_wanted(scene):  # tiles bring the inputs: denoise and bloom the whole frame once
+        image = finish_passes(scene, image, passes)
     write_image(output, image, still_metadata(scene, kernel_hash, times), bits=bits, header=exr_header(scene))
     return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,
             "device": f"{where}, {len(grid)} tiles", "tiles": len(grid),

@@ -147,6 +147,9 @@ class Shading:
     gradient_background: float = _f(0.04, slot="GRADIENT")
     glow: tuple[float, ...] = _f((1.0, 1.0, 1.0, 0.0), len=4, slot="GLOW")
     glow_max: float = _f(20.0, min=_POS, slot="GLOW_MAX")
+    bloom: float = _f(0.0, min=0.0)  # host-side, once a frame is whole (clbox/engine/bloom.py)
+    bloom_radius: float = _f(0.02, min=_POS)
+    bloom_threshold: float = _f(1.0, min=0.0)
     tone: str = _f("reinhard", choices=("linear", "reinhard", "filmic", "exponential"))
     exposure: float = _f(0.7625, min=0.0, slot="EXPOSURE")
     gamma: float = _f(1.659836, min=_POS, slot="GAMMA")
@@ -302,6 +305,9 @@ def combination_error(scene: "Scene") -> tuple[str, str] | None:
                                "a 2D frame's colours are display colours already")
     if r.denoise and scene.fractal.dim == 2:
         return "render.denoise", "render.denoise (Open Image Denoise on scene-linear light) is for 3D and 4D scenes"
+    if scene.shading.bloom > 0 and scene.fractal.dim == 2:
+        return "shading.bloom", ("shading.bloom (a glow of scene-linear light beyond bloom_threshold) is for 3D "
+                                 "and 4D scenes; a 2D frame's colours are display colours already")
     cam = scene.camera
     if cam.focus_point and scene.fractal.dim >= 3:
         if cam.focus_distance > 0:

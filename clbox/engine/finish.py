@@ -1,0 +1,48 @@
+"""The steps that need a whole frame: denoising (``render.denoise``), then bloom (``shading.bloom``).
+
+Both read the whole image, so a tile or a farm task carries their inputs (``with_inputs``) and the job
+finishes the stitched frame once (``jobs.still``); a whole render finishes itself (``Renderer.render``).
+A packed stereo frame is finished eye by eye: neither the denoiser nor the bloom sees across the seam.
+The picture (RGBA) is then made from the finished light by the scene's view.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene.model import Scene
+from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
+from . import bloom as bloomer
+from . import denoise as denoiser
+
+
+def wanted(scene: Scene) -> bool:
+    return denoiser.wanted(scene) or bloomer.wanted(scene)
+
+
+def with_inputs(passes: tuple[str, ...], scene: Scene) -> tuple[str, ...]:
+    """``passes`` and what the scene's finishing steps read."""
+    extra = (denoiser.INPUTS if denoiser.wanted(scene) else ()) + (bloomer.INPUTS if bloomer.wanted(scene) else ())
+    return tuple(dict.fromkeys(passes + extra))
+
+
+def finish_passes(scene: Scene, passes: dict[str, np.ndarray], keep: tuple[str, ...] | None) -> dict[str, np.ndarray]:
+    """A whole frame's passes denoised and bloomed as the scene asks, the picture made from the result;
+    ``keep``: the passes to return (None: all; a denoised beauty brings the raw one as ``noisy``)."""
+    if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
+        out: dict[str, np.ndarray] = {}
+        size = passes["beauty"].shape[:2]
+        for name, (x0, y0, w, h) in stereo_eyes(scene):
+            part = finish_passes(eye_scene(scene, name), {p: v[y0:y0 + h, x0:x0 + w] for p, v in passes.items()},
+                                 keep)
+            for p, v in part.items():
+                out.setdefault(p, np.zeros(size + v.shape[2:], v.dtype))[y0:y0 + h, x0:x0 + w] = v
+        return out
+    done = dict(passes)
+    if denoiser.wanted(scene):
+        done = denoiser.denoise_passes(scene, done, None)
+    if bloomer.wanted(scene):
+        done = bloomer.bloom_passes(scene, done)
+    if keep is None:
+        return done
+    names = keep + ((denoiser.NOISY,) if "beauty" in keep and denoiser.NOISY in done else ())
+    return {p: done[p] for p in names}
