@@ -63,9 +63,25 @@ def _convolve_last(a: np.ndarray, g: np.ndarray, r: int) -> np.ndarray:
     padding repeats the reflection where r exceeds the length)."""
     n = a.shape[-1]
     padded = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(r, r)], mode="symmetric")  # padded[p] = a[p - r]
-    size = 1 << (n + 4 * r).bit_length()  # room for the whole linear convolution, no wrap-around
+    size = _fast_length(n + 4 * r)  # room for the whole linear convolution, no wrap-around
     full = np.fft.irfft(np.fft.rfft(padded, size) * np.fft.rfft(g, size), size)  # sum_k g[k] padded[i - k]
     return full[..., 2 * r:2 * r + n]
+
+
+def _fast_length(n: int) -> int:
+    """The least 2^a 3^b 5^c >= n: a length numpy's FFT does fastest (a power of two can be 2x larger)."""
+    best = 1 << max(0, (n - 1).bit_length())
+    f5 = 1
+    while f5 < best:
+        f35 = f5
+        while f35 < best:
+            f = f35
+            while f < n:
+                f *= 2
+            best = min(best, f)
+            f35 *= 3
+        f5 *= 5
+    return best
 
 
 def bloom_light(light: np.ndarray, scene: Scene) -> np.ndarray:
