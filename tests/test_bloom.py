@@ -141,3 +141,24 @@ def test_set_turns_bloom_on_from_the_command_line(tmp_path):
                                  "--set", "shading.bloom=1.5"])
     assert r.exit_code == 0, r.output
     assert load_scene(FIG3C, ["shading.bloom=1.5"]).shading.bloom == 1.5
+
+
+def test_bloom_follows_the_denoiser_on_the_whole_frame(tmp_path):
+    """Both finishing steps: the picture is the look of the denoised light plus its bloom, tiled = whole."""
+    pytest.importorskip("pyoidn")
+    paths = {}
+    sets = [x for k, v in BLOOM.items() for x in ("--set", f"{k}={v}")]
+    for name, extra in (("whole", []), ("tiled", ["--tiles", "2x2"])):
+        paths[name] = tmp_path / f"{name}.exr"
+        r = CliRunner().invoke(cli, ["render", str(FIG3C), "-o", str(paths[name]), "--size", "48x27", "-q",
+                                     "--aa", "2", "--denoise", *sets, *extra])
+        assert r.exit_code == 0, r.output
+    whole, tiled = read_image(paths["whole"]), read_image(paths["tiled"])
+    assert "noisy" in whole and set(whole) == set(tiled)
+    for name in whole:
+        assert np.array_equal(whole[name], tiled[name]), name
+    scene = load_scene(FIG3C, [f"{k}={v}" for k, v in BLOOM.items()])
+    light = whole["beauty"][..., :3].astype(np.float32) + whole["background"].astype(np.float32)
+    look = reference_look(light + bloom_light(light, scene.replace(**{"render.height": 27})), scene_look(scene))
+    # the EXR's display layer (read back as RGBA, linear) is half floats: compare at their precision
+    assert np.abs(look - srgb_encode(whole["RGBA"][..., :3])).max() < 2e-3
