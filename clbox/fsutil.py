@@ -31,3 +31,61 @@ def user_cache_dir():
             return None
         base = os.path.join(home, ".cache")
     return Path(base) / "clbox"
+
+
+def read_private_file(path, max_bytes: int) -> tuple[bytes | None, str]:
+    """A cache file's bytes, only if it is a regular file (no symlink followed) of this user that nobody
+    else may write and at most ``max_bytes`` long; else (None, why not). What the caches trust."""
+    import stat
+
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        return None, "no cache file yet"
+    except OSError as err:
+        return None, f"cannot open the cache file: {err.strerror}"
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            return None, "the cache path is not a file"
+        if hasattr(os, "getuid"):  # POSIX: only a file of ours that nobody else may write
+            if st.st_uid != os.getuid():
+                return None, "the cache file belongs to another user"
+            if st.st_mode & 0o022:
+                return None, "the cache file is writable by others"
+        if st.st_size > max_bytes:
+            return None, "the cache file is too large"
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read(max_bytes + 1), ""
+    except OSError as err:
+        return None, f"cannot read the cache file: {err.strerror}"
+    finally:
+        os.close(fd)
+
+
+def write_private_file(path, data: bytes, prefix: str) -> str | None:
+    """Write a cache file whole and private (mode 0600, its folder 0700): a temporary file in the same
+    folder renamed over ``path``, so a reader sees the old file or the new one, never a part. Returns
+    None, or what went wrong (read-only home, full disk, a file where the folder should be...): a cache
+    that cannot be written is left out, never an error."""
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    tmp = None
+    try:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=prefix, dir=path.parent)  # mode 0600
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+        tmp = None
+        return None
+    except Exception as err:
+        return str(err)
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass

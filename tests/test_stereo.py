@@ -547,12 +547,12 @@ def test_packed_denoising_is_per_eye(renderer):
     assert _same(top, renderer.render(eye_scene(s, "left")).passes)
     assert _same(bottom, renderer.render(eye_scene(s, "right")).passes)
     # a tiled render brings the denoiser's inputs and the job denoises the stitched frame: the same bits
-    from clbox.engine.denoise import denoise_passes
+    from clbox.engine.finish import finish_passes
     from clbox.farm.tiles import stitch, tile_grid
 
     grid = tile_grid(32, 36, 2, 2)
     image = stitch(32, 36, [(t, renderer.render(s, region=t).passes) for t in grid])
-    assert _same(denoise_passes(s, image, None), frame)
+    assert _same(finish_passes(s, image, None), frame)
 
 
 def test_the_shipped_stereo_still_renders(tmp_path):

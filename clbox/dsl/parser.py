@@ -13,11 +13,8 @@ import hashlib
 import io
 import logging
 import math
-import os
 import pickle
-import stat
 import sys
-import tempfile
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
@@ -27,7 +24,7 @@ from lark import Lark, Token, Transformer_NonRecursive, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from ..errors import DslError
-from ..fsutil import user_cache_dir
+from ..fsutil import read_private_file, user_cache_dir, write_private_file
 from ..span import Source, Span
 from . import ast
 
@@ -90,29 +87,9 @@ class _DataOnly(pickle.Unpickler):
 
 def _load_cached(path: Path, key: bytes) -> tuple[Lark | None, str | None]:
     """(the cached parser, None), or (None, why not)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except FileNotFoundError:
-        return None, "no cache file yet"
-    except OSError as err:
-        return None, f"cannot open the cache: {err.strerror}"
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            return None, "the cache path is not a file"
-        if hasattr(os, "getuid"):  # POSIX: only a file of ours that nobody else may write
-            if st.st_uid != os.getuid():
-                return None, "the cache file belongs to another user"
-            if st.st_mode & 0o022:
-                return None, "the cache file is writable by others"
-        if st.st_size > _CACHE_MAX_BYTES:
-            return None, "the cache file is too large"
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            data = f.read(_CACHE_MAX_BYTES + 1)
-    except OSError as err:
-        return None, f"cannot read the cache: {err.strerror}"
-    finally:
-        os.close(fd)
+    data, why = read_private_file(path, _CACHE_MAX_BYTES)
+    if data is None:
+        return None, why
     header, _, body = data.partition(b"\n")
     if header != _CACHE_FORMAT + b" " + key:
         return None, "the cache file is for another grammar, lark or Python"
@@ -129,24 +106,15 @@ def _load_cached(path: Path, key: bytes) -> tuple[Lark | None, str | None]:
 def _save_cached(parser: Lark, path: Path, key: bytes) -> None:
     """Write the cache file atomically (a private temporary file renamed over it); any failure only
     leaves the cache out."""
-    tmp = None
     try:
-        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
         body = io.BytesIO()
         parser.save(body)
-        fd, tmp = tempfile.mkstemp(prefix=".dsl-parser-", dir=path.parent)  # mode 0600
-        with os.fdopen(fd, "wb") as f:
-            f.write(_CACHE_FORMAT + b" " + key + b"\n" + body.getvalue())
-        os.replace(tmp, path)
-        tmp = None
-    except Exception as err:  # read-only home, full disk, a file where the folder should be...
+    except Exception as err:  # pragma: no cover - lark could not serialise its own parser
         log.debug("DSL parser cache not written to %s: %s", path, err)
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        return
+    failed = write_private_file(path, _CACHE_FORMAT + b" " + key + b"\n" + body.getvalue(), ".dsl-parser-")
+    if failed:
+        log.debug("DSL parser cache not written to %s: %s", path, failed)
 
 
 def _span(meta_or_token) -> Span:

@@ -13,7 +13,6 @@ import numpy as np
 
 from ..errors import RenderError
 from ..scene.model import Scene
-from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
 from .view import picture, scene_view
 
 INPUTS = ("beauty", "background", "albedo", "N")  # what the denoiser reads
@@ -51,18 +50,9 @@ def denoise_rgb(colour: np.ndarray, albedo: np.ndarray | None = None, normal: np
 
 
 def denoise_passes(scene: Scene, passes: dict[str, np.ndarray], keep: tuple[str, ...] | None) -> dict[str, np.ndarray]:
-    """A whole frame's passes with the beauty denoised and the picture (RGBA) made from it; ``keep``:
-    the passes to return (None: all, with the raw beauty as ``noisy``). A packed stereo frame is
-    denoised eye by eye (the denoiser sees each eye's image, never the seam between them)."""
-    if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
-        out: dict[str, np.ndarray] = {}
-        size = passes["beauty"].shape[:2]
-        for name, (x0, y0, w, h) in stereo_eyes(scene):
-            part = denoise_passes(eye_scene(scene, name), {p: v[y0:y0 + h, x0:x0 + w] for p, v in passes.items()},
-                                  keep)
-            for p, v in part.items():
-                out.setdefault(p, np.zeros(size + v.shape[2:], v.dtype))[y0:y0 + h, x0:x0 + w] = v
-        return out
+    """A whole frame's (or one stereo eye's: finish.finish_passes splits a packed frame) passes with the
+    beauty denoised and the picture (RGBA) made from it; ``keep``: the passes to return (None: all, with
+    the raw beauty as ``noisy``)."""
     beauty = passes["beauty"]
     alpha = beauty[..., 3:4]
     clean = np.empty_like(beauty)

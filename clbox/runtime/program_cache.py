@@ -20,12 +20,9 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
-import stat
-import tempfile
 from pathlib import Path
 
-from ..fsutil import user_cache_dir
+from ..fsutil import read_private_file, user_cache_dir, write_private_file
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +41,7 @@ def load(key: str) -> bytes | None:
     path = cache_file(key)
     if path is None:
         return None
-    data, why = _read(path)
+    data, why = read_private_file(path, _MAX_BYTES + 4096)
     if data is None:
         log.debug("no cached program %s: %s", key[:12], why)
         return None
@@ -64,47 +61,7 @@ def save(key: str, binary: bytes) -> None:
     path = cache_file(key)
     if path is None or not binary or len(binary) > _MAX_BYTES:
         return
-    tmp = None
-    try:
-        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".program-", dir=path.parent)  # mode 0600
-        with os.fdopen(fd, "wb") as f:
-            f.write(b" ".join([_FORMAT, key.encode(), hashlib.sha256(binary).hexdigest().encode()]) + b"\n")
-            f.write(binary)
-        os.replace(tmp, path)
-        tmp = None
-    except Exception as err:  # read-only home, full disk, a file where the folder should be...
-        log.debug("program binary not cached at %s: %s", path, err)
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-
-
-def _read(path: Path) -> tuple[bytes | None, str]:
-    """The file's bytes if it is a regular file of this user that nobody else may write, else why not."""
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except FileNotFoundError:
-        return None, "not cached yet"
-    except OSError as err:
-        return None, f"cannot open the cache file: {err.strerror}"
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            return None, "the cache path is not a file"
-        if hasattr(os, "getuid"):  # POSIX: only a file of ours that nobody else may write
-            if st.st_uid != os.getuid():
-                return None, "the cache file belongs to another user"
-            if st.st_mode & 0o022:
-                return None, "the cache file is writable by others"
-        if st.st_size > _MAX_BYTES + 4096:
-            return None, "the cache file is too large"
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read(), ""
-    except OSError as err:
-        return None, f"cannot read the cache file: {err.strerror}"
-    finally:
-        os.close(fd)
+    header = b" ".join([_FORMAT, key.encode(), hashlib.sha256(binary).hexdigest().encode()]) + b"\n"
+    failed = write_private_file(path, header + binary, ".program-")
+    if failed:
+        log.debug("program binary not cached at %s: %s", path, failed)
