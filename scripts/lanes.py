@@ -33,10 +33,11 @@ def main(argv=None) -> int:
     ap.add_argument("--precision", choices=("float", "double"), default="float")
     ap.add_argument("--size", default="640x360")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--device", default=None, help="a device spec as for clbox --device (default: clbox's choice)")
     a = ap.parse_args(argv)
     width, height = (int(v) for v in a.size.lower().split("x"))
     lanes = [int(v) for v in a.lanes.split(",")]
-    renderers = {n: Renderer(settings=Settings(lanes=n)) for n in lanes}
+    renderers = {n: Renderer(settings=Settings(lanes=n, device=a.device)) for n in lanes}
     scenes = {name: load_scene(REPO / "animations" / "paper" / f"{name}.toml").replace(
         **{"render.width": width, "render.height": height, "render.aa": 1, "render.precision": a.precision})
         for name in a.scenes.split(",")}
