@@ -138,7 +138,7 @@ BAD = ["cube(", "cube(2))", "1 +* 2", "$", "let = 3", "cube(2) @", "", "# only a
 
 
 def _outcomes() -> list[str]:
-    from clbox.dsl import parse
+    from clbox.dsl.parser import parse  # lark's parser itself, not the syntax-tree cache in front of it
 
     got = []
     for text in GOOD + BAD:
@@ -196,7 +196,7 @@ def test_parser_is_built_once_then_loaded_with_the_same_results(parser_with_cach
 
 
 def test_a_second_process_loads_the_cache(tmp_path):
-    code = ("import json, sys; from clbox.dsl import parse, parser; parse('cube(1)');"
+    code = ("import json, sys; from clbox.dsl import parser; parser.parse('cube(1)');"
             "print(json.dumps([parser.parser_origin, str(parser.cache_path())]))")
     runs = [subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(tmp_path), capture_output=True,
                            text=True, timeout=120) for _ in range(2)]

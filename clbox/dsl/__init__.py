@@ -8,8 +8,21 @@ from pathlib import Path
 from .. import ir
 from ..errors import DslError
 from ..span import Source, Span
-from .parser import parse
+from . import ast, syntax_cache
 from .resolve import MAX_DEPTH, Resolver
+
+
+def parse(source: Source | str) -> ast.Program:
+    """Text -> syntax tree (clbox.dsl.parser, lark's LALR parser), or the tree this text gave before
+    (clbox.dsl.syntax_cache: no lark at all). Raises DslError with the location of a syntax error."""
+    text = source.text if isinstance(source, Source) else source
+    tree = syntax_cache.load(text)
+    if tree is None:
+        from .parser import parse as parse_text
+
+        tree = parse_text(source)
+        syntax_cache.save(text, tree)
+    return tree
 
 
 @dataclass(frozen=True)
