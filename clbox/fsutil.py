@@ -89,3 +89,18 @@ def write_private_file(path, data: bytes, prefix: str) -> str | None:
                 os.unlink(tmp)
             except OSError:
                 pass
+
+
+def trim_oldest(folder, suffix: str, max_files: int) -> None:
+    """Keep a cache folder below ``max_files`` files ending in ``suffix``: at the limit, remove the least
+    recently written quarter. Called before a cache writes (after the work it saves, so the listing costs
+    nothing that matters); errors (another process trimming too) are ignored."""
+    try:
+        entries = [e for e in os.scandir(folder) if e.name.endswith(suffix)]
+        if len(entries) < max_files:
+            return
+        entries.sort(key=lambda e: e.stat().st_mtime)
+        for e in entries[: len(entries) - (3 * max_files) // 4]:
+            os.unlink(e.path)
+    except OSError:
+        pass

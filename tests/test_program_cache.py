@@ -111,3 +111,14 @@ def test_a_binary_the_driver_refuses_is_built_from_source(cache_home, monkeypatc
     rt, b = _fresh_render(monkeypatch)
     assert rt.binary_hits == 0
     np.testing.assert_array_equal(a.passes["RGBA"], b.passes["RGBA"])
+
+
+def test_the_cache_keeps_a_bounded_number_of_programs(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(program_cache, "_MAX_FILES", 8)
+    keys = [f"{k:02x}" * 32 for k in range(20)]
+    for key in keys:
+        program_cache.save(key, key.encode())
+    kept = list((tmp_path / "clbox" / "programs").glob("*.bin"))
+    assert 6 <= len(kept) <= 8
+    assert program_cache.load(keys[-1]) == keys[-1].encode()  # the newest are kept

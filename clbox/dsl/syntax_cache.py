@@ -16,13 +16,12 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ..fsutil import read_private_file, user_cache_dir, write_private_file
+from ..fsutil import read_private_file, trim_oldest, user_cache_dir, write_private_file
 from ..span import Span
 from . import ast
 
@@ -83,24 +82,10 @@ def save(text: str, tree: ast.Program) -> None:
     except (RecursionError, TypeError, ValueError) as err:  # a tree nested deeper than the encoder goes
         log.debug("tree of %r not cached: %s", text[:40], type(err).__name__)
         return
-    _make_room(path.parent)
+    trim_oldest(path.parent, ".json", _MAX_FILES)  # a fuzzer or a long exploration writes many
     failed = write_private_file(path, body.encode(), ".dsl-ast-")
     if failed:
         log.debug("tree of %r not cached at %s: %s", text[:40], path, failed)
-
-
-def _make_room(folder: Path) -> None:
-    """Keep the folder to at most _MAX_FILES trees (a fuzzer or a long exploration writes many): only on
-    a save, which has just paid for a parse, so the listing costs nothing that matters."""
-    try:
-        entries = [e for e in os.scandir(folder) if e.name.endswith(".json")]
-        if len(entries) < _MAX_FILES:
-            return
-        entries.sort(key=lambda e: e.stat().st_mtime)
-        for e in entries[: len(entries) - (3 * _MAX_FILES) // 4]:
-            os.unlink(e.path)
-    except OSError:
-        pass
 
 
 def _encode(value: Any) -> Any:

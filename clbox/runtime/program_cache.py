@@ -14,7 +14,7 @@ options, the device and driver, the hand-written headers: ``Runtime.program_key`
 matches. Anything else (missing, foreign, stale, corrupt, unreadable) is a miss, and an unwritable
 folder leaves the cache out silently: the cache only ever changes how fast a program is ready.
 The folder is ``$XDG_CACHE_HOME/clbox/programs`` (else ``~/.cache/clbox/programs``), beside the DSL
-parser's cache; delete it at any time.
+parser's cache, at most 512 programs (the oldest go first); delete it at any time.
 """
 from __future__ import annotations
 
@@ -22,12 +22,13 @@ import hashlib
 import logging
 from pathlib import Path
 
-from ..fsutil import read_private_file, user_cache_dir, write_private_file
+from ..fsutil import read_private_file, trim_oldest, user_cache_dir, write_private_file
 
 log = logging.getLogger(__name__)
 
 _FORMAT = b"clbox-program-binary 1"
-_MAX_BYTES = 256 << 20  # a render program's binary is ~1-2 MB
+_MAX_BYTES = 256 << 20  # a render program's binary is ~0.1-2 MB
+_MAX_FILES = 512  # beyond this many programs, a save first removes the least recently written quarter
 
 
 def cache_file(key: str) -> Path | None:
@@ -62,6 +63,7 @@ def save(key: str, binary: bytes) -> None:
     if path is None or not binary or len(binary) > _MAX_BYTES:
         return
     header = b" ".join([_FORMAT, key.encode(), hashlib.sha256(binary).hexdigest().encode()]) + b"\n"
+    trim_oldest(path.parent, ".bin", _MAX_FILES)
     failed = write_private_file(path, header + binary, ".program-")
     if failed:
         log.debug("program binary not cached at %s: %s", path, failed)
