@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import stat
+from pathlib import Path
 
 
 def _umask() -> int:
@@ -19,11 +21,9 @@ def make_public(path) -> None:
     os.chmod(path, _MODE)
 
 
-def user_cache_dir():
+def user_cache_dir() -> Path | None:
     """clbox's folder in the user's cache ($XDG_CACHE_HOME/clbox, else ~/.cache/clbox), or None where
     there is no absolute home for it (the XDG rule: a relative XDG_CACHE_HOME is ignored)."""
-    from pathlib import Path
-
     base = os.environ.get("XDG_CACHE_HOME") or ""
     if not os.path.isabs(base):
         home = os.path.expanduser("~")
@@ -36,8 +36,6 @@ def user_cache_dir():
 def read_private_file(path, max_bytes: int) -> tuple[bytes | None, str]:
     """A cache file's bytes, only if it is a regular file (no symlink followed) of this user that nobody
     else may write and at most ``max_bytes`` long; else (None, why not). What the caches trust."""
-    import stat
-
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
     except FileNotFoundError:
@@ -68,8 +66,7 @@ def write_private_file(path, data: bytes, prefix: str) -> str | None:
     folder renamed over ``path``, so a reader sees the old file or the new one, never a part. Returns
     None, or what went wrong (read-only home, full disk, a file where the folder should be...): a cache
     that cannot be written is left out, never an error."""
-    import tempfile
-    from pathlib import Path
+    import tempfile  # ~5-25 ms with its imports: only when a cache is written
 
     path = Path(path)
     tmp = None

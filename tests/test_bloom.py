@@ -14,7 +14,7 @@ from clbox.engine import Renderer
 from clbox.engine.bloom import bloom_light, bright_part, gaussian_blur
 from clbox.engine.view import scene_look
 from clbox.errors import SceneError
-from clbox.output import read_image
+from clbox.output import read_image, read_metadata
 from clbox.output.colour import srgb_encode
 from clbox.output.view import reference_look
 from clbox.scene.loader import load_scene
@@ -140,7 +140,7 @@ def test_set_turns_bloom_on_from_the_command_line(tmp_path):
     r = CliRunner().invoke(cli, ["render", str(FIG3C), "-o", str(out), "--size", "32x18", "-q",
                                  "--set", "shading.bloom=1.5"])
     assert r.exit_code == 0, r.output
-    assert load_scene(FIG3C, ["shading.bloom=1.5"]).shading.bloom == 1.5
+    assert read_metadata(out)["scene"]["shading"]["bloom"] == 1.5  # the frame's provenance has it
 
 
 def test_bloom_follows_the_denoiser_on_the_whole_frame(tmp_path):

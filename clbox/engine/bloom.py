@@ -21,7 +21,6 @@ import math
 import numpy as np
 
 from ..scene.model import Scene
-from .view import picture, scene_view
 
 INPUTS = ("beauty", "background")  # the light the bloom and the picture are made from
 
@@ -92,9 +91,3 @@ def bloom_light(light: np.ndarray, scene: Scene) -> np.ndarray:
     np.maximum(blurred, 0.0, out=blurred)  # the transforms' rounding (~1e-17) below the dark pixels
     return (float(s.bloom) * blurred).astype(np.float32)
 
-
-def bloom_passes(scene: Scene, passes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """A whole frame's (or one eye's) passes with the picture (RGBA) made from its light plus its bloom."""
-    light = passes["beauty"][..., :3] + passes["background"]
-    rgba = picture(light + bloom_light(light, scene), scene, scene_view(scene))
-    return {**passes, "RGBA": rgba}

@@ -5,7 +5,8 @@ What is denoised is the scene-linear beauty (premultiplied light), with the albe
 coverage like the colour) and the world normal as the guides OIDN's "RT" filter takes; the picture is
 then the scene's view of the denoised beauty plus the background, and an EXR keeps the raw beauty as its
 ``noisy`` layer. A denoiser sees the whole image: a tile of a tiled render carries the denoiser's inputs
-and the job denoises once the tiles are stitched (``jobs.still``), so tiled and whole renders agree.
+and the job denoises once the tiles are stitched (``finish.finish_passes``), so tiled and whole renders
+agree.
 """
 from __future__ import annotations
 
@@ -13,7 +14,6 @@ import numpy as np
 
 from ..errors import RenderError
 from ..scene.model import Scene
-from .view import picture, scene_view
 
 INPUTS = ("beauty", "background", "albedo", "N")  # what the denoiser reads
 NOISY = "noisy"  # the raw beauty, beside the denoised one
@@ -49,19 +49,13 @@ def denoise_rgb(colour: np.ndarray, albedo: np.ndarray | None = None, normal: np
     return np.maximum(np.asarray(out, dtype=np.float32), 0.0)
 
 
-def denoise_passes(scene: Scene, passes: dict[str, np.ndarray], keep: tuple[str, ...] | None) -> dict[str, np.ndarray]:
-    """A whole frame's (or one stereo eye's: finish.finish_passes splits a packed frame) passes with the
-    beauty denoised and the picture (RGBA) made from it; ``keep``: the passes to return (None: all, with
-    the raw beauty as ``noisy``)."""
+def denoised_beauty(passes: dict[str, np.ndarray]) -> np.ndarray:
+    """A whole frame's (or one stereo eye's: finish.finish_passes splits a packed frame) beauty, denoised:
+    premultiplied as before, with the same coverage (alpha), no light where no sample hit."""
     beauty = passes["beauty"]
     alpha = beauty[..., 3:4]
     clean = np.empty_like(beauty)
     clean[..., :3] = denoise_rgb(beauty[..., :3], passes["albedo"] * alpha, passes["N"])
     clean[..., :3] *= alpha > 0  # no light where no sample hit: the colour stays premultiplied
     clean[..., 3] = beauty[..., 3]
-    rgba = picture(clean[..., :3] + passes["background"], scene, scene_view(scene))
-    done = {**passes, "RGBA": rgba, "beauty": clean, NOISY: beauty}
-    if keep is None:
-        return done
-    names = keep + ((NOISY,) if "beauty" in keep else ())
-    return {p: done[p] for p in names}
+    return clean

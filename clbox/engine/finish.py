@@ -13,6 +13,7 @@ from ..scene.model import Scene
 from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
 from . import bloom as bloomer
 from . import denoise as denoiser
+from .view import picture, scene_view
 
 
 def wanted(scene: Scene) -> bool:
@@ -39,9 +40,12 @@ def finish_passes(scene: Scene, passes: dict[str, np.ndarray], keep: tuple[str, 
         return out
     done = dict(passes)
     if denoiser.wanted(scene):
-        done = denoiser.denoise_passes(scene, done, None)
+        done[denoiser.NOISY] = passes["beauty"]
+        done["beauty"] = denoiser.denoised_beauty(passes)
+    light = done["beauty"][..., :3] + done["background"]
     if bloomer.wanted(scene):
-        done = bloomer.bloom_passes(scene, done)
+        light = light + bloomer.bloom_light(light, scene)
+    done["RGBA"] = picture(light, scene, scene_view(scene))  # once, from the finished light
     if keep is None:
         return done
     names = keep + ((denoiser.NOISY,) if "beauty" in keep and denoiser.NOISY in done else ())
