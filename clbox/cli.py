@@ -45,8 +45,8 @@ _SETTINGS = {"help_option_names": ["-h", "--help"], "show_default": True}
               help="Render kernel: SIMD packets of pixels (the default on CPUs) or one pixel per work-item; "
                    "both give the same pixels. Env: CLBOX_KERNEL.")
 @click.option("--lanes", type=click.Choice(["4", "8", "16", "32"]), default=None,
-              help="Pixels per packet of the packet kernel (default: 32 with AVX-512, else 8; the same pixels "
-                   "at any width; pow-heavy shapes such as pnorm can be faster at 16). Env: CLBOX_LANES.")
+              help="Pixels per packet of the packet kernel (default: 32 with AVX-512, 16 with AVX2, else 8; "
+                   "the same pixels at any width). Env: CLBOX_LANES.")
 @click.pass_context
 def cli(ctx, device, kernel, lanes):
     """Render and animate shape-inversion Mandelboxes with OpenCL on the CPU."""
