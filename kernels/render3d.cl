@@ -8,7 +8,8 @@
  * with masks, so every pixel gets exactly the operations of the scalar kernel (but for the start of a
  * coned tile's rays: see below).
  *
- * Depth of field (camera.aperture > 0): each sub-sample's ray starts on a thin lens (clbox_thin_lens).
+ * Depth of field (camera.aperture > 0): each sub-sample's ray starts on a thin lens (clbox_thin_lens), and
+ * packet builds march a pixel's samples with refill (clbox_march_refill: each lane at its own pace).
  * camera.projection: perspective, an equidistant fisheye (a dome master at 180 degrees) or an equirect
  * 360 x 180 panorama (the pixel -> direction maps are in docs/scenes.md).
  * aa x aa stratified sub-samples at (k + 0.5)/aa (no dither: the same scene gives the same image), their
@@ -112,47 +113,91 @@ CLBOX_FN void clbox_bound_span(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t
     *t1 = hi;
 }
 
-/* One ray per lane from `from` along (dx, dy, dz); (cx, cy) the screen coordinate (background gradient).
- * The march runs through the part of the ray inside the scene's bound only (clbox_bound_span), at most
- * to max_distance, and from `start` on (0, or where its tile's cone showed the ray free of the set). */
-static void clbox_trace(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy, mask_t valid,
-                        lane_t start, const clbox_frac_t *F, __global const real *restrict P,
-                        clbox_sample3d_t *out, clbox_work_t *work) {
-    const int max_steps = (int)P[CLBOX_SL_MAX_STEPS];
-    const real detail = P[CLBOX_SL_DETAIL];
-    const real fudge = P[CLBOX_SL_FUDGE];
-    const real max_dist = P[CLBOX_SL_MAX_DIST];
-    clbox_trap_t trap = clbox_trap_start();
-    lane_t total = L(0), eps = L(0), steps = L(0), t_end = L(max_dist);
-    mask_t act = valid, hit = MASK_FALSE;
+/* What a ray's march leaves for its shading, per lane: the distance reached, the surface threshold
+ * there, the steps counted for glow, whether it hit, and the orbit trap of its last DE. */
+typedef struct {
+    lane_t total, eps, steps;
+    mask_t hit;
+    clbox_trap_t trap;
+} clbox_march_t;
+
+/* The march state of one ray per lane (clbox_march_begin, clbox_march_step): what clbox_march_t keeps,
+ * the end of the ray's span, its DE steps so far and whether it still marches. */
+typedef struct {
+    clbox_march_t m;
+    lane_t t_end, n;
+    mask_t act;
+} clbox_ray_t;
+
+/* The start of the march of the rays from `from` along (dx, dy, dz) of the lanes in `valid`: the part of
+ * each ray inside the scene's bound only (clbox_bound_span), at most to max_distance, from `start` on
+ * (0, or where its tile's cone showed the ray free of the set). */
+static void clbox_march_begin(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, mask_t valid, lane_t start,
+                              const clbox_frac_t *F, __global const real *restrict P, clbox_ray_t *r) {
+    r->m.trap = clbox_trap_start();
+    r->m.total = r->m.eps = r->m.steps = r->n = L(0);
+    r->t_end = L(P[CLBOX_SL_MAX_DIST]);
+    r->m.hit = MASK_FALSE;
+    mask_t act = valid;
     const real bx = P[CLBOX_SL_BOUND_X], br = P[CLBOX_SL_BOUND_R];
     if (bx > (real)0 || br > (real)0) {
         lane_t t0;
-        clbox_bound_span(from, dx, dy, dz, F, bx, br, &t0, &t_end);
-        act = act & (t0 <= t_end);
-        total = L_SEL(act, t0, total);
+        clbox_bound_span(from, dx, dy, dz, F, bx, br, &t0, &r->t_end);
+        act = act & (t0 <= r->t_end);
+        r->m.total = L_SEL(act, t0, r->m.total);
     }
     /* the packet cone's reach (clbox_cone_start): every ray is free of the set up to it */
-    total = L_SEL(act, L_MAX(total, start), total);
-    act = act & !(total > t_end);
-    for (int s = 0; s < max_steps; s++) {
-        if (!L_ANY(act)) break;
-        clbox_trap_t t = clbox_trap_start();
-        lane_t d = clbox_de3(from.x + total * dx, from.y + total * dy, from.z + total * dz, act, F, P, &t, work)
-                 * fudge;
-        lane_t nt = total + d;
-        lane_t ne = nt * detail;
-        mask_t h = act & (d < ne);
-        total = L_SEL(act, L_SEL(h, nt - (ne - d), nt), total);
-        eps = L_SEL(act, ne, eps);
-        trap = clbox_trap_sel(act, t, trap);
-        hit = hit | h;
+    r->m.total = L_SEL(act, L_MAX(r->m.total, start), r->m.total);
+    act = act & !(r->m.total > r->t_end);
+    r->act = (int)P[CLBOX_SL_MAX_STEPS] > 0 ? act : MASK_FALSE;
+}
+
+/* One DE step of the marching lanes; a lane stops at a hit, past its span's end or after max_steps. */
+CLBOX_FN void clbox_march_step(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, const clbox_frac_t *F,
+                               __global const real *restrict P, clbox_ray_t *r, clbox_work_t *work) {
+    const real detail = P[CLBOX_SL_DETAIL];
+    const real fudge = P[CLBOX_SL_FUDGE];
+    const mask_t act = r->act;
+    lane_t total = r->m.total;
+    clbox_trap_t t = clbox_trap_start();
+    lane_t d = clbox_de3(from.x + total * dx, from.y + total * dy, from.z + total * dz, act, F, P, &t, work) * fudge;
+    lane_t nt = total + d;
+    lane_t ne = nt * detail;
+    mask_t h = act & (d < ne);
+    r->m.total = L_SEL(act, L_SEL(h, nt - (ne - d), nt), total);
+    r->m.eps = L_SEL(act, ne, r->m.eps);
+    r->m.trap = clbox_trap_sel(act, t, r->m.trap);
+    r->m.hit = r->m.hit | h;
 #ifdef CLBOX_COUNT
-        work->steps += L_SEL(act, L(1), L(0));
+    work->steps += L_SEL(act, L(1), L(0));
 #endif
-        act = act & !h & !(nt > t_end);
-        steps += L_SEL(act, L(1), L(0));
-    }
+    const mask_t go = act & !h & !(nt > r->t_end);
+    r->m.steps += L_SEL(go, L(1), L(0));
+    r->n = L_SEL(act, r->n + (real)1, r->n);
+    r->act = go & (r->n < (real)(int)P[CLBOX_SL_MAX_STEPS]);
+}
+
+/* One ray per lane marched to its end (clbox_march_begin, then steps until no lane marches). */
+static void clbox_march(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, mask_t valid, lane_t start,
+                        const clbox_frac_t *F, __global const real *restrict P, clbox_march_t *out,
+                        clbox_work_t *work) {
+    clbox_ray_t r;
+    clbox_march_begin(from, dx, dy, dz, valid, start, F, P, &r);
+    while (L_ANY(r.act)) clbox_march_step(from, dx, dy, dz, F, P, &r, work);
+    *out = r.m;
+}
+
+/* The colour and passes of the rays from `from` along (dx, dy, dz) once marched (*mr); (cx, cy) the
+ * screen coordinate (background gradient). */
+static void clbox_shade(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, lane_t cx, lane_t cy,
+                        const clbox_march_t *mr, const clbox_frac_t *F, __global const real *restrict P,
+                        clbox_sample3d_t *out, clbox_work_t *work) {
+    const int max_steps = (int)P[CLBOX_SL_MAX_STEPS];
+    const real fudge = P[CLBOX_SL_FUDGE];
+    const real max_dist = P[CLBOX_SL_MAX_DIST];
+    const lane_t total = mr->total, eps = mr->eps, steps = mr->steps;
+    const mask_t hit = mr->hit;
+    clbox_trap_t trap = mr->trap;
     /* background: BackgroundColor darkened radially by GradientBackground */
     col_t back = c_splat3(clbox_load3(P, CLBOX_SL_BACKGROUND));
     const real grad = P[CLBOX_SL_GRADIENT];
@@ -324,7 +369,7 @@ CLBOX_FN real clbox_rseq(int k, real a) {
  * pixel by (ru, rv)), in the camera's right/up plane; the ray goes from there through the pinhole ray's point at
  * distance t (perspective: where it meets the plane at the focus distance along the view axis, so that
  * plane stays sharp; fisheye and equirect: the sphere of that radius). */
-static void clbox_thin_lens(real uk, real vk, lane_t ru, lane_t rv, real aperture, int blades, real rot, lane_t t,
+static void clbox_thin_lens(lane_t uk, lane_t vk, lane_t ru, lane_t rv, real aperture, int blades, real rot, lane_t t,
                             real3 eye, real3 right, real3 up, lane_t *dx, lane_t *dy, lane_t *dz,
                             clbox_lanes3_t *from) {
     lane_t u = ru + uk, v = rv + vk;
@@ -458,7 +503,7 @@ CLBOX_FN lane_t clbox_lane_hash(lane_t px, lane_t py, uint salt) {
  * cy u; fisheye and equirect, omni-directional stereo: the direction stays the mono one, d = a r + b u + c f,
  * and the origin moves by ods (c r - a f), sideways along the horizontal circle of radius
  * |ods| cos(elevation) (the lens, if any, moves with it). */
-static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
+static mask_t clbox_eye_ray(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, lane_t uk, lane_t vk,
                             lane_t ru, lane_t rv,
                             mask_t valid, clbox_lanes3_t *from, lane_t *pdx, lane_t *pdy, lane_t *pdz,
                             lane_t *pcx, lane_t *pcy) {
@@ -596,7 +641,8 @@ static int clbox_cone_geometry(const clbox_cam_t *cam, real aspect, const clbox_
         const lane_t fx = (qx + px->ox) / (real)px->W, fy = (qy + px->oy) / (real)px->H;
         clbox_lanes3_t from;
         lane_t dx, dy, dz, cx, cy;
-        const mask_t seen = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, ru, rv, in_image, &from, &dx, &dy, &dz, &cx, &cy);
+        const mask_t seen = clbox_eye_ray(cam, aspect, fx, fy, L(uk), L(vk), ru, rv, in_image, &from, &dx, &dy, &dz,
+                                          &cx, &cy);
         for (int l = 0; l < CLBOX_W && c0 + l < CLBOX_CONE_N; l++) {
             const int k = c0 + l;
             ok[k] = L_LANE(seen, l) != 0;
@@ -743,15 +789,11 @@ static lane_t clbox_cone_start(const clbox_cam_t *cam, real aspect, const clbox_
     return start;
 }
 
-/* The trace of one sample: the fisheye's outside is black and hits nothing. */
-static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
-                           lane_t ru, lane_t rv, mask_t valid, const clbox_pixel_t *pix, const clbox_frac_t *F,
-                           __global const real *restrict Pt, clbox_sample3d_t *s, clbox_work_t *work) {
-    clbox_lanes3_t from;
-    lane_t dx, dy, dz, cx, cy;
-    const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, ru, rv, valid, &from, &dx, &dy, &dz, &cx, &cy);
-    const lane_t start = clbox_cone_start(cam, aspect, pix, uk, vk, valid, F, Pt, work);
-    clbox_trace(from, dx, dy, dz, cx, cy, inside, start, F, Pt, s, work);
+/* The shading of one sample once marched (*m): the fisheye's outside is black and hits nothing; Z. */
+static void clbox_shade_sample(const clbox_cam_t *cam, clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz,
+                               lane_t cx, lane_t cy, mask_t inside, const clbox_march_t *m, const clbox_frac_t *F,
+                               __global const real *restrict Pt, clbox_sample3d_t *s, clbox_work_t *work) {
+    clbox_shade(from, dx, dy, dz, cx, cy, m, F, Pt, s, work);
     if (cam->projection == 1) s->colour = c_sel(inside, s->colour, c_make(L(0), L(0), L(0)));
     /* Z: the hit's camera-space depth, along the view axis as compositors expect (fisheye and
      * equirect, whose rays leave the front half-space: the distance from the eye) */
@@ -759,6 +801,132 @@ static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_
     const lane_t depth = cam->projection == 0 ? ex * cam->fwd.x + ey * cam->fwd.y + ez * cam->fwd.z
                                               : L_SQRT(ex * ex + ey * ey + ez * ez);
     s->depth = L_SEL(s->z < L(INFINITY), depth, L(INFINITY));
+}
+
+/* ---- refill: a packet's lanes march their own pixels' samples, each at its own pace ---------------------
+ * A grid render's samples of one time stratum are marched CLBOX_REFILL at a time: each lane marches its
+ * pixel's samples one after another, and a lane whose ray ends (a hit, the span's end, max_steps) stores
+ * what the march found and starts its pixel's next sample at once, so the packet no longer waits for its
+ * slowest ray before any lane moves on (with depth of field the rays of neighbouring pixels part: their
+ * lens points differ). Then every sample is shaded, the packet's lanes together, in the samples' order.
+ * Each ray gets exactly the operations it had marched alone (the eye ray, its tile's cone start, the
+ * march), so the pixels are the same bits as sample by sample, and as the scalar kernel's. */
+#define CLBOX_REFILL 16
+
+/* The grid sample k of an n x n pixel: its sub-pixel offset and R2 lens point. */
+CLBOX_FN void clbox_grid_sample(int k, int n, real *ox, real *oy, real *uk, real *vk) {
+    *ox = ((real)(k % n) + (real)0.5) / (real)n;
+    *oy = ((real)(k / n) + (real)0.5) / (real)n;
+    /* the lens point: the R2 sequence (Roberts; 1/phi_2, 1/phi_2^2) at the sample's index */
+    *uk = clbox_rseq(k, (real)0.7548776662466927);
+    *vk = clbox_rseq(k, (real)0.5698402909980532);
+}
+
+/* Lane l of ray state *src (a sample's begun march: its origin, direction and march state) into *dst. */
+CLBOX_FN void clbox_copy_lane(int l, const clbox_lanes3_t *sf, const lane_t *sd, const clbox_ray_t *src,
+                              clbox_lanes3_t *df, lane_t *dd, clbox_ray_t *dst) {
+    L_SETLANE(df->x, l, L_LANE(sf->x, l));
+    L_SETLANE(df->y, l, L_LANE(sf->y, l));
+    L_SETLANE(df->z, l, L_LANE(sf->z, l));
+    for (int c = 0; c < 3; c++) L_SETLANE(dd[c], l, L_LANE(sd[c], l));
+    L_SETLANE(dst->m.total, l, L_LANE(src->m.total, l));
+    L_SETLANE(dst->m.eps, l, L_LANE(src->m.eps, l));
+    L_SETLANE(dst->m.steps, l, L_LANE(src->m.steps, l));
+    L_SETLANE(dst->m.hit, l, L_LANE(src->m.hit, l));
+    L_SETLANE(dst->m.trap.x, l, L_LANE(src->m.trap.x, l));
+    L_SETLANE(dst->m.trap.y, l, L_LANE(src->m.trap.y, l));
+    L_SETLANE(dst->m.trap.z, l, L_LANE(src->m.trap.z, l));
+    L_SETLANE(dst->m.trap.w, l, L_LANE(src->m.trap.w, l));
+    L_SETLANE(dst->t_end, l, L_LANE(src->t_end, l));
+    L_SETLANE(dst->n, l, L_LANE(src->n, l));
+    L_SETLANE(dst->act, l, L_LANE(src->act, l));
+}
+
+/* Lane l's first sample from q on (of count) that has anything to march, or count. */
+CLBOX_FN int clbox_next_marching(int l, int q, int count, const clbox_ray_t *begun) {
+    while (q < count && !L_LANE(begun[q].act, l)) q++;
+    return q;
+}
+
+/* The rays of up to CLBOX_REFILL samples of every lane's pixel, begun (clbox_march_begin) the packet's
+ * lanes together, exactly as a sample marched alone begins them: origins, directions, march states. */
+typedef struct {
+    clbox_lanes3_t from[CLBOX_REFILL];
+    lane_t dir[CLBOX_REFILL][3];
+    clbox_ray_t ray[CLBOX_REFILL];
+} clbox_begun_t;
+
+/* The begun samples 0 .. count - 1 of every lane marched with refill; marches[q]: what sample q's march
+ * found, per lane. A lane marches its samples that have anything to march (a ray that misses the bound
+ * has not) in order, and a lane whose ray ends is stored and given its next sample at once. */
+static void clbox_march_refill(const clbox_begun_t *b, int count, const clbox_frac_t *F,
+                               __global const real *restrict Pt, clbox_march_t *marches, clbox_work_t *work) {
+    for (int q = 0; q < count; q++) marches[q] = b->ray[q].m;  /* final where the ray has nothing to march */
+    clbox_lanes3_t from = b->from[0];
+    lane_t dir[3] = {b->dir[0][0], b->dir[0][1], b->dir[0][2]};
+    clbox_ray_t r = b->ray[0];
+    r.act = MASK_FALSE;
+    int at[CLBOX_W];  /* each lane's sample */
+    for (int l = 0; l < CLBOX_W; l++) {
+        at[l] = clbox_next_marching(l, 0, count, b->ray);
+        if (at[l] < count) clbox_copy_lane(l, &b->from[at[l]], b->dir[at[l]], &b->ray[at[l]], &from, dir, &r);
+    }
+    mask_t held = r.act;  /* the lanes marching a sample not stored yet */
+    for (;;) {
+        if (L_ANY(held & !r.act)) {  /* rays that ended: stored, and their lanes given their next samples */
+            for (int l = 0; l < CLBOX_W; l++) {
+                if (at[l] >= count || L_LANE(r.act, l)) continue;
+                clbox_march_t *o = &marches[at[l]];
+                L_SETLANE(o->total, l, L_LANE(r.m.total, l));
+                L_SETLANE(o->eps, l, L_LANE(r.m.eps, l));
+                L_SETLANE(o->steps, l, L_LANE(r.m.steps, l));
+                L_SETLANE(o->hit, l, L_LANE(r.m.hit, l));
+                L_SETLANE(o->trap.x, l, L_LANE(r.m.trap.x, l));
+                L_SETLANE(o->trap.y, l, L_LANE(r.m.trap.y, l));
+                L_SETLANE(o->trap.z, l, L_LANE(r.m.trap.z, l));
+                L_SETLANE(o->trap.w, l, L_LANE(r.m.trap.w, l));
+                at[l] = clbox_next_marching(l, at[l] + 1, count, b->ray);
+                if (at[l] < count) clbox_copy_lane(l, &b->from[at[l]], b->dir[at[l]], &b->ray[at[l]], &from, dir, &r);
+            }
+            held = r.act;
+        }
+        if (!L_ANY(r.act)) break;
+        clbox_march_step(from, dir[0], dir[1], dir[2], F, Pt, &r, work);
+    }
+}
+
+/* Grid samples k0 .. k1 - 1 (at most CLBOX_REFILL, one time stratum) of every lane's pixel, begun (eye
+ * ray, tile cone, span) and marched with refill. */
+static void clbox_march_grid(const clbox_cam_t *cam, real aspect, const clbox_pixel_t *pix, int n, int k0, int k1,
+                             lane_t ru, lane_t rv, mask_t valid, const clbox_frac_t *F,
+                             __global const real *restrict Pt, clbox_march_t *marches, clbox_work_t *work) {
+    clbox_begun_t b;
+    for (int q = 0; q < k1 - k0; q++) {
+        real ox, oy, uk, vk;
+        clbox_grid_sample(k0 + q, n, &ox, &oy, &uk, &vk);
+        const clbox_pixel_t p = {pix->px, pix->py, ox, oy, pix->W, pix->H, 1};
+        lane_t cx, cy;
+        const mask_t inside = clbox_eye_ray(cam, aspect, (pix->px + ox) / (real)pix->W, (pix->py + oy) / (real)pix->H,
+                                            L(uk), L(vk), ru, rv, valid, &b.from[q], &b.dir[q][0], &b.dir[q][1],
+                                            &b.dir[q][2], &cx, &cy);
+        const lane_t start = clbox_cone_start(cam, aspect, &p, uk, vk, valid, F, Pt, work);
+        clbox_march_begin(b.from[q], b.dir[q][0], b.dir[q][1], b.dir[q][2], inside, start, F, Pt, &b.ray[q]);
+    }
+    clbox_march_refill(&b, k1 - k0, F, Pt, marches, work);
+}
+
+/* The trace of one sample: the fisheye's outside is black and hits nothing. */
+static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, real uk, real vk,
+                           lane_t ru, lane_t rv, mask_t valid, const clbox_pixel_t *pix, const clbox_frac_t *F,
+                           __global const real *restrict Pt, clbox_sample3d_t *s, clbox_work_t *work) {
+    clbox_lanes3_t from;
+    lane_t dx, dy, dz, cx, cy;
+    const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, L(uk), L(vk), ru, rv, valid, &from, &dx, &dy, &dz, &cx,
+                                        &cy);
+    const lane_t start = clbox_cone_start(cam, aspect, pix, uk, vk, valid, F, Pt, work);
+    clbox_march_t m;
+    clbox_march(from, dx, dy, dz, inside, start, F, Pt, &m, work);
+    clbox_shade_sample(cam, from, dx, dy, dz, cx, cy, inside, &m, F, Pt, s, work);
 }
 
 __kernel void clbox_render3d(__global const real *restrict P, const int nt, const int stride,
@@ -781,23 +949,40 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     lane_t cover = L(0);
     clbox_sample3d_t best, s;
     clbox_no_sample(&best);
-    for (int sy = 0; sy < n; sy++) {
-        for (int sx = 0; sx < n; sx++) {
-            /* motion blur: sample k sees the scene at its time stratum, parameter set k * nt / n^2 of
-             * the nt uploaded one after another (every value may move; the program is the same) */
-            __global const real *restrict Pt = P + ((sy * n + sx) * nt / (n * n)) * stride;
-            if (nt > 1) {
-                clbox_load_frac(&F, Pt);
-                clbox_load_cam(&cam, Pt);
+    clbox_march_t marches[CLBOX_REFILL];
+    for (int k0 = 0; k0 < n * n;) {
+        /* motion blur: sample k sees the scene at its time stratum, parameter set k * nt / n^2 of the nt
+         * uploaded one after another (every value may move; the program is the same); the samples of
+         * one stratum are marched together, CLBOX_REFILL at a time (refill, above), then shaded in order */
+        const int ti = k0 * nt / (n * n);
+        int k1 = k0 + 1;
+        while (k1 < n * n && k1 - k0 < CLBOX_REFILL && k1 * nt / (n * n) == ti) k1++;
+        __global const real *restrict Pt = P + ti * stride;
+        if (nt > 1) {
+            clbox_load_frac(&F, Pt);
+            clbox_load_cam(&cam, Pt);
+        }
+        /* with a lens, the rays of neighbouring pixels part and a packet would wait for its slowest: refill
+         * (measured: Fig. 3c at aa 3, 1.28x; without a lens 0.98x, Fig. 1a 0.88x: its rays are coherent) */
+        const int refill = CLBOX_W > 1 && cam.aperture > (real)0;
+        if (refill) {
+            const clbox_pixel_t pix = {px, py, 0, 0, W, H, 1};
+            clbox_march_grid(&cam, aspect, &pix, n, k0, k1, ru, rv, valid, &F, Pt, marches, &work);
+        }
+        for (int k = k0; k < k1; k++) {
+            real ox, oy, uk, vk;
+            clbox_grid_sample(k, n, &ox, &oy, &uk, &vk);
+            const lane_t fx = (px + ox) / (real)W, fy = (py + oy) / (real)H;
+            if (refill) {
+                clbox_lanes3_t from;
+                lane_t dx, dy, dz, cx, cy;
+                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(uk), L(vk), ru, rv, valid, &from, &dx,
+                                                    &dy, &dz, &cx, &cy);
+                clbox_shade_sample(&cam, from, dx, dy, dz, cx, cy, inside, &marches[k - k0], &F, Pt, &s, &work);
+            } else {
+                const clbox_pixel_t pix = {px, py, ox, oy, W, H, 1};
+                clbox_sample3d(&cam, aspect, fx, fy, uk, vk, ru, rv, valid, &pix, &F, Pt, &s, &work);
             }
-            const clbox_pixel_t pix = {px, py, ((real)sx + (real)0.5) / (real)n, ((real)sy + (real)0.5) / (real)n,
-                                       W, H, 1};
-            lane_t fx = (px + pix.ox) / (real)W;
-            lane_t fy = (py + pix.oy) / (real)H;
-            /* the lens point: the R2 sequence (Roberts; 1/phi_2, 1/phi_2^2) at the sample's index */
-            const int k = sy * n + sx;
-            clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(k, (real)0.7548776662466927),
-                           clbox_rseq(k, (real)0.5698402909980532), ru, rv, valid, &pix, &F, Pt, &s, &work);
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             const mask_t hit = s.z < L(INFINITY);
             hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
@@ -805,6 +990,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
             cover += L_SEL(hit, L(1), L(0));
             clbox_keep_nearest(&best, &s);
         }
+        k0 = k1;
     }
     const real inv = (real)1 / (real)(n * n);
     col_t c = c_make(acc.x / (real)(n * n), acc.y / (real)(n * n), acc.z / (real)(n * n));
@@ -829,6 +1015,18 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
         clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
     }
     CLBOX_PACKET_END
+}
+
+/* Sample j's image point (fx, fy) of the pixels (px, py): the sub-pixel position is R2 (steps 1/phi_2,
+ * 1/phi_2^2, phi_2 = 1.3247179572447460, the real root of x^3 = x + 1), whose 2D points spread best,
+ * rotated by the pixel's (su, sv); the lens point (the callers): dimensions 3-4 of R4 (phi_4 =
+ * 1.1673039782614187, x^5 = x + 1), not a shifted copy of the same lattice. */
+CLBOX_FN void clbox_seq_point(int j, lane_t su, lane_t sv, lane_t px, lane_t py, int W, int H, lane_t *fx, lane_t *fy) {
+    lane_t ox = su + clbox_rseq(j, (real)0.7548776662466927), oy = sv + clbox_rseq(j, (real)0.5698402909980532);
+    ox = ox - L_FLOOR(ox);
+    oy = oy - L_FLOOR(oy);
+    *fx = (px + ox) / (real)W;
+    *fy = (py + oy) / (real)H;
 }
 
 #define CLBOX_SUMS 9  /* per pixel: colour sum (3), display luminance sum and sum of squares, hit colour sum (3), hits */
@@ -879,32 +1077,56 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
     lane_t lum1 = L(0), lum2 = L(0), cover = L(0);
     clbox_sample3d_t best, s;
     clbox_no_sample(&best);
-    for (int j = j0; j < j0 + count; j++) {
-        __global const real *restrict Pt = P + (j % nt) * stride;
-        if (nt > 1) {
-            clbox_load_frac(&F, Pt);
-            clbox_load_cam(&cam, Pt);
+    /* with a lens, the lanes march their pixels' samples with refill, CLBOX_REFILL at a time, where the
+     * samples share their time (one stratum); measured at 320x180, noise 0.04: Fig. 3c with a lens 1.27x,
+     * without one Fig. 1a 0.83x and Fig. 3d 0.94x (as in the grid kernel) */
+    const int refill = CLBOX_W > 1 && nt == 1 && cam.aperture > (real)0;
+    clbox_march_t marches[CLBOX_REFILL];
+    for (int c0 = j0; c0 < j0 + count; c0 += CLBOX_REFILL) {
+        const int c1 = min(c0 + CLBOX_REFILL, j0 + count);
+        if (refill) {
+            clbox_begun_t b;
+            for (int j = c0; j < c1; j++) {
+                lane_t fx, fy, cx, cy;
+                clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
+                const int q = j - c0;
+                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(clbox_rseq(j, (real)0.6287067210378086)),
+                                                    L(clbox_rseq(j, (real)0.5385972572236101)), ru, rv, live,
+                                                    &b.from[q], &b.dir[q][0], &b.dir[q][1], &b.dir[q][2], &cx, &cy);
+                clbox_march_begin(b.from[q], b.dir[q][0], b.dir[q][1], b.dir[q][2], inside, L(0), &F, P, &b.ray[q]);
+            }
+            clbox_march_refill(&b, c1 - c0, &F, P, marches, &work);
         }
-        /* the sub-pixel position: R2 (steps 1/phi_2, 1/phi_2^2, phi_2 = 1.3247179572447460, the real root of
-         * x^3 = x + 1), whose 2D points spread best; the lens point: dimensions 3-4 of R4 (phi_4 =
-         * 1.1673039782614187, x^5 = x + 1), not a shifted copy of the same lattice */
-        lane_t ox = su + clbox_rseq(j, (real)0.7548776662466927), oy = sv + clbox_rseq(j, (real)0.5698402909980532);
-        ox = ox - L_FLOOR(ox);
-        oy = oy - L_FLOOR(oy);
-        const lane_t fx = (px + ox) / (real)W, fy = (py + oy) / (real)H;
-        const clbox_pixel_t pix = {px, py, 0, 0, W, H, 0};  /* no cone: these packets are not tiles */
-        clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
-                       clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, &pix, &F, Pt, &s, &work);
-        acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
-        const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
-        const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
-        lum1 += lum;
-        lum2 += lum * lum;
-        const mask_t hit = s.z < L(INFINITY);
-        hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
-                      hits.z + L_SEL(hit, s.colour.z, L(0)));
-        cover += L_SEL(hit, L(1), L(0));
-        clbox_keep_nearest(&best, &s);
+        for (int j = c0; j < c1; j++) {
+            __global const real *restrict Pt = P + (j % nt) * stride;
+            if (nt > 1) {
+                clbox_load_frac(&F, Pt);
+                clbox_load_cam(&cam, Pt);
+            }
+            lane_t fx, fy;
+            clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
+            const real uk = clbox_rseq(j, (real)0.6287067210378086), vk = clbox_rseq(j, (real)0.5385972572236101);
+            if (refill) {
+                clbox_lanes3_t from;
+                lane_t dx, dy, dz, cx, cy;
+                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(uk), L(vk), ru, rv, live, &from, &dx, &dy,
+                                                    &dz, &cx, &cy);
+                clbox_shade_sample(&cam, from, dx, dy, dz, cx, cy, inside, &marches[j - c0], &F, Pt, &s, &work);
+            } else {
+                const clbox_pixel_t pix = {px, py, 0, 0, W, H, 0};  /* no cone: these packets are not tiles */
+                clbox_sample3d(&cam, aspect, fx, fy, uk, vk, ru, rv, live, &pix, &F, Pt, &s, &work);
+            }
+            acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
+            const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
+            const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
+            lum1 += lum;
+            lum2 += lum * lum;
+            const mask_t hit = s.z < L(INFINITY);
+            hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
+                          hits.z + L_SEL(hit, s.colour.z, L(0)));
+            cover += L_SEL(hit, L(1), L(0));
+            clbox_keep_nearest(&best, &s);
+        }
     }
     for (int k = 0; k < CLBOX_W; k++) {
         if (base + k >= npix) break;

@@ -12,6 +12,7 @@ on cube_rotation.
 
     python scripts/quality.py                      # 320x180, reference 12x12 (minutes)
     python scripts/quality.py --size 640x360 --ref-aa 16 --json out.json
+    python scripts/quality.py --scenes "" --denoise-scenes "" --no-flicker --repeats 7   # the effects only
 """
 from __future__ import annotations
 
@@ -211,7 +212,8 @@ def main(argv=None) -> int:
     ap.add_argument("--size", default="320x180")
     ap.add_argument("--ref-aa", type=int, default=12)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--scenes", default=",".join(SCENES))
+    ap.add_argument("--scenes", default=",".join(SCENES), help="quality rows of these scenes ('' for none: "
+                    "with --denoise-scenes '' --no-flicker, only the costs of motion blur and depth of field)")
     ap.add_argument("--flicker-frames", type=int, default=24)
     ap.add_argument("--no-flicker", action="store_true")
     ap.add_argument("--denoise-scenes", default="fig3d,fig1a", help="Depth-of-field frames to measure denoising "
@@ -224,7 +226,7 @@ def main(argv=None) -> int:
     size = tuple(int(v) for v in a.size.lower().split("x"))
     r = Renderer()
     result: dict = {"device": r.describe(), "size": a.size, "ref_samples": a.ref_aa ** 2, "scenes": []}
-    for name in a.scenes.split(","):
+    for name in filter(None, a.scenes.split(",")):
         q = quality_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache),
                          tuple(int(v) for v in a.min_samples.split(",")))
         result["scenes"].append(q)
@@ -241,7 +243,7 @@ def main(argv=None) -> int:
         print(f"  best: {'n/a' if frac is None else f'{frac:.0%}'} (min_samples {m['min_samples']})")
     if a.denoise_scenes:
         result["denoise"] = []
-        for name in a.denoise_scenes.split(","):
+        for name in filter(None, a.denoise_scenes.split(",")):
             d = denoise_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache))
             result["denoise"].append(d)
             print(f"\n{name} with depth of field (focus {d['focus']:.3f}, lens radius {d['aperture']:.4f}), "

@@ -42,6 +42,38 @@ def test_a_lens_gives_the_same_bits_in_every_kernel_and_tile(name):
     assert _same(part, {p: v[5:16, 9:29] for p, v in whole.items()})
 
 
+def test_refill_over_several_chunks_and_time_strata_gives_the_same_bits():
+    """With a lens the packet kernels march a pixel's samples CLBOX_REFILL (16) at a time, each lane at its
+    own pace: 25 samples are two chunks, and with motion blur each time stratum is a chunk of its own."""
+    s = _scene("fig3c", **{"render.aa": 5, "camera.aperture": 0.03})
+    whole = Renderer(kernel="packet").render(s).passes
+    assert _same(whole, Renderer(kernel="scalar").render(s).passes)
+    assert _same(whole, Renderer(kernel="packet", lanes=32).render(s).passes)
+    moving = s.replace(**{"render.aa": 3})
+    eye, target = np.asarray(moving.camera.eye), np.asarray(moving.camera.target)
+    times = [moving.replace(**{"camera.eye": tuple(eye + [0.002 * k, 0, 0]),
+                               "camera.target": tuple(target + [0.002 * k, 0, 0])}) for k in range(3)]
+    blurred = Renderer(kernel="packet").render(moving, times=times).passes
+    assert _same(blurred, Renderer(kernel="scalar").render(moving, times=times).passes)
+    assert not _same(blurred, Renderer(kernel="packet").render(moving).passes)
+
+
+def test_lens_rays_refill_their_packet():
+    """Counting builds: with a lens, a packet's DE calls have more live lanes than a pinhole's (the lanes
+    whose rays end move on to their pixel's next sample; before refill a lens had fewer), and the lanes'
+    own work is the same at any packet width."""
+    counts = {}
+    for lanes in (8, 16):
+        r = Renderer(kernel="packet", lanes=lanes, count=True)
+        for aperture in (0.0, 0.05):
+            frame = r.render(_scene("fig3c", **{"render.aa": 3, "camera.aperture": aperture}), passes=("RGBA",))
+            c = frame.meta["counts"]
+            counts[lanes, aperture] = (c["de_evaluations"] / (c["de_calls"] * lanes), c["fold_iterations"])
+    for lanes in (8, 16):
+        assert counts[lanes, 0.05][0] > counts[lanes, 0.0][0] + 0.1
+    assert counts[8, 0.05][1] == counts[16, 0.05][1]
+
+
 @pytest.mark.parametrize("name", ["fig1a", "fig3c"])
 def test_the_focus_plane_stays_sharp_and_other_planes_blur(renderer, name):
     """Pixels whose surface lies at the focus distance look like the pinhole render; the same pixels
