@@ -804,13 +804,14 @@ static void clbox_shade_sample(const clbox_cam_t *cam, clbox_lanes3_t from, lane
 }
 
 /* ---- refill: a packet's lanes march their own pixels' samples, each at its own pace ---------------------
- * A grid render's samples of one time stratum are marched CLBOX_REFILL at a time: each lane marches its
- * pixel's samples one after another, and a lane whose ray ends (a hit, the span's end, max_steps) stores
+ * With a lens, a packet build's samples of one time stratum are marched CLBOX_REFILL at a time (grid
+ * renders; adaptive rounds without motion blur): each lane marches its pixel's samples one after another, and a lane whose ray ends (a hit, the span's end, max_steps) stores
  * what the march found and starts its pixel's next sample at once, so the packet no longer waits for its
  * slowest ray before any lane moves on (with depth of field the rays of neighbouring pixels part: their
  * lens points differ). Then every sample is shaded, the packet's lanes together, in the samples' order.
  * Each ray gets exactly the operations it had marched alone (the eye ray, its tile's cone start, the
- * march), so the pixels are the same bits as sample by sample, and as the scalar kernel's. */
+ * march), so the pixels are the same bits as sample by sample, and as the scalar kernel's. Without a lens
+ * a packet's rays stay together and refill costs what it saves (docs/performance.md): not used. */
 #define CLBOX_REFILL 16
 
 /* The grid sample k of an n x n pixel: its sub-pixel offset and R2 lens point. */

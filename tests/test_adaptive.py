@@ -37,7 +37,7 @@ def test_the_error_estimate_is_the_standard_error_of_the_mean():
     assert err[2] == np.inf
 
 
-@pytest.mark.parametrize("name, changes", [("fig3c", {}), ("fig5a", {}),
+@pytest.mark.parametrize("name, changes", [("fig3c", {}), ("fig5a", {}), ("fig3d", {"camera.aperture": 0.003}),
                                            ("fig3c", {"camera.aperture": 0.02, "camera.projection": "fisheye"})])
 def test_the_same_bits_in_every_kernel_tile_and_region(name, changes):
     s = _scene(name, **changes)
