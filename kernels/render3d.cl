@@ -805,13 +805,14 @@ static void clbox_shade_sample(const clbox_cam_t *cam, clbox_lanes3_t from, lane
 
 /* ---- refill: a packet's lanes march their own pixels' samples, each at its own pace ---------------------
  * With a lens, a packet build's samples of one time stratum are marched CLBOX_REFILL at a time (grid
- * renders; adaptive rounds without motion blur): each lane marches its pixel's samples one after another, and a lane whose ray ends (a hit, the span's end, max_steps) stores
- * what the march found and starts its pixel's next sample at once, so the packet no longer waits for its
- * slowest ray before any lane moves on (with depth of field the rays of neighbouring pixels part: their
- * lens points differ). Then every sample is shaded, the packet's lanes together, in the samples' order.
- * Each ray gets exactly the operations it had marched alone (the eye ray, its tile's cone start, the
- * march), so the pixels are the same bits as sample by sample, and as the scalar kernel's. Without a lens
- * a packet's rays stay together and refill costs what it saves (docs/performance.md): not used. */
+ * renders; adaptive rounds without motion blur): each lane marches its pixel's samples one after
+ * another, and a lane whose ray ends (a hit, the span's end, max_steps) stores what the march found and
+ * starts its pixel's next sample at once, so the packet no longer waits for its slowest ray before any
+ * lane moves on (with depth of field the rays of neighbouring pixels part: their lens points differ).
+ * Then every sample is shaded, the packet's lanes together, in the samples' order. Each ray gets exactly
+ * the operations it had marched alone (the eye ray, its tile's cone start, the march), so the pixels are
+ * the same bits as sample by sample, and as the scalar kernel's. Without a lens a packet's rays stay
+ * together and refill costs what it saves (docs/performance.md): not used. */
 #define CLBOX_REFILL 16
 
 /* The grid sample k of an n x n pixel: its sub-pixel offset and R2 lens point. */
@@ -823,71 +824,86 @@ CLBOX_FN void clbox_grid_sample(int k, int n, real *ox, real *oy, real *uk, real
     *vk = clbox_rseq(k, (real)0.5698402909980532);
 }
 
-/* Lane l of ray state *src (a sample's begun march: its origin, direction and march state) into *dst. */
-CLBOX_FN void clbox_copy_lane(int l, const clbox_lanes3_t *sf, const lane_t *sd, const clbox_ray_t *src,
-                              clbox_lanes3_t *df, lane_t *dd, clbox_ray_t *dst) {
-    L_SETLANE(df->x, l, L_LANE(sf->x, l));
-    L_SETLANE(df->y, l, L_LANE(sf->y, l));
-    L_SETLANE(df->z, l, L_LANE(sf->z, l));
-    for (int c = 0; c < 3; c++) L_SETLANE(dd[c], l, L_LANE(sd[c], l));
-    L_SETLANE(dst->m.total, l, L_LANE(src->m.total, l));
-    L_SETLANE(dst->m.eps, l, L_LANE(src->m.eps, l));
-    L_SETLANE(dst->m.steps, l, L_LANE(src->m.steps, l));
-    L_SETLANE(dst->m.hit, l, L_LANE(src->m.hit, l));
-    L_SETLANE(dst->m.trap.x, l, L_LANE(src->m.trap.x, l));
-    L_SETLANE(dst->m.trap.y, l, L_LANE(src->m.trap.y, l));
-    L_SETLANE(dst->m.trap.z, l, L_LANE(src->m.trap.z, l));
-    L_SETLANE(dst->m.trap.w, l, L_LANE(src->m.trap.w, l));
-    L_SETLANE(dst->t_end, l, L_LANE(src->t_end, l));
-    L_SETLANE(dst->n, l, L_LANE(src->n, l));
-    L_SETLANE(dst->act, l, L_LANE(src->act, l));
-}
-
-/* Lane l's first sample from q on (of count) that has anything to march, or count. */
-CLBOX_FN int clbox_next_marching(int l, int q, int count, const clbox_ray_t *begun) {
-    while (q < count && !L_LANE(begun[q].act, l)) q++;
-    return q;
-}
-
-/* The rays of up to CLBOX_REFILL samples of every lane's pixel, begun (clbox_march_begin) the packet's
- * lanes together, exactly as a sample marched alone begins them: origins, directions, march states. */
+/* The eye rays of up to CLBOX_REFILL samples of every lane's pixel and their marches: begun the
+ * packet's lanes together (clbox_begin_sample), then marched with refill, each ray[q].m ending as what
+ * sample q's march found; the rays are kept for the shading. */
 typedef struct {
     clbox_lanes3_t from[CLBOX_REFILL];
-    lane_t dir[CLBOX_REFILL][3];
+    lane_t dir[CLBOX_REFILL][3], cx[CLBOX_REFILL], cy[CLBOX_REFILL];
+    mask_t inside[CLBOX_REFILL];
     clbox_ray_t ray[CLBOX_REFILL];
 } clbox_begun_t;
 
-/* The begun samples 0 .. count - 1 of every lane marched with refill; marches[q]: what sample q's march
- * found, per lane. A lane marches its samples that have anything to march (a ray that misses the bound
- * has not) in order, and a lane whose ray ends is stored and given its next sample at once. */
-static void clbox_march_refill(const clbox_begun_t *b, int count, const clbox_frac_t *F,
-                               __global const real *restrict Pt, clbox_march_t *marches, clbox_work_t *work) {
-    for (int q = 0; q < count; q++) marches[q] = b->ray[q].m;  /* final where the ray has nothing to march */
+/* Sample q's eye ray at image point (fx, fy), lens point (uk, vk), and the start of its march from
+ * `start` (the tile's cone reach, or 0). */
+CLBOX_FN void clbox_begin_sample(clbox_begun_t *b, int q, const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy,
+                                 real uk, real vk, lane_t ru, lane_t rv, mask_t valid, lane_t start,
+                                 const clbox_frac_t *F, __global const real *restrict Pt) {
+    b->inside[q] = clbox_eye_ray(cam, aspect, fx, fy, L(uk), L(vk), ru, rv, valid, &b->from[q], &b->dir[q][0],
+                                 &b->dir[q][1], &b->dir[q][2], &b->cx[q], &b->cy[q]);
+    clbox_march_begin(b->from[q], b->dir[q][0], b->dir[q][1], b->dir[q][2], b->inside[q], start, F, Pt, &b->ray[q]);
+}
+
+/* Sample q's shading once marched. */
+CLBOX_FN void clbox_shade_begun(const clbox_begun_t *b, int q, const clbox_cam_t *cam, const clbox_frac_t *F,
+                                __global const real *restrict Pt, clbox_sample3d_t *s, clbox_work_t *work) {
+    clbox_shade_sample(cam, b->from[q], b->dir[q][0], b->dir[q][1], b->dir[q][2], b->cx[q], b->cy[q], b->inside[q],
+                       &b->ray[q].m, F, Pt, s, work);
+}
+
+/* Lane l of a march's result *s into *d. */
+CLBOX_FN void clbox_copy_march_lane(int l, const clbox_march_t *s, clbox_march_t *d) {
+    L_SETLANE(d->total, l, L_LANE(s->total, l));
+    L_SETLANE(d->eps, l, L_LANE(s->eps, l));
+    L_SETLANE(d->steps, l, L_LANE(s->steps, l));
+    L_SETLANE(d->hit, l, L_LANE(s->hit, l));
+    L_SETLANE(d->trap.x, l, L_LANE(s->trap.x, l));
+    L_SETLANE(d->trap.y, l, L_LANE(s->trap.y, l));
+    L_SETLANE(d->trap.z, l, L_LANE(s->trap.z, l));
+    L_SETLANE(d->trap.w, l, L_LANE(s->trap.w, l));
+}
+
+/* Lane l of begun sample q (origin, direction, march state) into the marching lanes. */
+CLBOX_FN void clbox_take_lane(int l, const clbox_begun_t *b, int q, clbox_lanes3_t *from, lane_t *dir, clbox_ray_t *r) {
+    L_SETLANE(from->x, l, L_LANE(b->from[q].x, l));
+    L_SETLANE(from->y, l, L_LANE(b->from[q].y, l));
+    L_SETLANE(from->z, l, L_LANE(b->from[q].z, l));
+    for (int c = 0; c < 3; c++) L_SETLANE(dir[c], l, L_LANE(b->dir[q][c], l));
+    clbox_copy_march_lane(l, &b->ray[q].m, &r->m);
+    L_SETLANE(r->t_end, l, L_LANE(b->ray[q].t_end, l));
+    L_SETLANE(r->n, l, L_LANE(b->ray[q].n, l));
+    L_SETLANE(r->act, l, L_LANE(b->ray[q].act, l));
+}
+
+/* Lane l's first sample from q on (of count) that has anything to march, or count. */
+CLBOX_FN int clbox_next_marching(int l, int q, int count, const clbox_begun_t *b) {
+    while (q < count && !L_LANE(b->ray[q].act, l)) q++;
+    return q;
+}
+
+/* The begun samples 0 .. count - 1 of every lane marched with refill: a lane marches its samples that
+ * have anything to march (a ray that misses the bound has not; its begun state is its result) in
+ * order, and a lane whose ray ends is stored into its sample's ray[q].m and given its next sample at
+ * once. */
+static void clbox_march_refill(clbox_begun_t *b, int count, const clbox_frac_t *F, __global const real *restrict Pt,
+                               clbox_work_t *work) {
     clbox_lanes3_t from = b->from[0];
     lane_t dir[3] = {b->dir[0][0], b->dir[0][1], b->dir[0][2]};
     clbox_ray_t r = b->ray[0];
     r.act = MASK_FALSE;
     int at[CLBOX_W];  /* each lane's sample */
     for (int l = 0; l < CLBOX_W; l++) {
-        at[l] = clbox_next_marching(l, 0, count, b->ray);
-        if (at[l] < count) clbox_copy_lane(l, &b->from[at[l]], b->dir[at[l]], &b->ray[at[l]], &from, dir, &r);
+        at[l] = clbox_next_marching(l, 0, count, b);
+        if (at[l] < count) clbox_take_lane(l, b, at[l], &from, dir, &r);
     }
     mask_t held = r.act;  /* the lanes marching a sample not stored yet */
     for (;;) {
         if (L_ANY(held & !r.act)) {  /* rays that ended: stored, and their lanes given their next samples */
             for (int l = 0; l < CLBOX_W; l++) {
                 if (at[l] >= count || L_LANE(r.act, l)) continue;
-                clbox_march_t *o = &marches[at[l]];
-                L_SETLANE(o->total, l, L_LANE(r.m.total, l));
-                L_SETLANE(o->eps, l, L_LANE(r.m.eps, l));
-                L_SETLANE(o->steps, l, L_LANE(r.m.steps, l));
-                L_SETLANE(o->hit, l, L_LANE(r.m.hit, l));
-                L_SETLANE(o->trap.x, l, L_LANE(r.m.trap.x, l));
-                L_SETLANE(o->trap.y, l, L_LANE(r.m.trap.y, l));
-                L_SETLANE(o->trap.z, l, L_LANE(r.m.trap.z, l));
-                L_SETLANE(o->trap.w, l, L_LANE(r.m.trap.w, l));
-                at[l] = clbox_next_marching(l, at[l] + 1, count, b->ray);
-                if (at[l] < count) clbox_copy_lane(l, &b->from[at[l]], b->dir[at[l]], &b->ray[at[l]], &from, dir, &r);
+                clbox_copy_march_lane(l, &r.m, &b->ray[at[l]].m);
+                at[l] = clbox_next_marching(l, at[l] + 1, count, b);
+                if (at[l] < count) clbox_take_lane(l, b, at[l], &from, dir, &r);
             }
             held = r.act;
         }
@@ -897,23 +913,19 @@ static void clbox_march_refill(const clbox_begun_t *b, int count, const clbox_fr
 }
 
 /* Grid samples k0 .. k1 - 1 (at most CLBOX_REFILL, one time stratum) of every lane's pixel, begun (eye
- * ray, tile cone, span) and marched with refill. */
+ * ray, tile cone, span) and marched with refill into *b. */
 static void clbox_march_grid(const clbox_cam_t *cam, real aspect, const clbox_pixel_t *pix, int n, int k0, int k1,
                              lane_t ru, lane_t rv, mask_t valid, const clbox_frac_t *F,
-                             __global const real *restrict Pt, clbox_march_t *marches, clbox_work_t *work) {
-    clbox_begun_t b;
+                             __global const real *restrict Pt, clbox_begun_t *b, clbox_work_t *work) {
     for (int q = 0; q < k1 - k0; q++) {
         real ox, oy, uk, vk;
         clbox_grid_sample(k0 + q, n, &ox, &oy, &uk, &vk);
         const clbox_pixel_t p = {pix->px, pix->py, ox, oy, pix->W, pix->H, 1};
-        lane_t cx, cy;
-        const mask_t inside = clbox_eye_ray(cam, aspect, (pix->px + ox) / (real)pix->W, (pix->py + oy) / (real)pix->H,
-                                            L(uk), L(vk), ru, rv, valid, &b.from[q], &b.dir[q][0], &b.dir[q][1],
-                                            &b.dir[q][2], &cx, &cy);
         const lane_t start = clbox_cone_start(cam, aspect, &p, uk, vk, valid, F, Pt, work);
-        clbox_march_begin(b.from[q], b.dir[q][0], b.dir[q][1], b.dir[q][2], inside, start, F, Pt, &b.ray[q]);
+        clbox_begin_sample(b, q, cam, aspect, (pix->px + ox) / (real)pix->W, (pix->py + oy) / (real)pix->H, uk, vk,
+                           ru, rv, valid, start, F, Pt);
     }
-    clbox_march_refill(&b, k1 - k0, F, Pt, marches, work);
+    clbox_march_refill(b, k1 - k0, F, Pt, work);
 }
 
 /* The trace of one sample: the fisheye's outside is black and hits nothing. */
@@ -950,7 +962,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     lane_t cover = L(0);
     clbox_sample3d_t best, s;
     clbox_no_sample(&best);
-    clbox_march_t marches[CLBOX_REFILL];
+    clbox_begun_t begun;
     for (int k0 = 0; k0 < n * n;) {
         /* motion blur: sample k sees the scene at its time stratum, parameter set k * nt / n^2 of the nt
          * uploaded one after another (every value may move; the program is the same); the samples of
@@ -968,21 +980,17 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
         const int refill = CLBOX_W > 1 && cam.aperture > (real)0;
         if (refill) {
             const clbox_pixel_t pix = {px, py, 0, 0, W, H, 1};
-            clbox_march_grid(&cam, aspect, &pix, n, k0, k1, ru, rv, valid, &F, Pt, marches, &work);
+            clbox_march_grid(&cam, aspect, &pix, n, k0, k1, ru, rv, valid, &F, Pt, &begun, &work);
         }
         for (int k = k0; k < k1; k++) {
-            real ox, oy, uk, vk;
-            clbox_grid_sample(k, n, &ox, &oy, &uk, &vk);
-            const lane_t fx = (px + ox) / (real)W, fy = (py + oy) / (real)H;
             if (refill) {
-                clbox_lanes3_t from;
-                lane_t dx, dy, dz, cx, cy;
-                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(uk), L(vk), ru, rv, valid, &from, &dx,
-                                                    &dy, &dz, &cx, &cy);
-                clbox_shade_sample(&cam, from, dx, dy, dz, cx, cy, inside, &marches[k - k0], &F, Pt, &s, &work);
+                clbox_shade_begun(&begun, k - k0, &cam, &F, Pt, &s, &work);
             } else {
+                real ox, oy, uk, vk;
+                clbox_grid_sample(k, n, &ox, &oy, &uk, &vk);
                 const clbox_pixel_t pix = {px, py, ox, oy, W, H, 1};
-                clbox_sample3d(&cam, aspect, fx, fy, uk, vk, ru, rv, valid, &pix, &F, Pt, &s, &work);
+                clbox_sample3d(&cam, aspect, (px + ox) / (real)W, (py + oy) / (real)H, uk, vk, ru, rv, valid, &pix,
+                               &F, Pt, &s, &work);
             }
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             const mask_t hit = s.z < L(INFINITY);
@@ -1082,21 +1090,17 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
      * samples share their time (one stratum); measured at 320x180, noise 0.04: Fig. 3c with a lens 1.27x,
      * without one Fig. 1a 0.83x and Fig. 3d 0.94x (as in the grid kernel) */
     const int refill = CLBOX_W > 1 && nt == 1 && cam.aperture > (real)0;
-    clbox_march_t marches[CLBOX_REFILL];
+    clbox_begun_t begun;
     for (int c0 = j0; c0 < j0 + count; c0 += CLBOX_REFILL) {
         const int c1 = min(c0 + CLBOX_REFILL, j0 + count);
         if (refill) {
-            clbox_begun_t b;
             for (int j = c0; j < c1; j++) {
-                lane_t fx, fy, cx, cy;
+                lane_t fx, fy;
                 clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
-                const int q = j - c0;
-                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(clbox_rseq(j, (real)0.6287067210378086)),
-                                                    L(clbox_rseq(j, (real)0.5385972572236101)), ru, rv, live,
-                                                    &b.from[q], &b.dir[q][0], &b.dir[q][1], &b.dir[q][2], &cx, &cy);
-                clbox_march_begin(b.from[q], b.dir[q][0], b.dir[q][1], b.dir[q][2], inside, L(0), &F, P, &b.ray[q]);
+                clbox_begin_sample(&begun, j - c0, &cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
+                                   clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, L(0), &F, P);
             }
-            clbox_march_refill(&b, c1 - c0, &F, P, marches, &work);
+            clbox_march_refill(&begun, c1 - c0, &F, P, &work);
         }
         for (int j = c0; j < c1; j++) {
             __global const real *restrict Pt = P + (j % nt) * stride;
@@ -1104,18 +1108,14 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
                 clbox_load_frac(&F, Pt);
                 clbox_load_cam(&cam, Pt);
             }
-            lane_t fx, fy;
-            clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
-            const real uk = clbox_rseq(j, (real)0.6287067210378086), vk = clbox_rseq(j, (real)0.5385972572236101);
             if (refill) {
-                clbox_lanes3_t from;
-                lane_t dx, dy, dz, cx, cy;
-                const mask_t inside = clbox_eye_ray(&cam, aspect, fx, fy, L(uk), L(vk), ru, rv, live, &from, &dx, &dy,
-                                                    &dz, &cx, &cy);
-                clbox_shade_sample(&cam, from, dx, dy, dz, cx, cy, inside, &marches[j - c0], &F, Pt, &s, &work);
+                clbox_shade_begun(&begun, j - c0, &cam, &F, Pt, &s, &work);
             } else {
+                lane_t fx, fy;
+                clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
                 const clbox_pixel_t pix = {px, py, 0, 0, W, H, 0};  /* no cone: these packets are not tiles */
-                clbox_sample3d(&cam, aspect, fx, fy, uk, vk, ru, rv, live, &pix, &F, Pt, &s, &work);
+                clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
+                               clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, &pix, &F, Pt, &s, &work);
             }
             acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
             const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
