@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -112,18 +113,21 @@ def choose_device(spec: str | None = None):
         name = p.name.lower()
         return ("portable computing language" in name) * 2 - ("oclgrind" in name) * 4
 
-    best = None  # (score, -platform index, -device index, device)
+    # Among equals, a PoCL built for a named CPU beats one that fell back to "generic" (pip's PoCL on a
+    # processor its LLVM predates: slow at best, and on AMD Zen 5 it cannot compile at all).
+    best = None  # (score, named CPU, -platform index, -device index, device)
     for pi, p in sorted(enumerate(platforms), key=lambda ip: -platform_score(ip[1])):
         base = platform_score(p)
         if best is not None and base + 1 < best[0]:
             break  # neither this platform's devices nor later ones can score higher or tie
         for di, d in enumerate(p.get_devices()):
-            cand = (base + bool(d.type & cl.device_type.CPU), -pi, -di)
-            if best is None or cand > best[:3]:
+            named = "-generic" not in str(d.version).lower()
+            cand = (base + bool(d.type & cl.device_type.CPU), named, -pi, -di)
+            if best is None or cand > best[:4]:
                 best = (*cand, d)
     if best is None:
         raise DeviceError(NO_PLATFORM)
-    return best[3]
+    return best[4]
 
 
 @dataclass
@@ -175,6 +179,14 @@ class Runtime:
                 try:
                     prg = cl.Program(self.context, source).build(options=opts)
                 except cl.RuntimeError as err:
+                    unknown_cpu = _unknown_cpu(str(err))
+                    if unknown_cpu:
+                        raise DeviceError(
+                            f"{self.describe()} cannot compile for this processor: its LLVM does not know the CPU "
+                            f"(the build says: unknown target CPU '{unknown_cpu}'). pip's PoCL (LLVM 14) predates "
+                            f"this CPU; install your distribution's PoCL (Debian/Ubuntu: apt-get install "
+                            f"pocl-opencl-icd), which clbox then picks, or choose another device with --device "
+                            f"(clbox devices lists them)") from None
                     path = _save_failed_source(source, save_as, key)
                     raise KernelBuildError(
                         f"OpenCL could not build the generated kernel; this is a clbox bug if the scene was "
@@ -230,6 +242,13 @@ class Runtime:
             if kern is None:
                 kern = self._kernels[k] = cl.Kernel(program, name)
             return kern
+
+
+def _unknown_cpu(log: str) -> str | None:
+    """The CPU name of a driver's "unknown target CPU 'NAME'" build error: an LLVM older than the
+    processor (pip's PoCL 3.0 on AMD Zen 5 falls back to 'generic', which its clang refuses)."""
+    m = re.search(r"unknown target CPU '([^']*)'", log)
+    return m.group(1) if m else None
 
 
 def _build_log_tail(text: str, lines: int = 30) -> str:
