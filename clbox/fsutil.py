@@ -101,3 +101,29 @@ def trim_oldest(folder, suffix: str, max_files: int) -> None:
             os.unlink(e.path)
     except OSError:
         pass
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write a user's file whole: a temporary file beside it (with the old file's mode, or an ordinary
+    new file's), flushed to disk and renamed over ``path``, so a crash leaves the old text or the new one,
+    never half a file. Errors are OSError, for the caller to word."""
+    import tempfile
+
+    path = Path(path)
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        mode = _MODE
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp: str | None = name
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(name, mode)
+        os.replace(name, path)
+        tmp = None
+    finally:
+        if tmp is not None:
+            os.unlink(tmp)

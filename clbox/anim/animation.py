@@ -78,9 +78,6 @@ class Animation:
 def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Animation:
     """Read and validate an animation file, every frame's scene included, so that a bad file fails
     here with its name, line and key, before anything renders; `sets` are --set overrides of the scene."""
-    from ..scene.loader import parse_toml, scene_for_animation
-    from ..scene.positions import Positions
-
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -88,6 +85,16 @@ def load_animation(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> 
         raise SceneError(f"cannot read animation file {path}: not UTF-8 text ({err.reason})") from None
     except OSError as err:
         raise SceneError(f"cannot read animation file {path}: {err.strerror}") from None
+    return animation_from_text(text, path, sets)
+
+
+def animation_from_text(text: str, path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Animation:
+    """An animation from its file's text, as ``load_animation`` reads it from ``path`` (which names it in
+    errors and anchors a relative ``scene =``): the studio checks an edited animation before it is saved."""
+    from ..scene.loader import parse_toml, scene_for_animation
+    from ..scene.positions import Positions
+
+    path = Path(path)
     src = Source(text, str(path))
 
     def fail(message: str, span: Span | None = None) -> NoReturn:

@@ -695,3 +695,35 @@ def file_checksum(path) -> str:
     except OSError as exc:
         raise RenderError(f"{path}: cannot read: {_describe_oserror(exc)}") from exc
     return digest.hexdigest()
+
+
+# ------------------------------------------------------------------------------ pictures in memory
+
+def encode_picture(rgba: np.ndarray, fmt: str = "png", quality: int = 70) -> bytes:
+    """Linear straight RGBA (H, W, 4) -> the bytes of a PNG or JPEG of its picture, as a display file of
+    that format holds it: the same 8-bit values a written PNG has (``quantise_rgba``; alpha dropped for
+    JPEG, composited over black as in written JPEGs). For the studio's live view, which sends pictures
+    to a page rather than to files; encoded by OpenImageIO into an anonymous in-memory file."""
+    if fmt not in ("png", "jpeg"):
+        raise RenderError(f"encode_picture: format must be png or jpeg, got {fmt!r}")
+    io = _require_oiio()
+    height, width = rgba.shape[:2]
+    if fmt == "jpeg":
+        pixels = np.ascontiguousarray(to_display(rgba, dtype=np.uint8))
+        spec = io.ImageSpec(width, height, 3, "uint8")
+        spec.attribute("compression", f"jpeg:{int(min(max(quality, 1), 100))}")
+    else:
+        pixels = np.empty((height, width, 4), dtype=np.uint8)
+        quantise_rgba(rgba, pixels)
+        pixels = np.ascontiguousarray(pixels[..., :3])  # the picture is opaque: RGB is all a view shows
+        spec = io.ImageSpec(width, height, 3, "uint8")
+        spec.attribute("png:compressionLevel", 1)  # loopback is fast; the encoder's time is the cost
+    with _memory_file() as memory:
+        if memory is not None:
+            _encode(Path(f"picture.{'jpg' if fmt == 'jpeg' else 'png'}"), memory, spec, pixels)
+            with open(memory, "rb") as fh:
+                return fh.read()
+    with tempfile.TemporaryDirectory(prefix="clbox-picture-") as folder:  # no memfd on this system
+        path = Path(folder) / f"picture.{'jpg' if fmt == 'jpeg' else 'png'}"
+        _encode(path, str(path), spec, pixels)
+        return path.read_bytes()
