@@ -737,3 +737,53 @@ def bench(ctx, as_json, quick, repeats, rows, no_checks):
 
     run_bench(json=as_json, quick=quick, device=_settings(ctx).device, repeats=repeats,
               rows=tuple(rows.split(",")) if rows else None, checks=not no_checks)
+
+
+@cli.command()
+@click.argument("file", type=_Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--port", type=click.IntRange(1, 65535), default=None, metavar="N",
+              help="Port to listen on (default: the first free one from 8766 up).")
+@click.option("--host", default="127.0.0.1", show_default=True, metavar="ADDR",
+              help="Address to listen on. Anything but loopback lets other machines reach the studio (with "
+                   "its token).")
+@click.option("--open", "open_browser", is_flag=True, help="Open the studio in the default browser.")
+@click.option("--executor", type=click.Choice(["serial", "local", "dask"]), default=None,
+              help="Where \"Render animation\" runs its frames (as clbox animate --executor).")
+@click.option("--workers", type=click.IntRange(1, 4096), default=None, metavar="N",
+              help="Worker processes for \"Render animation\" (a local Dask cluster).")
+@click.option("--scheduler", default=None, metavar="ADDR", help="A Dask scheduler for \"Render animation\".")
+@click.pass_context
+def studio(ctx, file, port, host, open_browser, executor, workers, scheduler):
+    """Compose FILE (a scene or an animation) by looking: a local web page on the same engine
+    (docs/studio.md). Prints the page's address with its token; Ctrl-C stops it."""
+    import threading
+
+    from .studio.server import StudioServer
+    from .studio.studio import Studio
+
+    settings = _settings(ctx)
+    farm = None
+    if executor not in (None, "serial") or workers or scheduler:
+        def farm():  # made once, when a render job first needs it
+            if "executor" not in ctx.obj:
+                ctx.obj["executor"] = _make_executor(ctx, executor, workers, scheduler).__enter__()
+            return ctx.obj["executor"]
+    st = Studio(file, settings=settings, job_executor=farm)
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        click.echo(f"warning: --host {host}: the studio is reachable from other machines (anyone with the token "
+                   f"can read and write {st.folder})", err=True)
+    try:
+        server = StudioServer(st, host=host, port=port).start()
+    except OSError as err:
+        raise ClboxError(f"cannot listen on {host}:{port or 'a port from 8766'}: {err.strerror or err}") from None
+    click.echo(server.url)
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(server.url)
+    try:
+        threading.Event().wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()

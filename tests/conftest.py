@@ -7,6 +7,7 @@ Markers (``pytest -m "not slow"`` is the inner loop; the README's ``python -m py
     farm      uses Dask (a LocalCluster or real scheduler/worker processes)
     oclgrind  runs kernels on the Oclgrind simulator
     fuzz      random or coverage-guided inputs (hypothesis, atheris)
+    browser   drives Debian's chromium through Playwright (the studio's page); skipped without it
 
 Whole modules are marked here, by what they exercise, so a new test in them is marked too; single
 slow tests elsewhere carry ``@pytest.mark.slow`` themselves.
@@ -32,7 +33,8 @@ def pytest_configure(config):
     for name, doc in (("slow", "takes seconds; deselect with -m 'not slow'"),
                       ("farm", "uses Dask: a LocalCluster or scheduler/worker processes"),
                       ("oclgrind", "runs kernels on the Oclgrind simulator"),
-                      ("fuzz", "random or coverage-guided inputs")):
+                      ("fuzz", "random or coverage-guided inputs"),
+                      ("browser", "drives Debian's chromium through Playwright (clbox studio's page)")):
         config.addinivalue_line("markers", f"{name}: {doc}")
 
 

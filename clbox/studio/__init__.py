@@ -1,0 +1,1 @@
+"""clbox studio: a local web page on the same engine (docs/studio.md)."""

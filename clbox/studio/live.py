@@ -1,0 +1,248 @@
+"""The live view: one render thread on the studio's device, pictures refined in stages, input first.
+
+Stages of a picture (shared/reference/studio-anchors.md, targets 1-5):
+
+    coarse  while input goes on: the view's aspect at a size whose kernel time fits the frame budget
+            (measured throughput; the long side at least 64 pixels), one sample, JPEG
+    full    once input has stopped for SETTLE_SECONDS: the view's size, one sample (skipped where the
+            scene's own sampling is one sample)
+    final   the view's size with the scene's own sampling (grid or adaptive, motion blur, denoise,
+            bloom): what ``clbox render`` (or ``clbox animate``, at a frame) writes at that size, PNG
+
+Input interrupts: every render's progress callback (a tile of 64 rows at a time) checks the session's
+version and abandons the render when the state moved on; the latest state is always what is rendered
+next. A client has at most one picture in flight: the next is sent only after the page acknowledges the
+last. Everything on the OpenCL device (renders, DE at the eye, picks) runs on this one thread.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import logging
+import math
+import queue
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import ClboxError
+
+log = logging.getLogger(__name__)
+
+SETTLE_SECONDS = 0.12  # input quiet this long: refine (Blender's preview timeout is 0.1 s)
+FRAME_BUDGET = 0.040  # kernel seconds for a coarse picture: with encoding and transfer, >= 15 a second
+MIN_LONG_SIDE = 64
+TILE = (1024, 64)  # rows a launch: how soon a render notices it is stale (tile size keeps the bits)
+STAGES = ("coarse", "full", "final")
+
+
+class Interrupted(Exception):
+    """A render abandoned because the state it renders is no longer the latest."""
+
+
+@dataclass
+class Client:
+    """One page's view: its size, the picture in flight, what it was last sent."""
+
+    send: Callable[[bytes], None]  # called on the render thread; queues bytes for the page
+    width: int = 960
+    height: int = 540
+    inflight: int = 0
+    max_inflight: int = 0
+    seq: int = 0
+    shown: tuple[int, int] = (-1, -1)  # (session version, stage index) of the last picture sent
+    last_input: float = 0.0
+    paused: bool = False
+
+
+@dataclass
+class Throughput:
+    """Pixels a second of one-sample pictures, smoothed: the coarse size follows the scene's cost."""
+
+    rate: float = 2.0e6
+    samples: int = 0
+
+    def add(self, pixels: int, seconds: float) -> None:
+        if seconds <= 0:
+            return
+        r = pixels / seconds
+        self.rate = r if self.samples == 0 else 0.6 * self.rate + 0.4 * r
+        self.samples += 1
+
+    def coarse_size(self, width: int, height: int, budget: float = FRAME_BUDGET) -> tuple[int, int]:
+        """The view's aspect at the pixel count the budget buys, long side >= 64, at most the view."""
+        px = max(self.rate * budget, 1.0)
+        scale = min(1.0, math.sqrt(px / max(width * height, 1)))
+        long_side = max(width, height)
+        scale = max(scale, min(1.0, MIN_LONG_SIDE / long_side))
+        return max(1, round(width * scale)), max(1, round(height * scale))
+
+
+@dataclass
+class Picture:
+    header: dict[str, Any]
+    data: bytes
+
+    def message(self) -> bytes:
+        """One binary WebSocket message: 4-byte big-endian header length, JSON header, image bytes."""
+        head = json.dumps(self.header).encode()
+        return struct.pack(">I", len(head)) + head + self.data
+
+
+@dataclass
+class LiveView:
+    """The render thread. ``studio`` supplies scenes (``scene_for(stage, width, height)``) and a version."""
+
+    studio: Any
+    renderer: Any
+    clients: list[Client] = field(default_factory=list)
+    throughput: Throughput = field(default_factory=Throughput)
+    status: Callable[[dict], None] | None = None
+    _cv: threading.Condition = field(default_factory=threading.Condition)
+    _tasks: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
+    _thread: threading.Thread | None = None
+    _stop: bool = False
+    _built: set = field(default_factory=set)
+
+    # -- the page's side (event loop thread) ---------------------------------------------------------
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="clbox-studio-render", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+
+    def poke(self, client: Client | None = None, input_event: bool = False) -> None:
+        """Something changed (or a page acknowledged a picture): look for work."""
+        with self._cv:
+            if client is not None and input_event:
+                client.last_input = time.monotonic()
+            self._cv.notify_all()
+
+    def ack(self, client: Client) -> None:
+        with self._cv:
+            client.inflight = max(0, client.inflight - 1)
+            self._cv.notify_all()
+
+    def submit(self, fn: Callable[[], Any]) -> concurrent.futures.Future:
+        """Run ``fn`` on the render thread (everything that touches the device), before the next render."""
+        fut: concurrent.futures.Future = concurrent.futures.Future()
+        self._tasks.put((fn, fut))
+        self.poke()
+        return fut
+
+    # -- the render thread ---------------------------------------------------------------------------
+    def _next(self) -> tuple[Client, int] | None:
+        """The client and stage to render next, or None (and how long to wait is the caller's)."""
+        now = time.monotonic()
+        version = self.studio.version
+        for c in self.clients:
+            if c.inflight or c.paused:
+                continue
+            shown_version, shown_stage = c.shown
+            settled = now - c.last_input >= SETTLE_SECONDS
+            if shown_version != version:
+                return c, (1 if settled else 0)
+            if shown_stage < len(STAGES) - 1 and settled:
+                return c, shown_stage + 1
+        return None
+
+    def _wait_time(self) -> float:
+        now = time.monotonic()
+        waits = [SETTLE_SECONDS - (now - c.last_input) for c in self.clients if not c.inflight]
+        waits = [w for w in waits if w > 0]
+        return min(waits) if waits else 0.5
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._stop and self._tasks.empty() and self._next() is None:
+                    self._cv.wait(timeout=self._wait_time())
+                if self._stop:
+                    return
+            while not self._tasks.empty():
+                fn, fut = self._tasks.get()
+                if fut.set_running_or_notify_cancel():
+                    try:
+                        fut.set_result(fn())
+                    except BaseException as err:  # delivered to the awaiting handler
+                        fut.set_exception(err)
+            with self._cv:
+                job = self._next()
+            if job is not None:
+                self._render(*job)
+
+    def _render(self, client: Client, stage: int) -> None:
+        version = self.studio.version
+        w, h = client.width, client.height
+        name = STAGES[stage]
+        if name == "coarse":
+            w, h = self.throughput.coarse_size(w, h)
+        try:
+            scene, times, skip = self.studio.scene_for(name, w, h)
+        except ClboxError as err:  # a state the loader refuses was never applied; say why, keep the picture
+            client.shown = (version, len(STAGES) - 1)
+            self._status({"type": "error", "message": str(err)})
+            return
+        if skip:  # the final picture is this stage's: go straight on
+            client.shown = (version, stage)
+            return
+        structure = self.studio.structure_key(scene)
+        compiling = structure not in self._built
+        if compiling:
+            self._status({"type": "status", "compiling": self.studio.describe_structure(scene)})
+
+        def progress(done: int, total: int) -> None:
+            if self.studio.version != version or self._stop:
+                raise Interrupted
+
+        t0 = time.perf_counter()
+        try:
+            frame = self.renderer.render(scene, passes=("RGBA",), progress=None if name == "coarse" else progress,
+                                         times=times)
+        except Interrupted:
+            return
+        except ClboxError as err:
+            client.shown = (version, len(STAGES) - 1)
+            self._status({"type": "error", "message": str(err)})
+            return
+        finally:
+            if compiling:
+                self._status({"type": "status", "compiling": ""})
+        self._built.add(structure)
+        wall = time.perf_counter() - t0
+        if name != "final" and not compiling:
+            self.throughput.add(w * h, frame.seconds)
+        if name != "coarse" and self.studio.version != version:
+            return  # superseded while it rendered: dropped (a coarse picture is still the newest there is)
+        from ..output.images import encode_picture
+
+        t1 = time.perf_counter()
+        fmt = "png" if name == "final" else "jpeg"
+        data = encode_picture(frame.passes["RGBA"], fmt, 40 if name == "coarse" else 70)
+        encode = time.perf_counter() - t1
+        r = scene.render
+        samples = (f"adaptive {r.min_samples}-{r.max_samples}, noise {r.noise:g}" if r.noise > 0 and name == "final"
+                   else f"{r.aa}x{r.aa}")
+        with self._cv:
+            client.seq += 1
+            header = {"type": "frame", "seq": client.seq, "version": version, "stage": name, "width": w,
+                      "height": h, "format": fmt, "kernel_ms": round(frame.seconds * 1000, 1),
+                      "render_ms": round(wall * 1000, 1), "encode_ms": round(encode * 1000, 1), "samples": samples,
+                      "frame": self.studio.session.frame, "compiled": compiling}
+            client.shown = (version, stage)
+            client.inflight += 1
+            client.max_inflight = max(client.max_inflight, client.inflight)
+            header["inflight"] = client.inflight
+        client.send(Picture(header, data).message())
+
+    def _status(self, message: dict) -> None:
+        if self.status is not None:
+            self.status(message)

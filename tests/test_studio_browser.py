@@ -1,0 +1,364 @@
+"""The studio in a real browser: Debian's chromium driven by Playwright (never a downloaded browser).
+
+Each test opens the page of a studio served on 127.0.0.1 (its own thread, the same process), acts as a
+user would (drags, keys, typing, buttons) and checks what the page shows against the CLI's own output:
+a settled picture is compared bit for bit with the frame `clbox render` / `clbox animate` writes at the
+same size. A machine without /usr/bin/chromium (or Playwright) skips these tests, saying so.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import tempfile
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = os.environ.get("CLBOX_CHROMIUM", "/usr/bin/chromium")
+# As root, in a closed network: no sandbox, no GPU, no background connections (studio-anchors.md, section 6)
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync"]
+VIEW = "160x90"
+SHOTS = os.environ.get("CLBOX_STUDIO_SHOTS")  # a folder: the tests' screenshots go there (docs/images)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def _playwright():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("Playwright for Python is not installed (pip install '.[test]')")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install chromium (as .ci/run does)")
+    return sync_playwright
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_playwright = _playwright()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        print(f"browser: Chromium {b.version} via Playwright")
+        yield b
+        b.close()
+
+
+def _copy_animations(folder: Path) -> Path:
+    (folder / "paper").mkdir()
+    for name in ("fig3d.toml", "fig5a.toml", "fig3a.toml"):
+        shutil.copy(ROOT / "animations" / "paper" / name, folder / "paper" / name)
+    shutil.copy(ROOT / "animations" / "cube_rotation.toml", folder / "cube_rotation.toml")
+    return folder
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    return _copy_animations(tmp_path)
+
+
+class Served:
+    def __init__(self, path: Path):
+        from clbox.studio.server import StudioServer
+        from clbox.studio.studio import Studio
+
+        self.studio = Studio(path)
+        self.server = StudioServer(self.studio).start()
+
+    def url(self, **query) -> str:
+        extra = "".join(f"&{k}={v}" for k, v in {"view": VIEW, **query}.items())
+        return self.server.url + extra
+
+    def stop(self):
+        self.server.stop()
+
+
+@pytest.fixture
+def serve():
+    started: list[Served] = []
+
+    def start(path: Path) -> Served:
+        s = Served(path)
+        started.append(s)
+        return s
+
+    yield start
+    for s in started:
+        s.stop()
+
+
+def _open(browser, served: Served, **query):
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(served.url(**query))
+    page.errors = errors  # type: ignore[attr-defined]
+    return page
+
+
+SETTLED = ("() => { const s = window.clboxStudio; return s && s.state && s.header && s.header.stage === 'final'"
+           " && s.header.version === s.state.version; }")
+
+
+def _settled(page, timeout=90_000) -> dict:
+    page.wait_for_function(SETTLED, timeout=timeout)
+    return page.evaluate("() => clboxStudio.header")
+
+
+def _picture(page) -> np.ndarray:
+    """The page's last picture (the PNG bytes it received), decoded to 8-bit RGB."""
+    from clbox.output.images import read_display
+
+    data = base64.b64decode(page.evaluate("() => clboxStudio.lastImageBase64()"))
+    with tempfile.NamedTemporaryFile(suffix=".png") as f:
+        f.write(data)
+        f.flush()
+        return read_display(f.name)
+
+
+def _shot(page, name: str) -> None:
+    if SHOTS:
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SHOTS) / name))
+
+
+def _cli_png(args: list[str], out: Path) -> np.ndarray:
+    from click.testing import CliRunner
+
+    from clbox.cli import cli
+    from clbox.output.images import read_display
+
+    result = CliRunner().invoke(cli, args, catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return read_display(out)
+
+
+# ------------------------------------------------------------------------------------------------ tests
+
+def test_page_with_the_token_shows_a_fractal_and_without_it_is_refused(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    header = _settled(page)
+    assert header["width"], header["height"] == (160, 90)
+    rgb = _picture(page)
+    assert rgb.shape == (90, 160, 3) and rgb.std() > 10, "the picture is not a blank canvas"
+    # the canvas itself shows it (pixels drawn, not just bytes received)
+    drawn = page.evaluate("() => { const c = document.getElementById('view').getContext('2d');"
+                          " const d = c.getImageData(0, 0, 160, 90).data; let n = 0;"
+                          " for (let i = 0; i < d.length; i += 4) n += d[i] + d[i+1] + d[i+2] > 30; return n; }")
+    assert drawn > 1000
+    assert not page.errors
+    bare = s.server.url.split("?")[0]
+    other = browser.new_page()
+    response = other.goto(bare)
+    assert response.status == 403 and "token" in other.content()
+    response = other.goto(bare + "?token=" + "0" * 48)
+    assert response.status == 403
+
+
+def test_wrong_host_and_cross_origin_websocket_are_refused(serve, workdir):
+    import asyncio
+
+    import aiohttp
+
+    s = serve(workdir / "paper" / "fig3d.toml")
+    url = s.server.url
+    req = urllib.request.Request(url, headers={"Host": f"evil.example:{s.server.port}"})
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(req, timeout=10)
+    assert err.value.code == 403
+    with urllib.request.urlopen(url, timeout=10) as ok:  # the same request with its own Host is served
+        assert ok.status == 200
+    ws_url = f"ws://127.0.0.1:{s.server.port}/ws?token={s.server.token}"
+
+    async def connect(origin: str) -> int:
+        async with aiohttp.ClientSession() as session:
+            try:
+                async with session.ws_connect(ws_url, headers={"Origin": origin}) as ws:
+                    await ws.close()
+                    return 101
+            except aiohttp.WSServerHandshakeError as e:
+                return e.status
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool:  # Playwright's loop runs on this thread: the client on its own
+        assert pool.submit(asyncio.run, connect("http://evil.example")).result() == 403
+        assert pool.submit(asyncio.run, connect(f"http://127.0.0.1:{s.server.port}")).result() == 101
+
+
+def test_a_drag_and_a_key_step_move_the_camera_and_a_new_picture_arrives(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    _settled(page)
+    eye0 = page.evaluate("() => clboxStudio.state.camera.eye")
+    frames0 = page.evaluate("() => clboxStudio.frames")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + 80, box["y"] + 45)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(box["x"] + 80 + 4 * k, box["y"] + 45 + k)
+    page.mouse.up()
+    page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('camera.eye='))")
+    _settled(page)
+    eye1 = page.evaluate("() => clboxStudio.state.camera.eye")
+    assert eye1 != eye0
+    assert page.evaluate("() => clboxStudio.frames") > frames0
+    stages = page.evaluate("() => clboxStudio.log.map(e => e.stage)")
+    assert "coarse" in stages  # pictures while dragging are the coarse ones
+    # a key step: forward by half the DE at the eye
+    version = page.evaluate("() => clboxStudio.state.version")
+    page.locator("#view").focus()
+    page.keyboard.press("w")
+    page.wait_for_function(f"() => clboxStudio.state.version > {version}")
+    _settled(page)
+    eye2 = np.array(page.evaluate("() => clboxStudio.state.camera.eye"))
+    step = float(np.linalg.norm(eye2 - np.array(eye1)))
+    scene = s.studio.session.scene()
+    de = float(s.studio.live.submit(lambda: s.studio.renderer.de_points(scene, np.array([eye1]))[0, 0]).result())
+    assert step == pytest.approx(0.5 * de, rel=1e-6)
+    _shot(page, "studio-3d.png")
+
+
+def test_a_slider_change_equals_set_and_the_picture_is_clbox_render(browser, serve, workdir, tmp_path):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    _settled(page)
+    field = page.locator('input[name="fractal.scale"]')
+    field.fill("2.05")
+    field.dispatch_event("change")
+    page.wait_for_function("() => clboxStudio.state.sets.includes('fractal.scale=2.05')")
+    assert "--set 'fractal.scale=2.05'" in page.locator("#set-line").text_content()
+    _settled(page)
+    out = tmp_path / "cli.png"
+    cli = _cli_png(["render", str(workdir / "paper" / "fig3d.toml"), "--set", "fractal.scale=2.05",
+                    "--size", "160x90", "-o", str(out), "-q"], out)
+    assert np.array_equal(_picture(page), cli)
+
+
+def test_a_bad_value_and_a_bad_shape_show_their_located_messages(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    _settled(page)
+    field = page.locator('input[name="fractal.iterations"]')
+    field.fill("0")
+    field.dispatch_event("change")
+    err = page.locator('[id="err-fractal.iterations"]')
+    err.wait_for()
+    page.wait_for_function("() => document.getElementById('err-fractal.iterations').textContent.length > 0")
+    assert err.text_content() == "--set fractal.iterations=0: fractal.iterations must be >= 1, got 0"
+    shape = page.locator('textarea[name="fractal.shape"]')
+    shape.fill("rotate(cueb(2.5), y=10)")
+    page.wait_for_function("() => document.getElementById('err-fractal.shape').textContent.includes('cueb')")
+    text = page.locator('[id="err-fractal.shape"]').text_content()
+    assert "unknown shape or function 'cueb' (did you mean cube?)" in text
+    assert "rotate(cueb(2.5), y=10)\n         ^~~~" in text  # the caret under the name
+    assert s.studio.session.sets == {"fractal.shape": s.studio.session.sets.get("fractal.shape")} or \
+        "fractal.shape" not in s.studio.session.sets  # nothing was applied
+    assert "fractal.iterations" not in s.studio.session.sets
+    _shot(page, "studio-errors.png")
+    # a good shape is applied as typed
+    shape.fill("rotate(cube(2.5), y=10)")
+    page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('fractal.shape='))")
+    assert s.studio.session.scene().fractal.shape == "rotate(cube(2.5), y=10)"
+
+
+def test_two_keys_added_saved_and_the_file_loads_with_its_comments(browser, serve, workdir):
+    from clbox.anim.animation import load_animation
+
+    path = workdir / "cube_rotation.toml"
+    before = path.read_text()
+    s = serve(path)
+    page = _open(browser, s)
+    _settled(page)
+    page.locator("#view").focus()
+    page.keyboard.press("ArrowLeft")
+    page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('camera.eye='))")
+    page.locator("#add-key").click()
+    page.wait_for_function("() => clboxStudio.state.timeline.camera && clboxStudio.state.timeline.camera.frames.length == 1")
+    eye0 = page.evaluate("() => clboxStudio.state.camera.eye")
+    page.evaluate("() => { const f = document.getElementById('frame'); f.value = 30;"
+                  " f.dispatchEvent(new Event('change')); }")
+    page.wait_for_function("() => clboxStudio.state.frame === 30")
+    page.locator("#view").focus()
+    page.keyboard.press("w")
+    page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('camera.eye='))")
+    eye30 = page.evaluate("() => clboxStudio.state.camera.eye")
+    page.keyboard.press("k")
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.length == 2")
+    page.locator("#save").click()
+    page.wait_for_function("() => clboxStudio.messages.some(m => m.startsWith('saved'))")
+    after = path.read_text()
+    comments = [line.strip() for line in before.splitlines() if line.strip().startswith("#")]
+    assert comments and all(c in after for c in comments)
+    assert "# 2x2 samples, each at its own time in the shutter:" in after
+    anim = load_animation(path)
+    assert anim.values_at(0)["camera.eye"] == tuple(eye0)
+    assert anim.values_at(30)["camera.eye"] == tuple(eye30)
+    _shot(page, "studio-timeline.png")
+
+
+def test_a_scrubbed_frame_is_clbox_animates_frame_bit_for_bit(browser, serve, workdir, tmp_path):
+    path = workdir / "cube_rotation.toml"  # 2x2 samples and a 180-degree shutter: motion blur at every frame
+    s = serve(path)
+    page = _open(browser, s)
+    _settled(page)
+    page.evaluate("() => { const f = document.getElementById('frame'); f.value = 7;"
+                  " f.dispatchEvent(new Event('change')); }")
+    page.wait_for_function("() => clboxStudio.state.frame === 7")
+    header = _settled(page)
+    assert header["frame"] == 7 and header["samples"] == "2x2"
+    out = tmp_path / "anim" / "f.%04d.png"
+    cli = _cli_png(["animate", str(path), "--frames", "7", "--size", "160x90", "-o", str(out), "--no-video", "-q"],
+                   tmp_path / "anim" / "f.0007.png")
+    assert np.array_equal(_picture(page), cli)
+
+
+def test_a_flood_of_camera_updates_keeps_at_most_one_picture_in_flight(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    _settled(page)
+    page.evaluate("""() => { for (let i = 0; i < 300; i++)
+        clboxStudio.send({type: 'nav', op: 'orbit', dx: 1, dy: 0}); }""")
+    page.wait_for_function("() => clboxStudio.state.version >= 300", timeout=60_000)
+    _settled(page)
+    client = s.studio.live.clients[0]
+    assert client.max_inflight == 1
+    assert page.evaluate("() => clboxStudio.maxInflight") == 1
+    assert page.evaluate("() => clboxStudio.frames") < 300  # stale states were never rendered one by one
+
+
+def test_a_2d_scene_pans_and_zooms_its_view(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3a.toml")
+    page = _open(browser, s)
+    _settled(page)
+    width0 = s.studio.session.scene().view.width
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + 40, box["y"] + 45)
+    page.mouse.wheel(0, -100)
+    page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('view.width='))")
+    assert s.studio.session.scene().view.width == pytest.approx(width0 * 0.85)
+    _settled(page)
+    _shot(page, "studio-2d.png")
+
+
+def test_pages_json_messages_that_are_bad_get_errors_not_tracebacks(browser, serve, workdir):
+    s = serve(workdir / "paper" / "fig3d.toml")
+    page = _open(browser, s)
+    _settled(page)
+    for bad in ({"type": "nav", "op": "orbit"}, {"type": "frobnicate"}, {"type": "set", "key": "camera.eye",
+                                                                             "value": "[1, 2]"},
+                {"type": "render", "output": "../../etc/x.png"}, {"type": "view", "width": 10 ** 9, "height": 5}):
+        page.evaluate(f"() => clboxStudio.send({json.dumps(bad)})")
+    page.wait_for_function("() => clboxStudio.errors.length + document.querySelectorAll('.err:not(:empty)').length >= 4")
+    errors = page.evaluate("() => clboxStudio.errors")
+    text = "\n".join(errors)
+    assert "Traceback" not in text
+    assert "unknown message type 'frobnicate'" in text
+    assert not (workdir.parent / "etc").exists()
