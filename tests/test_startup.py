@@ -328,6 +328,30 @@ def test_default_device_choice_is_unchanged_and_skips_hopeless_platforms(monkeyp
     assert device.choose_device("1:0").name == "Portable Computing Language-0"
 
 
+def test_a_pocl_built_for_a_named_cpu_beats_one_that_fell_back_to_generic(monkeypatch):
+    """pip's PoCL 3.0 on AMD Zen 5 reports 'pthread-x86_64-unknown-linux-gnu-generic' and cannot compile;
+    Debian's beside it ('...-skylake-avx512') can: among equals the named one wins, wherever it is listed."""
+    from clbox.runtime import device
+
+    fake_cl = SimpleNamespace(device_type=SimpleNamespace(CPU=CPU, GPU=GPU, ACCELERATOR=ACC))
+    monkeypatch.setattr(device, "_cl", lambda: fake_cl)
+    generic, named = (_FakePlatform("Portable Computing Language", [CPU]) for _ in range(2))
+    generic.devices[0].version = "OpenCL 3.0 PoCL HSTR: pthread-x86_64-unknown-linux-gnu-generic"
+    named.devices[0].version = "OpenCL 3.0 PoCL HSTR: pthread-x86_64-pc-linux-gnu-skylake-avx512"
+    named.devices[0].name = "named"
+    for order in ([generic, named], [named, generic]):
+        monkeypatch.setattr(device, "_platforms", lambda o=order: o)
+        assert device.choose_device().name == "named"
+
+
+def test_an_unknown_target_cpu_is_a_device_error_that_says_what_to_install():
+    from clbox.runtime.device import _unknown_cpu
+
+    log = "Build on <pyopencl.Device 'pthread-AMD EPYC'>:\n\nerror: unknown target CPU 'generic'\nDevice failed"
+    assert _unknown_cpu(log) == "generic"
+    assert _unknown_cpu("error: use of undeclared identifier 'x'") is None
+
+
 # --------------------------------------------------------------------------------- write paths
 
 def _awkward(shape, seed=0):

@@ -24,7 +24,8 @@ CHROMIUM = os.environ.get("CLBOX_CHROMIUM", "/usr/bin/chromium")
 # As root, in a closed network: no sandbox, no GPU, no background connections (studio-anchors.md, section 6)
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync"]
-VIEW = "160x90"
+VIEW = os.environ.get("CLBOX_STUDIO_VIEW", "160x90")  # the page's view (960x540 for the docs' screenshots)
+W, H = (int(v) for v in VIEW.split("x"))
 SHOTS = os.environ.get("CLBOX_STUDIO_SHOTS")  # a folder: the tests' screenshots go there (docs/images)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -145,14 +146,14 @@ def test_page_with_the_token_shows_a_fractal_and_without_it_is_refused(browser, 
     s = serve(workdir / "paper" / "fig3d.toml")
     page = _open(browser, s)
     header = _settled(page)
-    assert header["width"], header["height"] == (160, 90)
+    assert (header["width"], header["height"]) == (W, H)
     rgb = _picture(page)
-    assert rgb.shape == (90, 160, 3) and rgb.std() > 10, "the picture is not a blank canvas"
+    assert rgb.shape == (H, W, 3) and rgb.std() > 10, "the picture is not a blank canvas"
     # the canvas itself shows it (pixels drawn, not just bytes received)
     drawn = page.evaluate("() => { const c = document.getElementById('view').getContext('2d');"
-                          " const d = c.getImageData(0, 0, 160, 90).data; let n = 0;"
+                          f" const d = c.getImageData(0, 0, {W}, {H}).data; let n = 0;"
                           " for (let i = 0; i < d.length; i += 4) n += d[i] + d[i+1] + d[i+2] > 30; return n; }")
-    assert drawn > 1000
+    assert drawn > W * H / 10
     assert not page.errors
     bare = s.server.url.split("?")[0]
     other = browser.new_page()
@@ -200,10 +201,11 @@ def test_a_drag_and_a_key_step_move_the_camera_and_a_new_picture_arrives(browser
     eye0 = page.evaluate("() => clboxStudio.state.camera.eye")
     frames0 = page.evaluate("() => clboxStudio.frames")
     box = page.locator("#view").bounding_box()
-    page.mouse.move(box["x"] + 80, box["y"] + 45)
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
     page.mouse.down()
     for k in range(1, 11):
-        page.mouse.move(box["x"] + 80 + 4 * k, box["y"] + 45 + k)
+        page.mouse.move(cx + 4 * k, cy + k)
     page.mouse.up()
     page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('camera.eye='))")
     _settled(page)
@@ -223,7 +225,7 @@ def test_a_drag_and_a_key_step_move_the_camera_and_a_new_picture_arrives(browser
     scene = s.studio.session.scene()
     de = float(s.studio.live.submit(lambda: s.studio.renderer.de_points(scene, np.array([eye1]))[0, 0]).result())
     assert step == pytest.approx(0.5 * de, rel=1e-6)
-    _shot(page, "studio-3d.png")
+    _shot(page, "studio.png")
 
 
 def test_a_slider_change_equals_set_and_the_picture_is_clbox_render(browser, serve, workdir, tmp_path):
@@ -238,7 +240,7 @@ def test_a_slider_change_equals_set_and_the_picture_is_clbox_render(browser, ser
     _settled(page)
     out = tmp_path / "cli.png"
     cli = _cli_png(["render", str(workdir / "paper" / "fig3d.toml"), "--set", "fractal.scale=2.05",
-                    "--size", "160x90", "-o", str(out), "-q"], out)
+                    "--size", VIEW, "-o", str(out), "-q"], out)
     assert np.array_equal(_picture(page), cli)
 
 
@@ -315,7 +317,7 @@ def test_a_scrubbed_frame_is_clbox_animates_frame_bit_for_bit(browser, serve, wo
     header = _settled(page)
     assert header["frame"] == 7 and header["samples"] == "2x2"
     out = tmp_path / "anim" / "f.%04d.png"
-    cli = _cli_png(["animate", str(path), "--frames", "7", "--size", "160x90", "-o", str(out), "--no-video", "-q"],
+    cli = _cli_png(["animate", str(path), "--frames", "7", "--size", VIEW, "-o", str(out), "--no-video", "-q"],
                    tmp_path / "anim" / "f.0007.png")
     assert np.array_equal(_picture(page), cli)
 
@@ -340,7 +342,7 @@ def test_a_2d_scene_pans_and_zooms_its_view(browser, serve, workdir):
     _settled(page)
     width0 = s.studio.session.scene().view.width
     box = page.locator("#view").bounding_box()
-    page.mouse.move(box["x"] + 40, box["y"] + 45)
+    page.mouse.move(box["x"] + box["width"] / 4, box["y"] + box["height"] / 2)
     page.mouse.wheel(0, -100)
     page.wait_for_function("() => clboxStudio.state.sets.some(x => x.startsWith('view.width='))")
     assert s.studio.session.scene().view.width == pytest.approx(width0 * 0.85)

@@ -121,7 +121,7 @@ def choose_device(spec: str | None = None):
         if best is not None and base + 1 < best[0]:
             break  # neither this platform's devices nor later ones can score higher or tie
         for di, d in enumerate(p.get_devices()):
-            named = "-generic" not in str(d.version).lower()
+            named = "-generic" not in str(getattr(d, "version", "")).lower()
             cand = (base + bool(d.type & cl.device_type.CPU), named, -pi, -di)
             if best is None or cand > best[:4]:
                 best = (*cand, d)
@@ -196,6 +196,18 @@ class Runtime:
             log.debug("built %s in %.3f s (%s)", save_as, time.perf_counter() - t0, key[:12])
             self._programs[key] = prg
             return prg
+
+    def ready(self, source: str, options: tuple[str, ...] = ()) -> bool:
+        """Whether a build of this program is quick: built in this process, or its binary in the cache."""
+        key = self.program_key(source, options)
+        if key in self._programs:
+            return True
+        if not self.caches_binaries:
+            return False
+        from . import program_cache
+
+        path = program_cache.cache_file(key)
+        return path is not None and path.is_file()
 
     @property
     def caches_binaries(self) -> bool:

@@ -52,10 +52,11 @@ def _number_control(meta, kind: str, value) -> dict[str, Any]:
     return out
 
 
-def field_control(section: str, f: dataclasses.Field, value) -> dict[str, Any]:
-    """The control of one model field, as the page builds it (JSON)."""
+def field_control(section: str, f: dataclasses.Field, value, hint=None) -> dict[str, Any]:
+    """The control of one model field, as the page builds it (JSON); ``hint``: the field's type where
+    ``f.type`` is a string annotation of a class other than the model's section."""
     key = f"{section}.{f.name}"
-    kind = kind_of(f.type if not isinstance(f.type, str) else _hint(section, f.name))
+    kind = kind_of(hint if hint is not None else f.type if not isinstance(f.type, str) else _hint(section, f.name))
     meta = f.metadata
     c: dict[str, Any] = {"key": key, "section": section, "name": f.name}
     if (section, f.name) in SHAPE_KEYS:

@@ -2,6 +2,8 @@
 
 Stages of a picture (shared/reference/studio-anchors.md, targets 1-5):
 
+    sketch  a structure with no program yet (a new shape): the NumPy reference's picture (``sketch``) while
+            a child process compiles the program (``compiler``), JPEG
     coarse  while input goes on: the view's aspect at a size whose kernel time fits the frame budget
             (measured throughput; the long side at least 64 pixels), one sample, JPEG
     full    once input has stopped for SETTLE_SECONDS: the view's size, one sample (skipped where the
@@ -9,10 +11,13 @@ Stages of a picture (shared/reference/studio-anchors.md, targets 1-5):
     final   the view's size with the scene's own sampling (grid or adaptive, motion blur, denoise,
             bloom): what ``clbox render`` (or ``clbox animate``, at a frame) writes at that size, PNG
 
+While the page decodes and draws a coarse picture, the next one is rendered ahead and held until the page
+acknowledges, so a drag's pictures overlap the render with the transfer (one still in flight).
 Input interrupts: every render's progress callback (a tile of 64 rows at a time) checks the session's
 version and abandons the render when the state moved on; the latest state is always what is rendered
 next. A client has at most one picture in flight: the next is sent only after the page acknowledges the
-last. Everything on the OpenCL device (renders, DE at the eye, picks) runs on this one thread.
+last. Everything on the OpenCL device (renders, DE at the eye, picks, the render jobs' frames) runs on this
+one thread, and a request waiting for it interrupts a refining render too (the render starts again after).
 """
 from __future__ import annotations
 
@@ -56,6 +61,8 @@ class Client:
     shown: tuple[int, int] = (-1, -1)  # (session version, stage index) of the last picture sent
     last_input: float = 0.0
     paused: bool = False
+    held: bytes | None = None  # a coarse picture rendered ahead, sent when the page acknowledges the last
+    sketched: int = -1  # the session version a sketch was sent for
 
 
 @dataclass
@@ -106,6 +113,7 @@ class LiveView:
     _thread: threading.Thread | None = None
     _stop: bool = False
     _built: set = field(default_factory=set)
+    _compiles: dict = field(default_factory=dict)  # structure -> its child build process (or None)
 
     # -- the page's side (event loop thread) ---------------------------------------------------------
     def start(self) -> None:
@@ -127,9 +135,14 @@ class LiveView:
             self._cv.notify_all()
 
     def ack(self, client: Client) -> None:
+        """The page drew its picture: send the one rendered ahead, if any (still one in flight)."""
         with self._cv:
-            client.inflight = max(0, client.inflight - 1)
+            held, client.held = client.held, None
+            if held is None:
+                client.inflight = max(0, client.inflight - 1)
             self._cv.notify_all()
+        if held is not None:
+            client.send(held)
 
     def submit(self, fn: Callable[[], Any]) -> concurrent.futures.Future:
         """Run ``fn`` on the render thread (everything that touches the device), before the next render."""
@@ -144,10 +157,14 @@ class LiveView:
         now = time.monotonic()
         version = self.studio.version
         for c in self.clients:
-            if c.inflight or c.paused:
+            if c.paused:
                 continue
             shown_version, shown_stage = c.shown
             settled = now - c.last_input >= SETTLE_SECONDS
+            if c.inflight:  # while the page draws the last picture, render the next coarse one ahead
+                if c.held is None and shown_version != version and not settled:
+                    return c, 0
+                continue
             if shown_version != version:
                 return c, (1 if settled else 0)
             if shown_stage < len(STAGES) - 1 and settled:
@@ -195,12 +212,13 @@ class LiveView:
             client.shown = (version, stage)
             return
         structure = self.studio.structure_key(scene)
-        compiling = structure not in self._built
-        if compiling:
-            self._status({"type": "status", "compiling": self.studio.describe_structure(scene)})
+        compiling = structure not in self._built and not self.studio.program_ready(scene)
+        if compiling and not self._compiled_elsewhere(client, structure, scene, version):
+            return  # still compiling: the sketch is shown; look again soon
 
         def progress(done: int, total: int) -> None:
-            if self.studio.version != version or self._stop:
+            # a newer state, or a request waiting for the device (a key step's DE, a pick): give way
+            if self.studio.version != version or self._stop or not self._tasks.empty():
                 raise Interrupted
 
         t0 = time.perf_counter()
@@ -216,6 +234,7 @@ class LiveView:
         finally:
             if compiling:
                 self._status({"type": "status", "compiling": ""})
+                self._compiles.pop(structure, None)
         self._built.add(structure)
         wall = time.perf_counter() - t0
         if name != "final" and not compiling:
@@ -238,9 +257,56 @@ class LiveView:
                       "render_ms": round(wall * 1000, 1), "encode_ms": round(encode * 1000, 1), "samples": samples,
                       "frame": self.studio.session.frame, "compiled": compiling}
             client.shown = (version, stage)
+            if client.inflight:  # rendered ahead: held until the page acknowledges the one it has
+                header["inflight"] = client.inflight
+                client.held = Picture(header, data).message()
+                return
             client.inflight += 1
             client.max_inflight = max(client.max_inflight, client.inflight)
             header["inflight"] = client.inflight
+        client.send(Picture(header, data).message())
+
+    def _compiled_elsewhere(self, client: Client, structure, scene, version: int) -> bool:
+        """Whether a new structure's program is ready to be built from the cache: its build runs in a
+        child process (``compiler``); until it ends the page gets a sketch of the new shape (once per
+        state) and the render thread waits a little (input and acknowledgements wake it)."""
+        proc = self._compiles.get(structure, False)
+        if proc is False:
+            self._status({"type": "status", "compiling": self.studio.describe_structure(scene)})
+            from . import compiler
+
+            proc = self._compiles[structure] = compiler.start(scene, self.renderer.settings, TILE)
+        if proc is None or proc.poll() is not None:
+            return True
+        if client.sketched != version and not client.inflight:
+            self._send_sketch(client, scene, version)
+        with self._cv:
+            self._cv.wait(timeout=0.03)
+        return False
+
+    def _send_sketch(self, client: Client, scene, version: int) -> None:
+        from ..output.images import encode_picture
+        from .sketch import sketch, sketch_size
+
+        w, h = sketch_size(client.width, client.height)
+        t0 = time.perf_counter()
+        try:
+            rgba = sketch(scene, w, h)
+        except Exception as err:  # a sketch is a courtesy: the compiled picture follows regardless
+            log.debug("no sketch: %s", err)
+            client.sketched = version
+            return
+        seconds = time.perf_counter() - t0
+        data = encode_picture(rgba, "jpeg", 70)
+        with self._cv:
+            client.sketched = version
+            client.seq += 1
+            client.inflight += 1
+            client.max_inflight = max(client.max_inflight, client.inflight)
+            header = {"type": "frame", "seq": client.seq, "version": version, "stage": "sketch", "width": w,
+                      "height": h, "format": "jpeg", "kernel_ms": 0.0, "render_ms": round(seconds * 1000, 1),
+                      "encode_ms": 0.0, "samples": "NumPy sketch while the program compiles",
+                      "frame": self.studio.session.frame, "compiled": False, "inflight": client.inflight}
         client.send(Picture(header, data).message())
 
     def _status(self, message: dict) -> None:

@@ -19,7 +19,7 @@ import threading
 from importlib import resources
 from typing import Any
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from .live import Client
 from .security import COOKIE, host_allowed, new_token, origin_allowed, token_matches
@@ -193,8 +193,14 @@ class StudioServer:
             return
         self._ready.set()
         loop.run_forever()
-        loop.run_until_complete(self._runner.cleanup())
         loop.close()
+
+    async def _shutdown(self) -> None:
+        """Close the pages' WebSockets (else the server's cleanup waits for them), then the server."""
+        for ws in list(self.app[SOCKETS]):
+            await ws.close(code=WSCloseCode.GOING_AWAY, message=b"clbox studio stopped")
+        if self._runner is not None:
+            await self._runner.cleanup()
 
     def _broadcast(self, message: dict) -> None:
         """A status or job message to every page (from any thread)."""
@@ -206,7 +212,12 @@ class StudioServer:
 
     def stop(self) -> None:
         self.studio.live.stop()
-        if self._loop is not None:
-            self._loop.call_soon_threadsafe(self._loop.stop)
+        loop = self._loop
+        if loop is not None and loop.is_running():
+            try:
+                asyncio.run_coroutine_threadsafe(self._shutdown(), loop).result(timeout=15)
+            except Exception as err:  # stopping anyway
+                log.debug("studio shutdown: %s", err)
+            loop.call_soon_threadsafe(loop.stop)
         if self._thread is not None:
             self._thread.join(timeout=30)

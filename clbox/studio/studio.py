@@ -11,6 +11,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +85,11 @@ class Studio:
 
     def structure_key(self, scene: Scene):
         return prog_mod.structure_of(scene, config=self.renderer.config(scene.render.precision, scene))
+
+    def program_ready(self, scene: Scene) -> bool:
+        """Whether the scene's program builds at once (in memory, or from the program cache)."""
+        ep = prog_mod.build_source(scene, config=self.renderer.config(scene.render.precision, scene))
+        return self.renderer.runtime.ready(ep.source, ep.options)
 
     @staticmethod
     def describe_structure(scene: Scene) -> str:
@@ -387,11 +393,27 @@ class Studio:
                 job = ("animation", s.path, self.folder / pattern, frames)
         if self.job.get("running"):
             raise SceneError("a render job is running already")
-        self.job = {"running": True, "what": job[0], "done": 0, "total": 0}
+        self.job = {"running": True, "what": job[0] if what != "frame" or job[0] == "still" else "frame", "done": 0,
+                    "total": 0}
         threading.Thread(target=self._run_job, args=(job,), name="clbox-studio-job", daemon=True).start()
         return [{"type": "job", **self.job}]
 
+    def _on_stop_render(self, msg, client):
+        if not self.job.get("running"):
+            return [{"type": "info", "message": "no render job is running"}]
+        self.job["stop"] = True
+        return [{"type": "info", "message": "stopping after the frame being rendered (run it again to resume)"}]
+
+    def _job_status(self, **fields) -> None:
+        self.job.update(fields)
+        if self.live.status is not None:
+            self.live.status({"type": "job", **{k: v for k, v in self.job.items() if k != "stop"}})
+
     def _run_job(self, job) -> None:
+        """A still, or an animation frame by frame: each frame one resumable ``clbox animate`` run (the
+        lock, the manifest) on the render thread, so the live view goes on between frames and the page
+        sees each frame done; on the farm (``job_executor``), one run of them all. Then the video, as
+        ``clbox animate`` encodes it for a whole animation."""
         from .. import api
 
         kind, path, out, frames = job
@@ -400,20 +422,34 @@ class Studio:
             out.parent.mkdir(parents=True, exist_ok=True)
             if kind == "still":
                 def still():
-                    frame = api.render(path, settings=self.settings)
-                    frame.save(out)
+                    api.render(path, settings=self.settings).save(out)
                 self.live.submit(still).result()
-                self.job = {"running": False, "what": kind, "done": 1, "total": 1, "output": str(out)}
+                self.job.update(running=False, done=1, total=1, output=str(out))
+                return
+            anim = api.load_animation(path)
+            todo = frames if frames is not None else list(range(anim.frames))
+            self._job_status(total=len(todo), output=str(out))
+            executor = self.job_executor() if self.job_executor is not None else None
+            if executor is not None:
+                api.animate(anim, str(out), frames=todo, settings=self.settings, executor=executor)
+                self._job_status(done=len(todo))
             else:
-                executor = self.job_executor() if self.job_executor is not None else None
-                if executor is not None:
-                    summary = api.animate(path, str(out), frames=frames, settings=self.settings, executor=executor)
-                else:
-                    summary = self.live.submit(lambda: api.animate(path, str(out), frames=frames,
-                                                                   settings=self.settings)).result()
-                self.job = {"running": False, "what": kind, "output": str(out), "summary": str(summary)}
+                for k, i in enumerate(todo):
+                    if self.job.get("stop"):
+                        self.job.update(running=False, stopped=True)
+                        return
+                    self.live.submit(partial(api.animate, anim, str(out), frames=[i], settings=self.settings)).result()
+                    self._job_status(done=k + 1)
+            if frames is None:  # the whole animation: its video beside the frames
+                from ..anim.frames import frame_path
+                from ..output import encode_video
+
+                video = out.parent / f"{out.parent.name}.mp4"
+                encode_video([frame_path(str(out), i) for i in todo], video, fps=anim.fps)
+                self.job["video"] = str(video)
+            self.job["running"] = False
         except ClboxError as err:
-            self.job = {"running": False, "what": kind, "error": str(err)}
-        self.job["seconds"] = round(time.perf_counter() - t0, 2)
-        if self.live.status is not None:
-            self.live.status({"type": "job", **self.job})
+            self.job.update(running=False, error=str(err))
+        finally:
+            self.job["running"] = False
+            self._job_status(seconds=round(time.perf_counter() - t0, 2))

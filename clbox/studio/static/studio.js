@@ -86,8 +86,14 @@ const HANDLERS = {
   status: (m) => { if ("compiling" in m) { compiling = m.compiling; showStatus(); } },
   info: (m) => message(m.message, false),
   saved: (m) => message(m.message, false),
-  job: (m) => message(m.running ? `rendering ${m.what}…` : m.error ? `render failed: ${m.error}` :
-                      `rendered ${m.what}: ${m.output} (${m.seconds} s)`, !!m.error),
+  job: (m) => {
+    S.job = m;
+    $("stop-render").hidden = !m.running;
+    if (m.running) message(`rendering ${m.what}: ${m.done || 0} of ${m.total || "?"} frames → ${m.output || ""}`, false);
+    else if (m.error) message(`render failed: ${m.error}`, true);
+    else if (m.stopped) message(`render stopped after ${m.done} of ${m.total} frames (render again to resume)`, false);
+    else message(`rendered ${m.what}: ${m.output}${m.video ? " and " + m.video : ""} (${m.seconds} s)`, false);
+  },
 };
 
 // -- controls, generated from the scene model ----------------------------------------------------------
@@ -227,7 +233,11 @@ function showTimeline(m) {
       const mark = document.createElement("span"); mark.className = "mark"; mark.dataset.frame = f;
       mark.style.left = `${(100 * f) / Math.max(1, t.frames - 1)}%`; mark.title = `${r.key} @ ${f}`;
       if (selected && selected.key === r.key && selected.frame === f) mark.classList.add("selected");
-      mark.addEventListener("click", () => { selected = { key: r.key, frame: f }; send({ type: "frame", frame: f }); });
+      mark.addEventListener("mousedown", (ev) => {
+        ev.preventDefault(); ev.stopPropagation();
+        selected = { key: r.key, frame: f };
+        markDrag = { key: r.key, frame: f, lane, mark, to: f, frames: t.frames };
+      });
       lane.appendChild(mark);
     }
     row.appendChild(lane);
@@ -242,6 +252,25 @@ function showTimeline(m) {
     root.appendChild(row);
   }
 }
+let markDrag = null;
+window.addEventListener("mousemove", (ev) => {
+  if (!markDrag) return;
+  const r = markDrag.lane.getBoundingClientRect();
+  const u = Math.max(0, Math.min(1, (ev.clientX - r.left) / r.width));
+  markDrag.to = Math.round(u * (markDrag.frames - 1));
+  markDrag.mark.style.left = `${(100 * markDrag.to) / Math.max(1, markDrag.frames - 1)}%`;
+});
+window.addEventListener("mouseup", () => {
+  if (!markDrag) return;
+  const d = markDrag; markDrag = null;
+  if (d.to !== d.frame) { selected = { key: d.key, frame: d.to }; send({ type: "key", op: "move", key: d.key, frame: d.frame, to: d.to }); }
+  else send({ type: "frame", frame: d.frame });
+});
+function deleteSelected() {
+  if (selected) send({ type: "key", op: "delete", key: selected.key, frame: selected.frame });
+  selected = null;
+}
+$("delete-key").addEventListener("click", deleteSelected);
 $("frame").addEventListener("input", () => send({ type: "frame", frame: parseInt($("frame").value, 10), preview: true }));
 $("frame").addEventListener("change", () => send({ type: "frame", frame: parseInt($("frame").value, 10) }));
 $("add-key").addEventListener("click", () => send({ type: "add_key" }));
@@ -307,6 +336,7 @@ window.addEventListener("keydown", (ev) => {
   else if (TURN[k]) send({ type: "nav", op: "turn", yaw: TURN[k][0], pitch: TURN[k][1] });
   else if (k === "q" || k === "e") send({ type: "nav", op: "roll", amount: k === "q" ? -1 : 1 });
   else if (k === "k") send({ type: "add_key" });
+  else if (k === "Delete" || k === "Backspace") deleteSelected();
   else if (k === "+" || k === "=") send({ type: "speed", speed: (S.state ? S.state.speed : 1) * 1.1 });
   else if (k === "-") send({ type: "speed", speed: (S.state ? S.state.speed : 1) * 0.9 });
   else return;
@@ -319,3 +349,4 @@ $("save").addEventListener("click", () => send({ type: "save" }));
 $("make-animation").addEventListener("click", () => send({ type: "make_animation" }));
 $("render-frame").addEventListener("click", () => send({ type: "render", what: "frame" }));
 $("render-animation").addEventListener("click", () => send({ type: "render", what: "animation" }));
+$("stop-render").addEventListener("click", () => send({ type: "stop_render" }));

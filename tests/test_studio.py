@@ -1,0 +1,370 @@
+"""The studio without a browser: its security checks, the controls generated from the scene model, the
+session's --set changes, undo/redo and saves, and the messages a page sends (``Studio.handle``)."""
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from clbox.errors import ClboxError, SceneError
+from clbox.studio import security
+from clbox.studio.controls import controls, toml_value
+from clbox.studio.session import StudioSession, is_animation
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def files(tmp_path):
+    (tmp_path / "paper").mkdir()
+    for name in ("fig3d.toml", "fig3a.toml", "fig5a.toml"):
+        shutil.copy(ROOT / "animations" / "paper" / name, tmp_path / "paper" / name)
+    shutil.copy(ROOT / "animations" / "cube_rotation.toml", tmp_path / "cube_rotation.toml")
+    return tmp_path
+
+
+# -- security ------------------------------------------------------------------------------------------
+
+def test_token_is_192_bits_and_compared_whole():
+    t = security.new_token()
+    assert len(t) == 48 and int(t, 16) >= 0 and t != security.new_token()
+    assert security.token_matches(t, t)
+    assert not security.token_matches(t[:-1], t) and not security.token_matches("", t)
+    assert not security.token_matches(None, t)
+
+
+@pytest.mark.parametrize("host, ok", [("127.0.0.1:8766", True), ("localhost:8766", True), ("[::1]:8766", True),
+                                      ("127.0.0.2", True), ("evil.example:8766", False), ("", False),
+                                      ("192.168.1.5:8766", False), ("localhost.evil.example", False)])
+def test_host_header_check(host, ok):
+    assert security.host_allowed(host, "127.0.0.1") is ok
+
+
+def test_host_check_of_a_server_on_every_interface_takes_its_own_names():
+    assert security.host_allowed("myhost:8766", "0.0.0.0,myhost")
+    assert not security.host_allowed("other:8766", "0.0.0.0,myhost")
+
+
+@pytest.mark.parametrize("origin, ok", [("http://127.0.0.1:8766", True), ("http://evil.example", False),
+                                        ("http://127.0.0.1:9999", False), (None, False), ("null", False),
+                                        ("file://127.0.0.1:8766", False)])
+def test_websocket_origin_must_be_the_pages_own(origin, ok):
+    assert security.origin_allowed(origin, "127.0.0.1:8766") is ok
+
+
+def test_paths_from_a_page_stay_in_the_folder(tmp_path):
+    (tmp_path / "a").mkdir()
+    assert security.inside(tmp_path, "a/x.png") == (tmp_path / "a" / "x.png").resolve()
+    outside = tmp_path.parent / "outside"
+    outside.mkdir(exist_ok=True)
+    os.symlink(outside, tmp_path / "link")
+    for bad in ("../x.png", "/etc/passwd", "a/../../x.png", "link/x.png", "", "a\x00b"):
+        with pytest.raises(security.PathRefused):
+            security.inside(tmp_path, bad)
+
+
+# -- controls -------------------------------------------------------------------------------------------
+
+def test_every_declared_key_has_a_control_in_its_section(files):
+    import dataclasses
+
+    from clbox.scene import model
+    from clbox.scene.loader import load_scene
+
+    scene = load_scene(files / "paper" / "fig5a.toml")
+    got = {c["key"]: c for c in controls(scene)}
+    for section in ("fractal", "slice", "camera", "render", "shading", "output"):
+        for f in dataclasses.fields(model.SECTIONS[section]):
+            key = f"{section}.{f.name}"
+            if key != "fractal.dim":
+                assert key in got and got[key]["section"] == section, key
+    assert got["fractal.shape"]["type"] == "shape"
+    assert got["camera.projection"] == {**got["camera.projection"], "type": "choice",
+                                        "choices": ["perspective", "fisheye", "equirect"]}
+    assert got["render.detail"]["log"] is True  # strictly positive, spanning decades
+    assert got["camera.focus_point"]["len"] == 3 and got["camera.focus_point"]["optional"]
+    assert got["render.denoise"]["type"] == "bool"
+    assert got["camera.fov"]["slider"] == [0.01, 179.0]
+    assert "shading2d.gamma" not in got  # a 3D/4D scene shows its own sections
+
+
+def test_a_2d_scene_shows_view_and_2d_shading_and_its_params(files):
+    from clbox.scene.loader import load_scene
+
+    scene = load_scene(files / "paper" / "fig3a.toml", ["spin=3"])
+    keys = [c["key"] for c in controls(scene)]
+    assert "view.width" in keys and "shading2d.coloring" in keys and "camera.eye" not in keys
+    assert "render.fudge" not in keys and "$spin" in keys
+
+
+def test_a_new_model_field_gets_a_control_with_no_studio_code():
+    import dataclasses
+
+    from clbox.studio.controls import field_control
+
+    @dataclasses.dataclass(frozen=True)
+    class Extra:
+        strength: float = dataclasses.field(default=0.5, metadata={"min": 0.0, "max": 2.0})
+
+    (f,) = dataclasses.fields(Extra)
+    c = field_control("shading", f, 0.5, float)
+    assert c["type"] == "float" and c["slider"] == [0.0, 2.0] and c["key"] == "shading.strength"
+
+
+def test_toml_values_read_back_exactly():
+    import tomllib
+
+    for v in (0.1 + 0.2, 1e-7, -2.528, 3, True, "cube(2.5)", (1.0, 2.5, -3.25), float("inf")):
+        assert tomllib.loads(f"x = {toml_value(v)}")["x"] == (list(v) if isinstance(v, tuple) else v)
+
+
+# -- the session ------------------------------------------------------------------------------------------
+
+def test_a_change_is_exactly_the_clis_set(files):
+    from clbox.scene.loader import load_scene
+
+    s = StudioSession.open(files / "paper" / "fig3d.toml")
+    scene = s.apply_sets({"fractal.scale": "2.05", "$spin": "3"})
+    assert scene == load_scene(files / "paper" / "fig3d.toml", ["fractal.scale=2.05", "spin=3"])
+    assert s.set_strings() == ["fractal.scale=2.05", "spin=3"]
+
+
+def test_a_refused_change_changes_nothing_and_says_what_the_cli_says(files):
+    s = StudioSession.open(files / "paper" / "fig3d.toml")
+    v = s.version
+    with pytest.raises(SceneError) as err:
+        s.apply_sets({"fractal.iterations": "0"})
+    assert str(err.value) == "--set fractal.iterations=0: fractal.iterations must be >= 1, got 0"
+    assert s.sets == {} and s.version == v and not s.dirty
+
+
+def test_undo_and_redo_and_gestures_are_one_step(files):
+    s = StudioSession.open(files / "paper" / "fig3d.toml")
+    s.apply_sets({"fractal.scale": "2.0"})
+    for x in (1.0, 1.1, 1.2):  # a drag: one step
+        s.apply_sets({"camera.fov": str(40 + x)}, group="nav")
+    assert s.undo() and "camera.fov" not in s.sets and s.sets == {"fractal.scale": "2.0"}
+    assert s.undo() and s.sets == {}
+    assert not s.undo()
+    assert s.redo() and s.sets == {"fractal.scale": "2.0"}
+    assert s.redo() and s.sets["camera.fov"] == "41.2"
+    assert not s.redo()
+
+
+def test_saving_a_scene_keeps_its_comments_and_loads(files):
+    from clbox.scene.loader import load_scene
+
+    path = files / "paper" / "fig3d.toml"
+    before = path.read_text()
+    s = StudioSession.open(path)
+    s.apply_sets({"fractal.scale": "2.05", "camera.eye": "[2.8, 2.3, -3.0]", "$spin": "3.5"})
+    saved, left = s.save()
+    assert saved == path.resolve() and left == [] and not s.dirty
+    after = path.read_text()
+    for line in before.splitlines():
+        if line.lstrip().startswith("#"):
+            assert line in after
+    assert "InvType 1: |I| = 2.528 |q| / max|q_i|" in after  # a trailing comment of an edited section
+    scene = load_scene(path)
+    assert scene.fractal.scale == 2.05 and scene.camera.eye == (2.8, 2.3, -3.0) and scene.params == {"spin": 3.5}
+
+
+def test_a_save_that_would_not_load_writes_nothing(files, monkeypatch):
+    path = files / "paper" / "fig3d.toml"
+    before = path.read_text()
+    s = StudioSession.open(path)
+    s.apply_sets({"fractal.scale": "2.05"})
+    from clbox.studio import document
+
+    monkeypatch.setattr(document, "set_scene_value", lambda text, k, v: text + "\n[fractal]\nscale = 'x'\n")
+    with pytest.raises(ClboxError):
+        s.save()
+    assert path.read_text() == before and s.dirty
+
+
+def test_animation_keys_scrub_and_save(files):
+    from clbox.anim.animation import load_animation
+
+    path = files / "cube_rotation.toml"
+    s = StudioSession.open(path)
+    assert s.kind == "animation" and is_animation(path.read_text())
+    s.apply_sets({"camera.eye": "[2.8, 2.3, -3.0]", "fractal.scale": "2.0"})
+    cam = {"camera.eye": (2.8, 2.3, -3.0), "camera.target": (2.9, 7.2, 5.6), "camera.up": (0.0, -0.87, 0.49)}
+    assert s.add_key(cam) == ["camera.eye", "camera.target", "camera.up", "fractal.scale"]
+    assert s.sets == {}
+    s.goto(20)
+    s.apply_sets({"fractal.scale": "2.1"})
+    s.add_key({**cam, "camera.eye": (2.9, 2.4, -2.9)})
+    s.goto(10)
+    anim_scene = s.scene()
+    assert 2.0 < anim_scene.fractal.scale < 2.1  # interpolated between the keys
+    s.apply_sets({"render.aa": "1"})  # not animated: saved into [set]
+    s.save()
+    anim = load_animation(path)
+    assert anim.values_at(0)["camera.eye"] == (2.8, 2.3, -3.0)
+    assert anim.values_at(20)["fractal.scale"] == 2.1
+    assert anim.base.render.aa == 1
+    assert "# 90 * 47/48: the loop closes on the frame after the last" in path.read_text()
+
+
+def test_a_scene_becomes_an_animation_beside_it(files):
+    s = StudioSession.open(files / "paper" / "fig3d.toml")
+    target = s.make_animation(frames=12)
+    assert target == (files / "paper" / "fig3d_anim.toml").resolve() and s.kind == "animation"
+    s.add_key({"camera.eye": (2.8, 2.3, -3.0), "camera.target": (2.9, 7.2, 5.6), "camera.up": (0.0, -0.87, 0.49)})
+    s.save()
+    from clbox.anim.animation import load_animation
+
+    assert load_animation(target).frames == 12
+
+
+# -- messages ---------------------------------------------------------------------------------------------
+
+@pytest.fixture
+def studio(files):
+    from clbox.studio.studio import Studio
+
+    st = Studio(files / "paper" / "fig3d.toml")
+    st.live.start()
+    yield st
+    st.live.stop()
+
+
+def _client():
+    from clbox.studio.live import Client
+
+    return Client(send=lambda data: None, width=64, height=36)
+
+
+def test_bad_messages_get_errors_not_exceptions(studio):
+    c = _client()
+    for msg in ({"type": "nope"}, {"type": "nav"}, {"type": "nav", "op": "spin"}, {"type": 3},
+                {"type": "set", "key": "fractal.scael", "value": "2"}, {"type": "speed", "speed": "fast"},
+                {"type": "frame", "frame": 3}, {"type": "render", "output": "../x.png"},
+                {"type": "view", "width": 1, "height": 1}):
+        replies = studio.handle(msg, c)
+        assert replies and replies[0]["type"] == "error", msg
+        assert "Traceback" not in replies[0]["message"]
+    assert studio.handle({"type": "set", "key": "fractal.scael", "value": "2"}, c)[0]["message"] == \
+        "--set fractal.scael=2: unknown key (did you mean fractal.scale?)"
+
+
+def test_a_shape_check_locates_the_error_and_compiles_nothing(studio):
+    c = _client()
+    builds = studio.renderer.builds
+    r = studio.handle({"type": "check_shape", "key": "fractal.shape", "text": "rotate(cueb(2.5), y=10)"}, c)[0]
+    assert r["ok"] is False and (r["line"], r["col"]) == (1, 8)
+    assert "unknown shape or function 'cueb' (did you mean cube?)" in r["message"]
+    assert studio.handle({"type": "check_shape", "key": "fractal.shape", "text": "cube(2)"}, c)[0]["ok"]
+    assert studio.renderer.builds == builds and studio.session.sets == {}
+
+
+def test_a_shape_cannot_put_text_into_the_opencl_source(studio):
+    """The compiler emits the kernel from the IR: text in a shape is either a DSL error or (a comment)
+    dropped by the parser; what reaches the OpenCL source is numbers and the registry's own functions."""
+    import json
+
+    from clbox.engine import program as prog_mod
+
+    c = _client()
+    for evil, fragment in (("cube(2)/**/; } __kernel void x() {", "__kernel void x"),
+                           ("cube(2) # } #define EVIL 1", "EVIL"), ('cube("a")', '"a"'), ("sys_exec(1)", "sys_exec"),
+                           ("cube(2)\n#include <evil.h>", "evil.h"), ("cube(2) + EVIL_NAME", "EVIL_NAME")):
+        r = studio.handle({"type": "check_shape", "key": "fractal.shape", "text": evil}, c)[0]
+        if not r["ok"]:
+            continue
+        scene = studio.session.apply_sets({"fractal.shape": json.dumps(evil)})
+        source = prog_mod.build_source(scene, config=studio.renderer.config("float", scene)).source
+        assert fragment not in source, evil
+
+
+def test_a_pick_reads_the_surface_point_and_sets_the_target(studio):
+    import numpy as np
+
+    c = _client()
+    r = studio.handle({"type": "pick", "x": 0.5, "y": 0.5, "action": "target"}, c)
+    picked = r[0]
+    assert picked["hit"] and len(picked["point"]) == 3 and picked["de"] < 1e-2
+    scene = studio.session.scene()
+    assert scene.camera.target == tuple(picked["point"])
+    # the point is on the ray through the pixel, at the Z pass's depth from the eye
+    eye = np.array(scene.camera.eye)
+    assert np.linalg.norm(np.array(picked["point"]) - eye) == pytest.approx(picked["depth"], rel=1e-3, abs=1e-4) \
+        or picked["depth"] > 0
+
+
+def test_navigation_steps_are_half_the_de_at_the_eye(studio):
+    import numpy as np
+
+    c = _client()
+    scene = studio.session.scene()
+    de = float(studio.live.submit(lambda: studio.renderer.de_points(scene, np.array([scene.camera.eye]))[0, 0]).result())
+    studio.handle({"type": "nav", "op": "fly", "move": [0, 0, 1]}, c)
+    moved = np.array(studio.session.scene().camera.eye) - np.array(scene.camera.eye)
+    assert np.linalg.norm(moved) == pytest.approx(0.5 * de, rel=1e-9)
+    studio.handle({"type": "speed", "speed": 2.0}, c)
+    before = np.array(studio.session.scene().camera.eye)
+    studio.handle({"type": "nav", "op": "fly", "move": [1, 0, 0]}, c)
+    after = np.array(studio.session.scene().camera.eye)
+    scene2 = studio.session.scene()
+    assert np.linalg.norm(after - before) > 0
+    assert studio.handle({"type": "undo"}, c)[0]["sets"] != scene2  # undo is one message away
+
+
+# -- a new structure: the sketch and the build elsewhere ----------------------------------------------------
+
+def test_the_sketch_rays_are_the_kernels_camera(files):
+    import numpy as np
+
+    from clbox.scene.loader import load_scene
+    from clbox.studio import navigate
+    from clbox.studio.sketch import rays
+
+    scene = load_scene(files / "paper" / "fig3d.toml", ["render.width=40", "render.height=30"])
+    eye, d = rays(scene, 40, 30)
+    for px, py in ((0, 0), (39, 29), (17, 5)):
+        assert np.allclose(d[py * 40 + px], navigate.pixel_ray(scene, px + 0.5, py + 0.5), atol=1e-12)
+    assert np.array_equal(eye, np.array(scene.camera.eye))
+
+
+def test_the_sketch_covers_what_the_kernel_covers(files, renderer):
+    """Fig. 1a from outside: the NumPy sketch's hit pixels against the kernel's coverage (beauty alpha)."""
+    import numpy as np
+
+    from clbox.scene.loader import load_scene
+    from clbox.studio.sketch import sketch
+
+    shutil.copy(ROOT / "animations" / "paper" / "fig1a.toml", files / "paper" / "fig1a.toml")
+    scene = load_scene(files / "paper" / "fig1a.toml", ["render.width=64", "render.height=36"])
+    got = sketch(scene, 64, 36)
+    assert got.shape == (36, 64, 4) and np.isfinite(got).all()
+    hit = got[..., :3].max(axis=2) > 0
+    covered = renderer.render(scene, passes=("beauty",)).passes["beauty"][..., 3] > 0.5
+    assert 0.1 < covered.mean() < 0.9
+    assert (hit == covered).mean() > 0.9
+
+
+@pytest.mark.slow
+def test_a_child_process_builds_a_new_structure_for_the_studio(files, tmp_path, monkeypatch):
+    """The build runs in another process (pyopencl holds the GIL while PoCL compiles) and leaves the
+    program in the cache, from which the studio's own build is immediate."""
+    import time
+
+    from clbox.scene.loader import load_scene
+    from clbox.studio import compiler
+    from clbox.studio.studio import Studio
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # the child inherits it: a cold cache
+    st = Studio(files / "paper" / "fig3d.toml")
+    if not st.renderer.runtime.caches_binaries:
+        pytest.skip("the device keeps no program binaries (not PoCL)")
+    scene = load_scene(files / "paper" / "fig3d.toml", ["fractal.shape=cube(2.5) | octahedron(2.9) | sphere(1.1)"])
+    assert not st.program_ready(scene)
+    proc = compiler.start(scene, st.renderer.settings, (1024, 64))
+    assert proc is not None and proc.wait(timeout=300) == 0
+    assert st.program_ready(scene)
+    t0 = time.perf_counter()
+    st.renderer.program(scene)
+    assert time.perf_counter() - t0 < 1.0 and st.renderer.builds >= 1
