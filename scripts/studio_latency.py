@@ -33,7 +33,10 @@ starts from a settled view (the final picture of the latest state shown) and wai
    the first picture of the version it produced (debounce, shape check, set, program build, render).
    The caches start empty: before clbox or pyopencl is imported, XDG_CACHE_HOME (clbox's program and DSL
    caches) and POCL_CACHE_DIR (PoCL's kernel cache) point at fresh temporary folders (--keep-caches
-   uses the user's own). The picture's header must say compiled: true.
+   uses the user's own). The first picture of a new structure is the studio's NumPy sketch (stage
+   "sketch", clbox/studio/sketch.py) while a child process compiles; a structure that was not new shows a
+   compiled picture first (no sketch), which the script warns about. The first picture from the compiled
+   program (its header says compiled: true) is reported beside it.
 
 The table gives medians with min and max beside the issue's targets; the JSON (--out, by default
 docs/performance/studio-latency-YYYY-MM-DD.json, a letter added if taken) keeps the machine (CPU, cores,
@@ -344,7 +347,11 @@ def measure_new_structure(page, shapes: list[str], timeout_ms: int, key: str) ->
     for text in shapes:
         got = run_js(page, NEW_SHAPE, key=key, text=text, timeout=timeout_ms)
         t0, first = got["t0"], got["first"]
-        out.append({"text": text, "ms": round(first["t"] - t0, 2), "compiled": first["compiled"],
+        built = next((p for p in got["pictures"] if p.get("compiled")), None)
+        out.append({"text": text, "ms": round(first["t"] - t0, 2),
+                    "new": first.get("stage") == "sketch" or bool(first["compiled"]),
+                    "stage": first.get("stage"),
+                    "compiled_ms": round(built["t"] - t0, 2) if built else None,
                     "first": relative([first], t0)[0], "final_ms": round(got["final"]["t"] - t0, 2),
                     "pictures": relative(got["pictures"], t0)})
         time.sleep(0.2)
@@ -491,12 +498,13 @@ def main(argv: list[str] | None = None) -> int:
         "drag_coarse_kernel_ms": [e["kernel_ms"] for s in raw["drag"] for e in s["log"]
                                   if e["stage"] == "coarse" and e["ms"] <= s["seconds"] * 1000],
         "new_structure_render_ms": [s["first"]["render_ms"] for s in raw["new_structure"]],
+        "new_structure_compiled_ms": [s["compiled_ms"] for s in raw["new_structure"]],
         "new_structure_final_ms": [s["final_ms"] for s in raw["new_structure"]],
     }
     sizes = Counter()
     for s in raw["drag"]:
         sizes.update(s["coarse_sizes"])
-    not_compiled = [s["text"] for s in raw["new_structure"] + warm["new_structure"] if not s["compiled"]]
+    not_compiled = [s["text"] for s in raw["new_structure"] + warm["new_structure"] if not s["new"]]
     rows = {}
     for name, values in results.items():
         label, unit, op, target = TARGETS[name]
@@ -538,7 +546,8 @@ def main(argv: list[str] | None = None) -> int:
                         ("slider_settled_overhead_ms", "3b settled overhead after a slider change"),
                         ("slider_first_kernel_ms", "1  first picture's kernel"),
                         ("drag_coarse_kernel_ms", "2  coarse pictures' kernel while dragging"),
-                        ("new_structure_render_ms", "5  first picture's render (build + kernel)"),
+                        ("new_structure_render_ms", "5  first picture's render (the sketch)"),
+                        ("new_structure_compiled_ms", "5  new structure -> first compiled picture"),
                         ("new_structure_final_ms", "5  new structure -> final picture")]:
         st = stats([v for v in extra[name] if v is not None])
         print(f"{label:40} {_fmt(st['median']):>8} {_fmt(st['min']):>8} {_fmt(st['max']):>8} {'ms':>5}")

@@ -259,7 +259,7 @@ def test_a_bad_value_and_a_bad_shape_show_their_located_messages(browser, serve,
     shape.fill("rotate(cueb(2.5), y=10)")
     page.wait_for_function("() => document.getElementById('err-fractal.shape').textContent.includes('cueb')")
     text = page.locator('[id="err-fractal.shape"]').text_content()
-    assert "unknown shape or function 'cueb' (did you mean cube?)" in text
+    assert text.startswith("fractal.shape:1:8: unknown shape or function 'cueb' (did you mean cube?)")
     assert "rotate(cueb(2.5), y=10)\n         ^~~~" in text  # the caret under the name
     assert s.studio.session.sets == {"fractal.shape": s.studio.session.sets.get("fractal.shape")} or \
         "fractal.shape" not in s.studio.session.sets  # nothing was applied
@@ -303,6 +303,7 @@ def test_two_keys_added_saved_and_the_file_loads_with_its_comments(browser, serv
     anim = load_animation(path)
     assert anim.values_at(0)["camera.eye"] == tuple(eye0)
     assert anim.values_at(30)["camera.eye"] == tuple(eye30)
+    _settled(page)
     _shot(page, "studio-timeline.png")
 
 

@@ -212,7 +212,8 @@ class LiveView:
             client.shown = (version, stage)
             return
         structure = self.studio.structure_key(scene)
-        compiling = structure not in self._built and not self.studio.program_ready(scene)
+        new = structure not in self._built  # this picture is the first of its program here
+        compiling = new and not self.studio.program_ready(scene)
         if compiling and not self._compiled_elsewhere(client, structure, scene, version):
             return  # still compiling: the sketch is shown; look again soon
 
@@ -237,7 +238,7 @@ class LiveView:
                 self._compiles.pop(structure, None)
         self._built.add(structure)
         wall = time.perf_counter() - t0
-        if name != "final" and not compiling:
+        if name != "final" and not new:  # a first launch includes PoCL's work-group compile
             self.throughput.add(w * h, frame.seconds)
         if name != "coarse" and self.studio.version != version:
             return  # superseded while it rendered: dropped (a coarse picture is still the newest there is)
@@ -255,7 +256,7 @@ class LiveView:
             header = {"type": "frame", "seq": client.seq, "version": version, "stage": name, "width": w,
                       "height": h, "format": fmt, "kernel_ms": round(frame.seconds * 1000, 1),
                       "render_ms": round(wall * 1000, 1), "encode_ms": round(encode * 1000, 1), "samples": samples,
-                      "frame": self.studio.session.frame, "compiled": compiling}
+                      "frame": self.studio.session.frame, "compiled": new}
             client.shown = (version, stage)
             if client.inflight:  # rendered ahead: held until the page acknowledges the one it has
                 header["inflight"] = client.inflight

@@ -191,11 +191,13 @@ class Studio:
         """A shape as it is typed: the DSL's located error at once, no compile, nothing applied."""
         from ..dsl import compile_shape
 
+        from ..span import Source
+
         key, text = str(msg["key"]), str(msg["text"])
         with self.lock:
             dim = self.session.scene().fractal.dim
         try:
-            compile_shape(text, dim)
+            compile_shape(Source(text, key), dim)  # named as the key, as --set names it
         except DslError as err:
             return [{**_error(err, key), "type": "shape_check", "ok": False}]
         return [{"type": "shape_check", "key": key, "ok": True}]
