@@ -190,7 +190,6 @@ class Studio:
     def _on_check_shape(self, msg, client):
         """A shape as it is typed: the DSL's located error at once, no compile, nothing applied."""
         from ..dsl import compile_shape
-
         from ..span import Source
 
         key, text = str(msg["key"]), str(msg["text"])
