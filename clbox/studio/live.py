@@ -38,7 +38,7 @@ from ..errors import ClboxError
 log = logging.getLogger(__name__)
 
 SETTLE_SECONDS = 0.12  # input quiet this long: refine (Blender's preview timeout is 0.1 s)
-FRAME_BUDGET = 0.040  # kernel seconds for a coarse picture: with encoding and transfer, >= 15 a second
+FRAME_BUDGET = 0.035  # kernel seconds for a coarse picture: with the host's share, >= 15 a second on 2 cores
 MIN_LONG_SIDE = 64
 TILE = (1024, 64)  # rows a launch: how soon a render notices it is stale (tile size keeps the bits)
 STAGES = ("coarse", "full", "final")
@@ -160,13 +160,18 @@ class LiveView:
             if c.paused:
                 continue
             shown_version, shown_stage = c.shown
-            settled = now - c.last_input >= SETTLE_SECONDS
+            quiet = now - c.last_input
+            settled = quiet >= SETTLE_SECONDS
+            # a coarse picture started this late would hold up the refinement: input has about stopped
+            fresh = quiet < SETTLE_SECONDS - FRAME_BUDGET
             if c.inflight:  # while the page draws the last picture, render the next coarse one ahead
-                if c.held is None and shown_version != version and not settled:
+                if c.held is None and shown_version != version and fresh:
                     return c, 0
                 continue
             if shown_version != version:
-                return c, (1 if settled else 0)
+                if settled or fresh:
+                    return c, (1 if settled else 0)
+                continue
             if shown_stage < len(STAGES) - 1 and settled:
                 return c, shown_stage + 1
         return None

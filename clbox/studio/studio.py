@@ -155,6 +155,22 @@ class Studio:
         self.live.poke(client, input_event=input_event)
         return [self.state()]
 
+    def _moved(self, client: Client, keys: tuple[str, ...]) -> list[dict[str, Any]]:
+        """After a navigation step: only what it changed (the page gets one at every mouse move; the
+        whole state with every control is for changes that may add or remove controls)."""
+        self.live.poke(client, input_event=True)
+        with self.lock:
+            s = self.session
+            scene = s.scene()
+            values = {c["key"]: c["value"] for c in controls(scene) if c["key"] in keys}
+            out: dict[str, Any] = {"type": "values", "values": values, "sets": s.set_strings(), "dirty": s.dirty,
+                                   "undo": bool(s._undo), "redo": bool(s._redo), "version": s.version}
+            if scene.fractal.dim >= 3:
+                out["camera"] = {"eye": scene.camera.eye, "target": scene.camera.target, "up": scene.camera.up}
+            if s.kind == "animation":
+                out["path"] = self._camera_path(scene)
+        return [out]
+
     def _on_hello(self, msg, client):
         self._on_view(msg, client)
         self.live.poke(client, input_event=True)  # the first picture is a coarse one, at once
@@ -206,9 +222,10 @@ class Studio:
         return self.session.scene(extra={"render.width": client.width, "render.height": client.height})
 
     def _move(self, cam: nav.Camera3, client: Client):
+        sets = cam.as_sets()
         with self.lock:
-            self.session.apply_sets({k: toml_value(v) for k, v in cam.as_sets().items()}, group="nav")
-        return self._changed(client)
+            self.session.apply_sets({k: toml_value(v) for k, v in sets.items()}, group="nav")
+        return self._moved(client, tuple(sets))
 
     def _de_at(self, scene: Scene, point) -> float:
         de = self.live.submit(lambda: float(self.renderer.de_points(scene, np.asarray([point]))[0, 0])).result()
@@ -256,7 +273,7 @@ class Studio:
         with self.lock:
             self.session.apply_sets({"view.center": toml_value(tuple(center)), "view.width": toml_value(width)},
                                     group="nav")
-        return self._changed(client)
+        return self._moved(client, ("view.center", "view.width"))
 
     def _on_speed(self, msg, client):
         speed = float(msg["speed"])

@@ -67,6 +67,20 @@ function message(text, isError) {
 }
 const HANDLERS = {
   state: (m) => { S.state = m; showState(m); },
+  values: (m) => {  // a navigation step: the changed values only
+    if (!S.state) return;
+    Object.assign(S.state, { sets: m.sets, dirty: m.dirty, undo: m.undo, redo: m.redo, version: m.version });
+    if (m.camera) S.state.camera = m.camera;
+    if ("path" in m) S.state.path = m.path;
+    const changed = new Set(m.sets.map((s) => s.split("=")[0]));
+    for (const c of S.state.controls) {
+      if (c.key in m.values) { c.value = m.values[c.key]; updateControl(c, changed.has(c.key)); }
+    }
+    $("file").textContent = S.state.file + (m.dirty ? " *" : "");
+    $("undo").disabled = !m.undo; $("redo").disabled = !m.redo;
+    $("set-line").textContent = m.sets.map((s) => `--set '${s}'`).join(" ");
+    drawPath(S.state);
+  },
   applied: (m) => { clearError(m.key); $("set-line").dataset.last = m.set; },
   error: (m) => {
     if (m.key && showError(m.key, m.message)) { S.errors.push(m.message); return; }
