@@ -26,6 +26,7 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--
         "--disable-component-update", "--disable-sync"]
 VIEW = os.environ.get("CLBOX_STUDIO_VIEW", "160x90")  # the page's view (960x540 for the docs' screenshots)
 W, H = (int(v) for v in VIEW.split("x"))
+VIEWPORT = {"width": 1280, "height": 800}
 SHOTS = os.environ.get("CLBOX_STUDIO_SHOTS")  # a folder: the tests' screenshots go there (docs/images)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -94,8 +95,9 @@ def serve():
         s.stop()
 
 
-def _open(browser, served: Served, **query):
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+def _open(browser, served: Served, context=None, **query):
+    """A page of the studio: in a new browser context (its own cookies), or in ``context``."""
+    page = context.new_page() if context is not None else browser.new_page(viewport=VIEWPORT)
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(served.url(**query))
@@ -129,6 +131,13 @@ def _shot(page, name: str) -> None:
         page.screenshot(path=str(Path(SHOTS) / name))
 
 
+def _enter(page, key: str, value: str) -> None:
+    """Type a value into a control's number field and commit it (as Enter or leaving the field does)."""
+    field = page.locator(f'input[name="{key}"]')
+    field.fill(value)
+    field.dispatch_event("change")
+
+
 def _cli_png(args: list[str], out: Path) -> np.ndarray:
     from click.testing import CliRunner
 
@@ -144,7 +153,8 @@ def _cli_png(args: list[str], out: Path) -> np.ndarray:
 
 def test_page_with_the_token_shows_a_fractal_and_without_it_is_refused(browser, serve, workdir):
     s = serve(workdir / "paper" / "fig3d.toml")
-    page = _open(browser, s)
+    context = browser.new_context(viewport=VIEWPORT)
+    page = _open(browser, s, context)
     header = _settled(page)
     assert (header["width"], header["height"]) == (W, H)
     rgb = _picture(page)
@@ -161,6 +171,13 @@ def test_page_with_the_token_shows_a_fractal_and_without_it_is_refused(browser, 
     assert response.status == 403 and "token" in other.content()
     response = other.goto(bare + "?token=" + "0" * 48)
     assert response.status == 403
+    # two studios on one machine: each page keeps its own token (cookies are per host, not per port)
+    s2 = serve(workdir / "paper" / "fig3a.toml")
+    page2 = _open(browser, s2, context)  # the same browser profile: one cookie jar for 127.0.0.1
+    _settled(page2)
+    response = page.goto(bare)  # the first studio again, by its cookie alone
+    assert response.status == 200
+    context.close()
 
 
 def test_wrong_host_and_cross_origin_websocket_are_refused(serve, workdir):
@@ -232,9 +249,7 @@ def test_a_slider_change_equals_set_and_the_picture_is_clbox_render(browser, ser
     s = serve(workdir / "paper" / "fig3d.toml")
     page = _open(browser, s)
     _settled(page)
-    field = page.locator('input[name="fractal.scale"]')
-    field.fill("2.05")
-    field.dispatch_event("change")
+    _enter(page, "fractal.scale", "2.05")
     page.wait_for_function("() => clboxStudio.state.sets.includes('fractal.scale=2.05')")
     assert "--set 'fractal.scale=2.05'" in page.locator("#set-line").text_content()
     _settled(page)
@@ -248,9 +263,7 @@ def test_a_bad_value_and_a_bad_shape_show_their_located_messages(browser, serve,
     s = serve(workdir / "paper" / "fig3d.toml")
     page = _open(browser, s)
     _settled(page)
-    field = page.locator('input[name="fractal.iterations"]')
-    field.fill("0")
-    field.dispatch_event("change")
+    _enter(page, "fractal.iterations", "0")
     err = page.locator('[id="err-fractal.iterations"]')
     err.wait_for()
     page.wait_for_function("() => document.getElementById('err-fractal.iterations').textContent.length > 0")

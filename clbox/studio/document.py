@@ -606,6 +606,18 @@ def _key_value(entry: Any) -> Any:
     return v[1] if isinstance(v, list) else v.get("value") if isinstance(v, dict) else None
 
 
+def _move_index(frames, f, f2, what: str) -> int | None:
+    """The index of the key a move takes from frame f to f2, or None when it stays where it is; a key
+    already at f2 is an error."""
+    i = _index(frames, f, what)
+    if float(f2) == float(f):
+        return None
+    if float(f2) in frames:
+        raise SceneError(f"{what}: cannot move the key at frame {_show(f)} to frame {_show(f2)}: "
+                         f"there is a key at frame {_show(f2)} already")
+    return i
+
+
 def _index(frames: list[float], frame: float, what: str) -> int:
     if float(frame) not in frames:
         where = ", ".join(_show(f) for f in frames)
@@ -742,12 +754,9 @@ def move_track_key(text: str, key: str, frame: Any, new_frame: Any) -> str:
     assert found is not None
     keys = _track_keys(found[1], tkey)
     frames = _frames_of(keys, fps, what)
-    i = _index(frames, f, what)
-    if float(f2) == float(f):
+    i = _move_index(frames, f, f2, what)
+    if i is None:
         return text
-    if float(f2) in frames:
-        raise SceneError(f"{what}: cannot move the key at frame {_show(f)} to frame {_show(f2)}: "
-                         f"there is a key at frame {_show(f2)} already")
     entry = keys[i]
     if isinstance(entry, InlineTable):
         literal = _with_frame(entry, f2)
@@ -856,12 +865,9 @@ def move_camera_key(text: str, frame: Any, new_frame: Any) -> str:
     assert found is not None
     _, keys = found
     frames = _frames_of(keys, fps, "camera_path")
-    i = _index(frames, f, "camera_path")
-    if float(f2) == float(f):
+    i = _move_index(frames, f, f2, "camera_path")
+    if i is None:
         return text
-    if float(f2) in frames:
-        raise SceneError(f"camera_path: cannot move the key at frame {_show(f)} to frame {_show(f2)}: "
-                         f"there is a key at frame {_show(f2)} already")
     entry = keys[i]
     if not isinstance(entry, InlineTable):
         raise SceneError(f"camera_path frame {_show(f)}: the key is not an inline table in this file")

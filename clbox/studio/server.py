@@ -36,22 +36,25 @@ def static_text(name: str) -> str:
     return resources.files("clbox.studio").joinpath("static", name).read_text(encoding="utf-8")
 
 
-def _token_of(request: web.Request) -> str | None:
+def _token_of(request: web.Request, cookie: str) -> str | None:
     auth = request.headers.get("Authorization", "")
     if auth.lower().startswith("token "):
         return auth[6:].strip()
-    return request.query.get("token") or request.cookies.get(COOKIE)
+    return request.query.get("token") or request.cookies.get(cookie)
 
 
-def make_app(studio, token: str, bound: str) -> web.Application:
+def make_app(studio, token: str, bound: str, port: int = 0) -> web.Application:
     """The aiohttp application of a studio: ``bound`` is the address the server listens on (and, for
-    0.0.0.0, the machine's own names), which the Host check accepts beside localhost and loopback IPs."""
+    0.0.0.0, the machine's own names), which the Host check accepts beside localhost and loopback IPs.
+    The cookie is named after the port: browsers keep one cookie jar per host, whatever the port, so
+    two studios on one machine would otherwise overwrite each other's token."""
+    cookie = f"{COOKIE}_{port}"
 
     @web.middleware
     async def guard(request: web.Request, handler):
         if not host_allowed(request.headers.get("Host"), bound):
             return web.Response(status=403, text="403: this server answers to localhost and its own address only")
-        if not token_matches(_token_of(request), token):
+        if not token_matches(_token_of(request, cookie), token):
             return web.Response(status=403, text="403: the studio needs its token: open the address clbox studio "
                                                  "printed (…/?token=…)")
         return await handler(request)
@@ -59,7 +62,7 @@ def make_app(studio, token: str, bound: str) -> web.Application:
     async def page(request: web.Request) -> web.Response:
         html = static_text("index.html")
         resp = web.Response(text=html, content_type="text/html")
-        resp.set_cookie(COOKIE, token, httponly=True, samesite="Strict", path="/")
+        resp.set_cookie(cookie, token, httponly=True, samesite="Strict", path="/")
         resp.headers["Content-Security-Policy"] = ("default-src 'self'; img-src 'self' blob: data:; "
                                                    "connect-src 'self' ws: wss:; style-src 'self'")
         resp.headers["Cache-Control"] = "no-store"
@@ -157,7 +160,7 @@ class StudioServer:
         bound = host
         if host in ("0.0.0.0", "::"):
             bound = ",".join({host, socket.gethostname(), socket.getfqdn()})
-        self.app = make_app(studio, self.token, bound)
+        self.app = make_app(studio, self.token, bound, self.port)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._runner: web.AppRunner | None = None
         self._thread: threading.Thread | None = None

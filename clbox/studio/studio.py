@@ -438,10 +438,17 @@ class Studio:
         t0 = time.perf_counter()
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            if kind == "still":
-                def still():
-                    api.render(path, settings=self.settings).save(out)
-                self.live.submit(still).result()
+            if kind == "still":  # the job `clbox render` runs: the output's lock, an atomic write
+                from ..jobs.still import render_still
+
+                executor = self.job_executor() if self.job_executor is not None else None
+                still = partial(render_still, path, out, settings=self.settings, progress=False,
+                                command="clbox studio", executor=executor,
+                                renderer=None if executor is not None else self.renderer)
+                if executor is not None:
+                    still()
+                else:
+                    self.live.submit(still).result()
                 self.job.update(running=False, done=1, total=1, output=str(out))
                 return
             anim = api.load_animation(path)
