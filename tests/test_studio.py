@@ -368,3 +368,44 @@ def test_a_child_process_builds_a_new_structure_for_the_studio(files, tmp_path, 
     t0 = time.perf_counter()
     st.renderer.program(scene)
     assert time.perf_counter() - t0 < 1.0 and st.renderer.builds >= 1
+
+
+def test_an_animation_shows_its_camera_path_over_the_view(files):
+    from clbox.studio.studio import Studio
+
+    shutil.copy(ROOT / "animations" / "paper" / "fig3c.toml", files / "paper" / "fig3c.toml")
+    shutil.copy(ROOT / "animations" / "flythrough_3d.toml", files / "flythrough_3d.toml")
+    st = Studio(files / "flythrough_3d.toml")
+    state = st.state()
+    assert state["timeline"]["camera"]["frames"] == [0, 16, 32, 47]
+    path = [p for p in state["path"] if p is not None]
+    assert len(path) > 10  # the eye's path ahead of the frame-0 camera, projected into its view
+    assert all(-1.0 < x < 2.0 and -1.0 < y < 2.0 for x, y in path)
+
+
+@pytest.mark.slow
+def test_render_frame_runs_the_animate_job_into_renders_beside_the_file(files):
+    import time
+
+    from clbox.studio.studio import Studio
+
+    st = Studio(files / "cube_rotation.toml")
+    st.live.start()
+    try:
+        c = _client()
+        st.handle({"type": "set", "key": "render.width", "value": "48"}, c)
+        st.handle({"type": "set", "key": "render.height", "value": "27"}, c)
+        refused = st.handle({"type": "render", "what": "frame"}, c)[0]
+        assert refused["type"] == "error" and refused["message"].startswith("save first")
+        st.handle({"type": "save"}, c)
+        st.handle({"type": "frame", "frame": 5}, c)
+        assert st.handle({"type": "render", "what": "frame"}, c)[0]["type"] == "job"
+        deadline = time.monotonic() + 120
+        while st.job.get("running") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not st.job.get("error"), st.job
+        out = files / "renders" / "cube_rotation"
+        assert (out / "frame.0005.png").is_file() and (out / "manifest.json").is_file()
+        assert not (out / "frame.0004.png").exists()
+    finally:
+        st.live.stop()
