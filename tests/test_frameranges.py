@@ -223,3 +223,45 @@ def test_frame_path_needs_a_frame_number():
             frame_path(pattern, 0)
         assert str(info.value) == (f"output pattern {pattern!r} needs a frame number: write %04d, ####, $F4 or "
                                    f"@@@@ (frame.%04d.png)")
+
+
+def test_fileseqs_own_limits_are_a_clear_error_not_a_traceback():
+    from click.testing import CliRunner
+
+    from clbox.anim.frameranges import FrameRangeError
+    from clbox.cli import cli
+
+    with pytest.raises(FrameRangeError, match=r"'0-99999999' is outside the valid frames 0-47"):
+        parse_frame_ranges("0-99999999", 0, 47)
+    # a range inside a huge animation that is still more than fileseq expands
+    with pytest.raises(FrameRangeError, match=r"'0-20000000' names more frames than a range may: at most 10000000"):
+        parse_frame_ranges("0-20000000", 0, 10 ** 9)
+    root = Path(__file__).resolve().parents[1]
+    res = CliRunner().invoke(cli, ["animate", str(root / "animations" / "cube_rotation.toml"), "--dry-run",
+                                   "--no-estimate", "--frames", "0-99999999"])
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output and "outside the valid frames 0-47" in res.output
+
+
+@pytest.mark.parametrize("name", ["FileSeqException", "MaxSizeException", "ParseException"])
+def test_every_fileseq_exception_is_kept_from_the_user(monkeypatch, name):
+    import fileseq.exceptions
+
+    from clbox.anim import frameranges
+
+    exc = getattr(fileseq.exceptions, name)
+
+    class Failing:
+        def __init__(self, *a, **k):
+            raise exc("boom")
+
+        @staticmethod
+        def framesToFrameRange(*a, **k):
+            raise exc("boom")
+
+    monkeypatch.setattr(frameranges, "FrameSet", Failing)
+    with pytest.raises(frameranges.FrameRangeError) as err:
+        parse_frame_ranges("3-5", 0, 47)
+    assert "'3-5'" in str(err.value) and err.value.exit_code == 2
+    with pytest.raises(frameranges.FrameRangeError):
+        frameranges.format_frame_ranges([1, 2, 3])

@@ -31,11 +31,29 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable
 
-from fileseq import FrameSet, ParseException
+from fileseq import FrameSet
+from fileseq.exceptions import FileSeqException, MaxSizeException, ParseException
 
 from clbox.errors import ClboxError
 
-__all__ = ["parse_frame_ranges", "format_frame_ranges"]
+__all__ = ["FrameRangeError", "parse_frame_ranges", "format_frame_ranges"]
+
+
+# Everything fileseq raises (MaxSizeException is a ValueError, not a FileSeqException)
+_FILESEQ_ERRORS = (FileSeqException, MaxSizeException, ParseException)
+
+
+class FrameRangeError(ClboxError):
+    """A --frames text clbox cannot use: bad command-line input, exit status 2 (as click's usage errors)."""
+
+    exit_code = 2
+
+
+def _max_frames() -> int:
+    """fileseq's limit on the frames one range may expand to (its MAX_FRAME_SIZE, 10 million in 3.x)."""
+    from fileseq import constants
+
+    return int(getattr(constants, "MAX_FRAME_SIZE", 10_000_000))
 
 # One item, checked here so that errors name it; fileseq then expands it (and defines its meaning).
 _ITEM_RE = re.compile(r"^(-?[0-9]+)(?:\s*-\s*(-?[0-9]+)(?:\s*([xy:])\s*(-?[0-9]+))?)?$")
@@ -50,12 +68,12 @@ def _stagger_chain(a: str, b: str, n: int) -> str:
     return ",".join(steps)
 
 
-def _colon_error(item: str, a: str, b: str, n: int) -> ClboxError:
+def _colon_error(item: str, a: str, b: str, n: int) -> FrameRangeError:
     why = (f"frame range item '{item}': ':' is refused, because it now means \"staggered\" (fileseq/Nuke) "
            f"where clbox used to read it as a step; ")
     if n == 1:
-        return ClboxError(why + f"write {a}-{b} (every frame, what ':1' means in both readings)")
-    return ClboxError(why + f"write {a}-{b}x{n} for every {_nth(n)} frame, or {_stagger_chain(a, b, n)} "
+        return FrameRangeError(why + f"write {a}-{b} (every frame, what ':1' means in both readings)")
+    return FrameRangeError(why + f"write {a}-{b}x{n} for every {_nth(n)} frame, or {_stagger_chain(a, b, n)} "
                             f"for the staggered order")
 
 
@@ -73,15 +91,15 @@ def parse_frame_ranges(text: str, first: int, last: int) -> list[int]:
     frame and frames outside [first, last] are errors naming the item.
     """
     if first > last:
-        raise ClboxError(f"no frames to choose from ({first}-{last} is empty)")
+        raise FrameRangeError(f"no frames to choose from ({first}-{last} is empty)")
     if not isinstance(text, str) or not text.strip():
-        raise ClboxError("empty frame range")
+        raise FrameRangeError("empty frame range")
     out: list[int] = []
     seen: set[int] = set()
     for raw in text.split(","):
         item = raw.strip()
         if not item:
-            raise ClboxError(f"empty item in frame range '{text.strip()}'")
+            raise FrameRangeError(f"empty item in frame range '{text.strip()}'")
         for frame in _item_frames(item, first, last):
             if frame not in seen:
                 seen.add(frame)
@@ -92,25 +110,33 @@ def parse_frame_ranges(text: str, first: int, last: int) -> list[int]:
 def _item_frames(item: str, first: int, last: int) -> list[int]:
     m = _ITEM_RE.match(item)
     if not m:
-        raise ClboxError(f"cannot read frame range item '{item}' ({_EXPECTED})")
+        raise FrameRangeError(f"cannot read frame range item '{item}' ({_EXPECTED})")
     a, b, sep, step = m.groups()
     if step is not None:
         if int(step) < 1:
-            raise ClboxError(f"frame range '{item}' has step {int(step)}; the step must be at least 1")
+            raise FrameRangeError(f"frame range '{item}' has step {int(step)}; the step must be at least 1")
         if sep == ":":
             raise _colon_error(item, a, b, int(step))
+    ends = [int(a)] + ([int(b)] if b is not None else [])
+    if min(ends) < 0 <= first:
+        raise FrameRangeError(f"negative frames are not allowed: '{item}'")
+    if min(ends) < first or max(ends) > last:  # before fileseq expands it (0-99999999 is 10^8 frames)
+        raise FrameRangeError(f"frame range item '{item}' is outside the valid frames {first}-{last}")
     compact = re.sub(r"\s+", "", item)
     try:
         frames = [int(f) for f in FrameSet(compact)]
-    except ParseException as exc:  # not expected after the check above; keep fileseq's reason
-        raise ClboxError(f"cannot read frame range item '{item}' ({_EXPECTED}): {exc}") from None
+    except MaxSizeException:
+        raise FrameRangeError(f"frame range item '{item}' names more frames than a range may: at most "
+                              f"{_max_frames()}") from None
+    except _FILESEQ_ERRORS as exc:  # not expected after the checks above; keep fileseq's reason
+        raise FrameRangeError(f"cannot read frame range item '{item}' ({_EXPECTED}): {exc}") from None
     if not frames:
-        raise ClboxError(f"frame range item '{item}' names no frames")
+        raise FrameRangeError(f"frame range item '{item}' names no frames")
     low, high = min(frames), max(frames)
     if low < 0 <= first:
-        raise ClboxError(f"negative frames are not allowed: '{item}'")
+        raise FrameRangeError(f"negative frames are not allowed: '{item}'")
     if low < first or high > last:
-        raise ClboxError(f"frame range item '{item}' is outside the valid frames {first}-{last}")
+        raise FrameRangeError(f"frame range item '{item}' is outside the valid frames {first}-{last}")
     return frames
 
 
@@ -123,5 +149,8 @@ def format_frame_ranges(frames: Iterable[int]) -> str:
     """
     values = sorted(set(int(f) for f in frames))
     if values and values[0] < 0:
-        raise ClboxError(f"negative frames are not allowed: {values[0]}")
-    return FrameSet.framesToFrameRange(values, sort=False)
+        raise FrameRangeError(f"negative frames are not allowed: {values[0]}")
+    try:
+        return FrameSet.framesToFrameRange(values, sort=False)
+    except _FILESEQ_ERRORS as exc:
+        raise FrameRangeError(f"cannot write frames {values[0]}-{values[-1]} as a frame range: {exc}") from None
