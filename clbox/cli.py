@@ -787,3 +787,5 @@ def studio(ctx, file, port, host, open_browser, executor, workers, scheduler):
         pass
     finally:
         server.stop()
+        if "executor" in ctx.obj:  # the farm "Render animation" started
+            ctx.obj["executor"].__exit__(None, None, None)

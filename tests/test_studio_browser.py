@@ -318,6 +318,60 @@ def test_two_keys_added_saved_and_the_file_loads_with_its_comments(browser, serv
     assert anim.values_at(30)["camera.eye"] == tuple(eye30)
     _settled(page)
     _shot(page, "studio-timeline.png")
+    # clbox animate --dry-run lists the values the studio shows at a frame between the keys
+    _scrub(page, 15)
+    shown = page.evaluate("() => clboxStudio.state.camera")
+    from click.testing import CliRunner
+
+    from clbox.cli import cli
+
+    res = CliRunner().invoke(cli, ["animate", str(path), "--dry-run", "--json", "--no-estimate", "--frames", "15"])
+    assert res.exit_code == 0, res.output
+    listed = json.loads([line for line in res.output.splitlines() if line.startswith("{")][0])
+    for k in ("eye", "target", "up"):
+        assert listed[f"camera.{k}"] == pytest.approx(shown[k], abs=1e-12)
+
+
+def _scrub(page, frame: int) -> None:
+    page.evaluate(f"() => {{ const f = document.getElementById('frame'); f.value = {frame};"
+                  " f.dispatchEvent(new Event('change')); }")
+    page.wait_for_function(f"() => clboxStudio.state.frame === {frame}")
+
+
+def _camera_frames(page) -> list[int]:
+    return page.evaluate("() => clboxStudio.state.timeline.camera ? clboxStudio.state.timeline.camera.frames : []")
+
+
+def test_keys_move_by_dragging_delete_and_undo(browser, serve, workdir):
+    s = serve(workdir / "cube_rotation.toml")
+    page = _open(browser, s)
+    _settled(page)
+    page.locator("#view").focus()
+    page.keyboard.press("ArrowLeft")
+    page.locator("#add-key").click()
+    _scrub(page, 20)
+    page.locator("#view").focus()
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("k")
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.length == 2")
+    lane = page.locator('.track[data-key="camera"] .lane').bounding_box()
+    mark = page.locator('.track[data-key="camera"] .mark[data-frame="20"]').bounding_box()
+    page.mouse.move(mark["x"] + mark["width"] / 2, mark["y"] + mark["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(lane["x"] + lane["width"] * 40 / 47, mark["y"] + 2, steps=5)
+    page.mouse.up()
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.includes(40)")
+    assert _camera_frames(page) == [0, 40]
+    assert "frame = 40" in s.studio.session.text  # the document, as a save will write it
+    page.locator("#delete-key").click()
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.length == 1")
+    assert _camera_frames(page) == [0]
+    page.locator("#view").focus()
+    page.keyboard.press("Control+z")
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.length == 2")
+    assert _camera_frames(page) == [0, 40]
+    page.keyboard.press("Control+Shift+z")
+    page.wait_for_function("() => clboxStudio.state.timeline.camera.frames.length == 1")
 
 
 def test_a_scrubbed_frame_is_clbox_animates_frame_bit_for_bit(browser, serve, workdir, tmp_path):

@@ -127,6 +127,15 @@ class LiveView:
         if self._thread is not None:
             self._thread.join(timeout=30)
 
+    def add(self, client: Client) -> None:
+        with self._cv:
+            self.clients = [*self.clients, client]  # a new list: the render thread may be reading the old
+            self._cv.notify_all()
+
+    def remove(self, client: Client) -> None:
+        with self._cv:
+            self.clients = [c for c in self.clients if c is not client]
+
     def poke(self, client: Client | None = None, input_event: bool = False) -> None:
         """Something changed (or a page acknowledged a picture): look for work."""
         with self._cv:
@@ -199,7 +208,12 @@ class LiveView:
             with self._cv:
                 job = self._next()
             if job is not None:
-                self._render(*job)
+                try:
+                    self._render(*job)
+                except Exception as err:  # a bug must not stop the live view: say it, keep going
+                    log.exception("studio render failed")
+                    job[0].shown = (self.studio.version, len(STAGES) - 1)
+                    self._status({"type": "error", "message": f"the live view failed: {type(err).__name__}: {err}"})
 
     def _render(self, client: Client, stage: int) -> None:
         version = self.studio.version

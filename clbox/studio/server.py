@@ -85,7 +85,7 @@ def make_app(studio, token: str, bound: str, port: int = 0) -> web.Application:
             loop.call_soon_threadsafe(_schedule, ws, data, True)
 
         client = Client(send=send_bytes)
-        studio.live.clients.append(client)
+        studio.live.add(client)
         request.app[SOCKETS].add(ws)
         try:
             async for m in ws:
@@ -104,7 +104,7 @@ def make_app(studio, token: str, bound: str, port: int = 0) -> web.Application:
                 elif m.type == WSMsgType.ERROR:
                     break
         finally:
-            studio.live.clients.remove(client)
+            studio.live.remove(client)
             request.app[SOCKETS].discard(ws)
         return ws
 
