@@ -84,7 +84,7 @@ def make_app(studio, token: str, bound: str, port: int = 0) -> web.Application:
         def send_bytes(data: bytes) -> None:  # from the render thread
             loop.call_soon_threadsafe(_schedule, ws, data, True)
 
-        client = Client(send=send_bytes)
+        client = Client(send=send_bytes, paused=True)  # no picture before the page says its size (hello)
         studio.live.add(client)
         request.app[SOCKETS].add(ws)
         try:

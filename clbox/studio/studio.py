@@ -182,6 +182,7 @@ class Studio:
             raise SceneError(f"view size must be 16-8192 pixels a side, got {w}x{h}")
         client.width, client.height = w, h
         client.shown = (-1, -1)
+        client.paused = False
         self.live.poke(client, input_event=False)
         return []
 
