@@ -409,3 +409,23 @@ def test_render_frame_runs_the_animate_job_into_renders_beside_the_file(files):
         assert not (out / "frame.0004.png").exists()
     finally:
         st.live.stop()
+
+
+@pytest.mark.parametrize("sets", [["render.aa=2"], ["render.aa=2", "shading.bloom=0.6", "render.denoise=true"],
+                                  ["render.noise=0.05", "render.min_samples=2"]])
+def test_a_final_rendered_in_strips_is_the_whole_renders_picture(studio, sets):
+    """The refining final (rows shown as they finish) has the bits of clbox render's frame: strips are
+    regions, and denoising and bloom run once on the stitched frame."""
+    import numpy as np
+
+    from clbox.studio.live import Client
+
+    studio.session.apply_sets(dict(s.split("=") for s in sets))
+    scene = studio.session.scene(extra={"render.width": 96, "render.height": 150})
+    sent = []
+    client = Client(send=sent.append, width=96, height=150)
+    base = np.zeros((150, 96, 4), np.float32)
+    got = studio.live.submit(lambda: studio.live._render_in_strips(client, scene, None, studio.version, base,
+                                                                   lambda d, n: None)).result()
+    whole = studio.live.submit(lambda: studio.renderer.render(scene, passes=("RGBA",))).result()
+    assert np.array_equal(got.passes["RGBA"], whole.passes["RGBA"])

@@ -33,6 +33,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..errors import ClboxError
 
 log = logging.getLogger(__name__)
@@ -41,6 +43,8 @@ SETTLE_SECONDS = 0.12  # input quiet this long: refine (Blender's preview timeou
 FRAME_BUDGET = 0.035  # kernel seconds for a coarse picture: with the host's share, >= 15 a second on 2 cores
 MIN_LONG_SIDE = 64
 TILE = (1024, 64)  # rows a launch: how soon a render notices it is stale (tile size keeps the bits)
+STRIP_ROWS = 64  # a refining final's rows a render call
+REFINE_SECONDS = 0.25  # how often a refining final shows its finished rows
 STAGES = ("coarse", "full", "final")
 
 
@@ -63,6 +67,7 @@ class Client:
     paused: bool = False
     held: bytes | None = None  # a coarse picture rendered ahead, sent when the page acknowledges the last
     sketched: int = -1  # the session version a sketch was sent for
+    base: tuple[int, Any] | None = None  # (version, RGBA) of the last one-sample picture at the view's size
 
 
 @dataclass
@@ -242,9 +247,13 @@ class LiveView:
                 raise Interrupted
 
         t0 = time.perf_counter()
+        base = client.base if name == "final" and client.base is not None and client.base[0] == version else None
         try:
-            frame = self.renderer.render(scene, passes=("RGBA",), progress=None if name == "coarse" else progress,
-                                         times=times)
+            if base is not None:  # the full picture is there: show the final's rows as they come
+                frame = self._render_in_strips(client, scene, times, version, base[1], progress)
+            else:
+                frame = self.renderer.render(scene, passes=("RGBA",),
+                                             progress=None if name == "coarse" else progress, times=times)
         except Interrupted:
             return
         except ClboxError as err:
@@ -257,6 +266,8 @@ class LiveView:
                 self._compiles.pop(structure, None)
         self._built.add(structure)
         wall = time.perf_counter() - t0
+        if name == "full":
+            client.base = (version, frame.passes["RGBA"])
         if name != "final" and not new:  # a first launch includes PoCL's work-group compile
             self.throughput.add(w * h, frame.seconds)
         if name != "coarse" and self.studio.version != version:
@@ -284,6 +295,56 @@ class LiveView:
             client.inflight += 1
             client.max_inflight = max(client.max_inflight, client.inflight)
             header["inflight"] = client.inflight
+        client.send(Picture(header, data).message())
+
+    def _render_in_strips(self, client: Client, scene, times, version: int, base, progress):
+        """The final picture as rows of STRIP_ROWS rendered one after another (regions render the whole
+        frame's bits, and denoising and bloom run once on the stitched frame, as a tiled still's job does),
+        each finished row shown over the one-sample picture every REFINE_SECONDS: a final that takes
+        seconds (many samples, adaptive) shows its progress."""
+        from types import SimpleNamespace
+
+        from ..engine.finish import finish_passes
+        from ..engine.finish import wanted as finish_wanted
+        from ..farm.tiles import stitch
+
+        W, H = int(scene.render.width), int(scene.render.height)
+        regions = [(0, y0, W, min(STRIP_ROWS, H - y0)) for y0 in range(0, H, STRIP_ROWS)]
+        parts, seconds, shown_at = [], 0.0, time.perf_counter()
+        preview = np.array(base, dtype=np.float32, copy=True)
+        for k, region in enumerate(regions):
+            progress(k, len(regions))
+            f = self.renderer.render(scene, passes=("RGBA",), progress=progress, region=region, times=times)
+            parts.append((region, f.passes))
+            seconds += f.seconds
+            _, y0, _, h = region
+            preview[y0:y0 + h] = f.passes["RGBA"]
+            if time.perf_counter() - shown_at >= REFINE_SECONDS and k + 1 < len(regions) and not client.inflight:
+                shown_at = time.perf_counter()
+                self._send(client, "refining", version, preview, "jpeg", 70, f.seconds,
+                           f"{scene.render.aa}x{scene.render.aa}, rows {y0 + h}/{H}", W, H)
+        image = stitch(W, H, parts)
+        if len(regions) > 1 and finish_wanted(scene):
+            image = finish_passes(scene, image, ("RGBA",))
+        return SimpleNamespace(passes=image, seconds=seconds)
+
+    def _send(self, client: Client, stage: str, version: int, rgba, fmt: str, quality: int, kernel_s: float,
+              samples: str, w: int, h: int) -> None:
+        """A picture that is not a stage of its own (a refining final's rows so far): sent when the page
+        has none in flight, never held."""
+        from ..output.images import encode_picture
+
+        data = encode_picture(rgba, fmt, quality)
+        with self._cv:
+            if client.inflight:
+                return
+            client.seq += 1
+            client.inflight += 1
+            client.max_inflight = max(client.max_inflight, client.inflight)
+            header = {"type": "frame", "seq": client.seq, "version": version, "stage": stage, "width": w,
+                      "height": h, "format": fmt, "kernel_ms": round(kernel_s * 1000, 1), "render_ms": 0.0,
+                      "encode_ms": 0.0, "samples": samples, "frame": self.studio.session.frame,
+                      "compiled": False, "inflight": client.inflight}
         client.send(Picture(header, data).message())
 
     def _compiled_elsewhere(self, client: Client, structure, scene, version: int) -> bool:
