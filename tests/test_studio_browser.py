@@ -432,3 +432,46 @@ def test_pages_json_messages_that_are_bad_get_errors_not_tracebacks(browser, ser
     assert "Traceback" not in text
     assert "unknown message type 'frobnicate'" in text
     assert not (workdir.parent / "etc").exists()
+
+
+def test_a_message_over_the_size_limit_closes_the_socket(serve, workdir):
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    import aiohttp
+
+    from clbox.studio.server import MAX_MESSAGE
+
+    s = serve(workdir / "paper" / "fig3d.toml")
+    port = s.server.port
+
+    async def send(size: int):
+        async with aiohttp.ClientSession(cookies={f"clbox_studio_token_{port}": s.server.token}) as session:
+            async with session.ws_connect(f"ws://127.0.0.1:{port}/ws", headers={"Origin": f"http://127.0.0.1:{port}"},
+                                          max_msg_size=0) as ws:
+                text = json.dumps({"type": "check_shape", "key": "fractal.shape", "text": "cube(2)" + " " * size})
+                await ws.send_str(text)
+                while True:
+                    m = await ws.receive(timeout=30)
+                    if m.type == aiohttp.WSMsgType.TEXT and json.loads(m.data).get("type") == "shape_check":
+                        return "answered"
+                    if m.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED, aiohttp.WSMsgType.CLOSING):
+                        return f"closed {ws.close_code}"
+
+    with ThreadPoolExecutor(1) as pool:
+        assert pool.submit(asyncio.run, send(1000)).result() == "answered"
+        assert pool.submit(asyncio.run, send(MAX_MESSAGE + 10)).result() == "closed 1009"  # message too big
+
+
+def test_play_previews_the_frames_at_the_coarse_size(browser, serve, workdir):
+    s = serve(workdir / "cube_rotation.toml")
+    page = _open(browser, s)
+    _settled(page)
+    page.locator("#play").click()
+    page.wait_for_function("() => clboxStudio.state.frame >= 5", timeout=60_000)
+    page.locator("#play").click()
+    stages = page.evaluate("() => clboxStudio.log.slice(-5).map(e => e.stage)")
+    assert "coarse" in stages
+    frame = page.evaluate("() => clboxStudio.state.frame")
+    _settled(page)  # stopped: the frame settles to its final picture
+    assert page.evaluate("() => clboxStudio.header.frame") == page.evaluate("() => clboxStudio.state.frame") >= frame
