@@ -419,12 +419,15 @@ def _make_executor(ctx, executor, workers, scheduler):
               help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
 @click.option("--tiles", default=None, metavar="WxH",
               help="Split the image into W columns x H rows of tiles rendered as tasks and stitched (seam-free).")
+@click.option("--stream-rows", type=click.IntRange(1, 65536), default=None, metavar="N",
+              help="Render and write the still in strips of N rows (EXR, PNG, TIFF: the same file). A still too "
+                   "large for memory streams by itself.")
 @_farm_options
 @_WAIT
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, display, ocio, from_file, bits, tiles,
-           executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
+           stream_rows, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -442,7 +445,8 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
         result = render_still(scene, output, overrides=overrides, from_file=from_file, settings=_settings(ctx),
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
-                              max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting())
+                              max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting(),
+                              stream_rows=stream_rows)
     finally:
         if ex is not None:
             ex.close()

@@ -23,13 +23,14 @@ def _limit_address_space():
 
 
 def test_a_poster_larger_than_memory_is_refused_with_numbers(tmp_path):
-    out = tmp_path / "huge.exr"
+    # EXR, PNG and TIFF posters stream in strips (tests/test_streamed_still.py); a JPEG is encoded whole
+    out = tmp_path / "huge.jpg"
     proc = subprocess.run([sys.executable, "-m", "clbox", "render", str(ROOT / "animations/paper/fig3d.toml"),
                            "-o", str(out), "--size", "40000x40000", "-q"], capture_output=True, text=True,
                           timeout=300, preexec_fn=_limit_address_space, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr and "Unable to allocate" not in proc.stderr
-    assert f"error: {out}: a 40000x40000 EXR render needs about " in proc.stderr
+    assert f"error: {out}: a 40000x40000 JPEG render needs about " in proc.stderr
     assert "this process can use about" in proc.stderr and "--size" in proc.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
 

@@ -195,6 +195,7 @@ class MemoryEstimate:
     tiles: int  # device buffers + host tiles
     writer: int  # the writer's arrays, the encoded file in memory, OIIO's allowance
     file: int  # of which the encoded file (uncompressed bound)
+    rows: int | None = None  # streamed: the rows of one strip (the passes and the writer hold one strip)
 
     @property
     def peak(self) -> int:
@@ -207,7 +208,8 @@ class MemoryEstimate:
 
     @property
     def label(self) -> str:
-        return f"{self.width}x{self.height} {self.fmt.upper()}{' tiled' if self.tiled else ''}"
+        how = " tiled" if self.tiled else f" streamed in strips of {self.rows} rows" if self.rows else ""
+        return f"{self.width}x{self.height} {self.fmt.upper()}{how}"
 
     def parts(self) -> str:
         return f"passes {human(self.engine)}, tile buffers {human(self.tiles)}, writer {human(self.writer)}"
@@ -244,6 +246,34 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
         pixels, file = px * 4 * bits // 8 + strip * STRIP_BYTES, px * 4 * bits // 8
     return MemoryEstimate(width, height, dim, fmt, bits, passes, tiled, in_flight, engine, tiles,
                           pixels + file + OIIO_ALLOWANCE, file)
+
+
+STREAM_STRIP_BYTES = 256 * MiB  # a streamed still's passes a strip: launches stay long, memory stays small
+
+
+def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | None = None, fmt: str = "exr",
+                    bits: int | None = None, rows: int | None = None) -> MemoryEstimate:
+    """The memory of a still rendered and written in strips of ``rows`` rows (default: as many as
+    STREAM_STRIP_BYTES of passes hold): a strip's passes, its tile buffers, and the writer's strip (the file
+    goes to disk as it is encoded). EXR, PNG and TIFF stream; JPEG does not (render_memory)."""
+    whole = render_memory(width, height, dim, passes, fmt, bits)
+    if whole.fmt == "jpeg":
+        raise ValueError("a JPEG is not written in strips")
+    width, height = int(width), int(height)
+    ch = sum(PASS_CHANNELS[p] for p in whole.passes)
+    if rows is None:
+        rows = STREAM_STRIP_BYTES // max(1, width * ch * 4)
+    rows = max(1, min(int(rows), height))
+    px = width * rows
+    engine = px * ch * 4
+    tiles = 2 * min(TILE[0], width) * min(TILE[1], rows) * ch * 4
+    if whole.fmt == "exr":
+        pixels = px * ch * 4
+    else:
+        strip = min(rows, max(1, STRIP_PIXELS // max(width, 1))) * width
+        pixels = px * 4 * whole.bits // 8 + strip * STRIP_BYTES
+    return MemoryEstimate(width, height, dim, whole.fmt, whole.bits, whole.passes, False, 1, engine, tiles,
+                          pixels + OIIO_ALLOWANCE, 0, rows)
 
 
 def _read(path) -> str | None:

@@ -94,13 +94,16 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
                  settings: Settings | None = None, bits: int | None = None, progress: bool = True, renderer=None,
                  tiles: tuple[int, int] | str | None = None, executor=None, chunk: int = 1,
                  retries: int | None = None, max_worker_failures: int | None = None, lock: bool = True,
-                 wait: bool = False, on_wait=None, command: str | None = None) -> dict:
+                 wait: bool = False, on_wait=None, command: str | None = None, stream_rows: int | None = None) -> dict:
     """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary.
 
     The output file is locked first (``out/.pic.png.clbox-lock``; OutputLocked names the holder, or
     ``wait`` for it) and released once written. With ``tiles`` (columns, rows) or an ``executor``,
     the image is split into tiles rendered as tasks (on the executor; default: this process) and
-    stitched: the result is the untiled render's bytes."""
+    stitched: the result is the untiled render's bytes. A still whose whole frame does not fit in the memory
+    this process may use is streamed: rendered in strips of rows written to the file as they finish (EXR,
+    PNG, TIFF: the same bytes as the whole frame's); ``stream_rows`` (--stream-rows) streams in strips of that
+    many rows whatever the memory."""
     from ..scene.loader import load_scene
     from ..scene.model import scene_hash
 
@@ -119,10 +122,9 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     from ..output import check_output
 
     fmt = check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
-    from .preflight import check_memory, render_memory
-
-    check_memory(render_memory(int(scene.render.width), int(scene.render.height), int(scene.fractal.dim), None,
-                               fmt, bits, tiled=tiles is not None), what=str(output))  # before it is too late
+    stream = _memory_plan(scene, fmt, bits, tiles is not None or executor is not None, stream_rows, str(output))
+    if stream is not None:
+        _check_space(stream, output)
     if tiles is not None:
         from ..farm.tiles import tile_grid
 
@@ -137,13 +139,19 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
         held = OutputLock(output, kind="file", job=scene_hash(scene)[:12],
                           command=command or " ".join(sys.argv)).acquire(wait=wait, on_wait=on_wait)
     try:
-        result = _render(scene, output, bits=bits, settings=settings, progress=progress, renderer=renderer,
-                         tiles=tiles, executor=executor, chunk=chunk, retries=retries,
-                         max_worker_failures=max_worker_failures, times=times)
+        if stream is not None:
+            result = _render_streamed(scene, output, stream, bits=bits, settings=settings, progress=progress,
+                                      renderer=renderer, times=times)
+        else:
+            result = _render(scene, output, bits=bits, settings=settings, progress=progress, renderer=renderer,
+                             tiles=tiles, executor=executor, chunk=chunk, retries=retries,
+                             max_worker_failures=max_worker_failures, times=times)
     finally:
         if held is not None:
             held.release()
     result["took_over"] = held.took_over if held is not None else None
+    if "notes_streamed" in result:
+        notes.append(result.pop("notes_streamed"))
     result["notes"] = notes
     return result
 
@@ -157,6 +165,97 @@ def _times_of(path: Path, overrides) -> list | None:
     if times and overrides:
         times = [scene_from_text(dump_scene_toml(t), f"{path} (metadata)", list(overrides)) for t in times]
     return times
+
+
+def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, what: str):
+    """None (render the whole frame) or the streamed estimate to render by, checked against the memory
+    this process may use before anything renders; a whole frame that does not fit streams where it can,
+    and the refusal says why where it cannot (JPEG, tiles, a finishing step that needs the whole frame)."""
+    from ..engine.finish import wanted as finish_wanted
+    from .preflight import NotEnoughMemory, check_memory, human, render_memory, streamed_memory
+
+    W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
+    if stream_rows is None:
+        whole = render_memory(W, H, dim, None, fmt, bits, tiled=tiled)
+        try:
+            check_memory(whole, what=what)
+            return None
+        except NotEnoughMemory as refusal:
+            if tiled or fmt == "jpeg":
+                raise
+            streamed = streamed_memory(W, H, dim, None, fmt, bits)
+            try:
+                check_memory(streamed, what=what)
+            except NotEnoughMemory:
+                raise refusal from None
+            if finish_wanted(scene):
+                keys = " and ".join(k for k, on in (("render.denoise", scene.render.denoise),
+                                                    ("shading.bloom", scene.shading.bloom > 0)) if on)
+                raise NotEnoughMemory(
+                    f"{what}: the whole {W}x{H} frame does not fit ({human(whole.peak)}), and {keys} needs the "
+                    f"whole frame: a poster streamed in strips ({human(streamed.peak)}) cannot have it yet. Turn "
+                    f"{keys} off to stream it, or render a smaller size") from None
+            return streamed
+    if tiled:
+        raise ClboxError(f"{what}: --stream-rows streams a still rendered here; tiles (--tiles, a farm) are "
+                         f"stitched whole: give one or the other")
+    if fmt == "jpeg":
+        raise ClboxError(f"{what}: a streamed still is written as EXR, PNG or TIFF, not JPEG")
+    if finish_wanted(scene):
+        raise ClboxError(f"{what}: denoising and bloom need the whole frame: a streamed still cannot have them")
+    streamed = streamed_memory(W, H, dim, None, fmt, bits, stream_rows)
+    check_memory(streamed, what=what)
+    return streamed
+
+
+def _check_space(plan, output: Path) -> None:
+    """A streamed poster's file goes to disk as it is encoded, for as long as the render takes: refuse at
+    once when even its bound (uncompressed) could exceed the free space, rather than fill the disk."""
+    from .preflight import NotEnoughMemory, free_space, human, render_memory
+
+    bound = render_memory(plan.width, plan.height, plan.dim, plan.passes, plan.fmt, plan.bits).file
+    free = free_space(output.parent)
+    if bound > free:
+        advice = ("write a PNG or TIFF (the picture only)" if plan.fmt == "exr" else "render a smaller size")
+        raise NotEnoughMemory(
+            f"{output}: a {plan.width}x{plan.height} {plan.fmt.upper()} with {', '.join(plan.passes)} may need up to "
+            f"{human(bound)} on disk (uncompressed bound) and {output.parent} has {human(free)} free: {advice}, "
+            f"or free space")
+
+
+def _render_streamed(scene, output: Path, plan, *, bits, settings, progress, renderer, times=None) -> dict:
+    """The still in strips of rows, each written to the file as it finishes (regions render the whole
+    frame's bits; the display view is per pixel): memory is a strip's, not the frame's."""
+    import resource
+
+    from ..engine import Renderer
+    from ..engine.camera_space import exr_header
+    from ..output.images import StreamedImage
+    from .preflight import human
+
+    passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
+    renderer = renderer or Renderer(settings=settings)
+    W, H, rows = int(scene.render.width), int(scene.render.height), int(plan.rows)
+    ep, _ = renderer.program(scene)
+    bar = _LateProgress(progress)
+    regions = [(0, y0, W, min(rows, H - y0)) for y0 in range(0, H, rows)]
+    t0, seconds = time.perf_counter(), 0.0
+    try:
+        with StreamedImage(output, W, H, still_metadata(scene, ep.kernel_hash, times), bits=bits,
+                           header=exr_header(scene)) as image:
+            for k, region in enumerate(regions):
+                frame = renderer.render(scene, passes=passes, region=region, times=times)
+                seconds += frame.seconds
+                image.write(region[1], frame.passes)
+                bar(k + 1, len(regions))
+    finally:
+        bar.close()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return {"path": output, "seconds": time.perf_counter() - t0, "width": W, "height": H,
+            "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": ep.kernel_hash,
+            "streamed": {"rows": rows, "strips": len(regions), "estimate": plan.peak, "peak_rss": peak},
+            "notes_streamed": f"streamed in {len(regions)} strips of {rows} rows (estimated peak "
+                              f"{human(plan.peak)}; this process's peak RSS {human(peak)})"}
 
 
 def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,

@@ -727,3 +727,138 @@ def encode_picture(rgba: np.ndarray, fmt: str = "png", quality: int = 70) -> byt
         path = Path(folder) / f"picture.{'jpg' if fmt == 'jpeg' else 'png'}"
         _encode(path, str(path), spec, pixels)
         return path.read_bytes()
+
+
+# ------------------------------------------------------------------------------- streamed writing
+
+class StreamedImage:
+    """One image file written strip by strip, top to bottom, as a poster's strips finish rendering:
+    memory is a strip's pixels, not the frame's. The file is what ``write_image`` writes for the whole
+    frame's passes (the same spec, metadata and scanlines; a test compares the bytes), under a temporary
+    name until ``close`` renames it into place; ``abort`` (or an exception in a ``with``) leaves nothing.
+
+        with StreamedImage(path, width, height, metadata, bits=8) as image:
+            for y0 in range(0, height, rows):
+                image.write(y0, passes_of_rows(y0, rows))      # {"RGBA": (rows, width, 4), ...}
+    """
+
+    def __init__(self, path, width: int, height: int, metadata: Mapping | None = None, *, bits: int | None = None,
+                 compression: str | None = None, header: Mapping[str, tuple[str, Any]] | None = None):
+        self.path = Path(path)
+        self.fmt = _format_of(self.path)
+        if self.fmt == "jpeg":  # libjpeg's whole-image writer: a JPEG is not written in strips here
+            raise RenderError(f"{self.path}: a streamed still is written as EXR, PNG or TIFF, not JPEG")
+        self.width, self.height = int(width), int(height)
+        self.args = (metadata, bits, compression, header)
+        self.next_row = 0
+        self._out: Any = None
+        self._tmp: Path | None = None
+        self._target = ""
+
+    def __enter__(self) -> "StreamedImage":
+        return self
+
+    def __exit__(self, kind, value, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+    def _open(self, spec) -> None:
+        io = _require_oiio()
+        _check_folder(self.path)
+        try:
+            fd, name = tempfile.mkstemp(prefix=f".{self.path.stem}.tmp-", suffix=self.path.suffix,
+                                        dir=self.path.parent)
+        except OSError as exc:
+            raise RenderError(f"{self.path}: cannot create a file in {self.path.parent}: "
+                              f"{_describe_oserror(exc)}") from exc
+        os.close(fd)
+        self._tmp = Path(name)
+        # Straight into the file (a poster's encoded bytes can be GiB: not kept in memory, as write_image
+        # keeps a frame's); OIIO's buffered writes ignore a full disk, so close() reads the last row back.
+        self._target = str(self._tmp)
+        out = io.ImageOutput.create(str(self._tmp))
+        if out is None:
+            raise RenderError(f"{self.path}: OpenImageIO has no writer for this file: {_oiio_error()}")
+        spec.height = spec.full_height = self.height
+        if not out.open(self._target, spec):
+            raise RenderError(f"{self.path}: could not open for writing: {_oiio_error(out)}")
+        self._out = out
+
+    def write(self, y0: int, passes: Mapping[str, np.ndarray]) -> None:
+        """The next rows (from ``y0``, which must follow the last strip): each pass (rows, width, ...)."""
+        if y0 != self.next_row:
+            raise RenderError(f"{self.path}: strips are written top to bottom: expected row {self.next_row}, "
+                              f"got {y0}")
+        rgba = passes.get("RGBA")
+        if rgba is None or rgba.shape[1] != self.width or y0 + rgba.shape[0] > self.height:
+            raise RenderError(f"{self.path}: a strip must be RGBA rows of width {self.width} within "
+                              f"{self.height} rows")
+        spec, pixels = _build(self.path, self.fmt, passes, *self.args)
+        try:
+            if self._out is None:
+                self._open(spec)
+            out = self._out
+            if isinstance(pixels, _IntegerPixels):
+                for a, b, strip in pixels.strips():
+                    if not out.write_scanlines(y0 + a, y0 + b, 0, strip):
+                        raise RenderError(f"could not write pixels: {_oiio_error(out)}")
+            elif not out.write_scanlines(y0, y0 + rgba.shape[0], 0, pixels):
+                raise RenderError(f"could not write pixels: {_oiio_error(out)}")
+        except BaseException as exc:
+            self.abort()
+            if isinstance(exc, RenderError) and not str(exc).startswith(str(self.path)):
+                raise RenderError(f"{self.path}: {exc}") from exc
+            raise
+        self.next_row = y0 + rgba.shape[0]
+
+    def close(self) -> Path:
+        """Finish the file and put it in place (all rows must have been written)."""
+        if self.next_row != self.height or self._out is None or self._tmp is None:
+            self.abort()
+            raise RenderError(f"{self.path}: only {self.next_row} of {self.height} rows were written; nothing "
+                              f"was kept")
+        out, self._out = self._out, None
+        try:
+            if not out.close():
+                raise RenderError(f"{self.path}: could not finish writing: {_oiio_error(out)}")
+            _fsync_file(self._tmp)
+            self._check_complete(self._tmp)
+            make_public(self._tmp)
+            os.replace(self._tmp, self.path)
+        except BaseException as exc:
+            self.abort()
+            if isinstance(exc, OSError):
+                raise RenderError(f"{self.path}: could not write: {_describe_oserror(exc)}") from exc
+            raise
+        self._tmp = None
+        _fsync_dir(self.path.parent)
+        return self.path
+
+    def _check_complete(self, tmp: Path) -> None:
+        """The written file reads back to its last row (a full disk leaves a truncated file that OIIO's
+        writer reported as written)."""
+        inp = _open(tmp)
+        try:
+            spec = inp.spec()
+            last = inp.read_scanline(spec.height - 1, 0, "uint8") if spec.height == self.height else None
+        finally:
+            inp.close()
+        if last is None:
+            raise RenderError(f"{self.path}: the file written is incomplete (a full disk?): {_oiio_error(inp)}")
+
+    def abort(self) -> None:
+        """Drop the file being written: the final name is never touched."""
+        if self._out is not None:
+            out, self._out = self._out, None
+            try:
+                out.close()
+            except Exception:  # pragma: no cover - the file is dropped anyway
+                pass
+        if self._tmp is not None:
+            try:
+                self._tmp.unlink()
+            except OSError:
+                pass
+            self._tmp = None

@@ -1,0 +1,92 @@
+"""Posters in bounded memory: a still too big for memory renders in strips written as they finish
+(EXR with every pass, PNG, TIFF), byte for byte the file of the whole frame, and the preflight plans it."""
+from __future__ import annotations
+
+import filecmp
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clbox.errors import ClboxError, RenderError
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG1A = ROOT / "animations" / "paper" / "fig1a.toml"
+SMALL = ["render.width=120", "render.height=76"]
+
+
+@pytest.mark.parametrize("ext", [".png", ".tif", ".exr"])
+@pytest.mark.parametrize("extra", [[], ["render.aa=2"], ["output.view=ACES 2.0 - SDR 100 nits (Rec.709)"],
+                                   ["camera.stereo=over-under", "camera.eye_separation=0.05"]])
+def test_a_streamed_still_is_the_whole_stills_file(tmp_path, renderer, ext, extra):
+    from clbox.jobs.still import render_still
+
+    sets = SMALL + extra
+    whole = render_still(FIG1A, tmp_path / f"whole{ext}", overrides=sets, progress=False, renderer=renderer)
+    strips = render_still(FIG1A, tmp_path / f"strips{ext}", overrides=sets, progress=False, renderer=renderer,
+                          stream_rows=17)
+    assert filecmp.cmp(whole["path"], strips["path"], shallow=False)
+    assert strips["streamed"]["strips"] == 5 and "streamed in 5 strips of 17 rows" in strips["notes"][-1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"whole{ext}", f"strips{ext}"])  # no temp left
+
+
+def test_strips_must_come_in_order_and_all_of_them(tmp_path):
+    from clbox.output.images import StreamedImage
+
+    rgba = np.ones((10, 8, 4), np.float32)
+    with pytest.raises(RenderError, match="top to bottom: expected row 0, got 5"):
+        with StreamedImage(tmp_path / "x.png", 8, 10) as im:
+            im.write(5, {"RGBA": rgba[:5]})
+    with pytest.raises(RenderError, match="only 5 of 10 rows were written; nothing was kept"):
+        with StreamedImage(tmp_path / "x.png", 8, 10) as im:
+            im.write(0, {"RGBA": rgba[:5]})
+    with pytest.raises(RenderError, match="not JPEG"):
+        StreamedImage(tmp_path / "x.jpg", 8, 10)
+    assert list(tmp_path.iterdir()) == []  # nothing half-written
+
+
+def test_the_preflight_streams_what_does_not_fit_whole_and_says_why_it_cannot(tmp_path, monkeypatch):
+    from clbox.jobs import preflight
+    from clbox.jobs.still import _memory_plan
+    from clbox.scene.loader import load_scene
+
+    scene = load_scene(FIG1A, ["render.width=20000", "render.height=12000"])
+    whole = preflight.render_memory(20000, 12000, 3, None, "png", 8)
+    streamed = preflight.streamed_memory(20000, 12000, 3, None, "png", 8)
+    assert streamed.peak < whole.peak / 10 and streamed.rows and streamed.rows < 12000
+    monkeypatch.setattr(preflight, "available_memory", lambda: 3 << 30)
+    plan = _memory_plan(scene, "png", None, False, None, "poster.png")
+    assert plan is not None and plan.rows == streamed.rows
+    assert _memory_plan(load_scene(FIG1A, SMALL), "png", None, False, None, "small.png") is None  # fits whole
+    bloom = load_scene(FIG1A, ["render.width=20000", "render.height=12000", "shading.bloom=0.5"])
+    with pytest.raises(preflight.NotEnoughMemory, match=r"shading.bloom needs the whole frame.*Turn shading.bloom off"):
+        _memory_plan(bloom, "png", None, False, None, "poster.png")
+    with pytest.raises(preflight.NotEnoughMemory):  # JPEG does not stream: the refusal of the whole frame
+        _memory_plan(scene, "jpeg", None, False, None, "poster.jpg")
+    with pytest.raises(ClboxError, match="cannot have them"):
+        _memory_plan(load_scene(FIG1A, SMALL + ["render.denoise=true"]), "png", None, False, 8, "x.png")
+
+
+def test_a_streamed_poster_that_could_fill_the_disk_is_refused_at_once(tmp_path, monkeypatch):
+    from clbox.jobs import preflight
+    from clbox.jobs.still import render_still
+
+    monkeypatch.setattr(preflight, "free_space", lambda path: 50 << 20)  # 50 MiB free
+    with pytest.raises(preflight.NotEnoughMemory, match=r"may need up to .* on disk .* has 50.0 MiB free: write a PNG"):
+        render_still(FIG1A, tmp_path / "big.exr", overrides=["render.width=2000", "render.height=1200"],
+                     progress=False, stream_rows=100)
+    assert list(tmp_path.iterdir()) == []  # refused before anything was written or locked
+
+
+def test_the_cli_streams_and_says_so(tmp_path):
+    from click.testing import CliRunner
+
+    from clbox.cli import cli
+
+    out = tmp_path / "s.png"
+    r = CliRunner().invoke(cli, ["render", str(FIG1A), "--size", "96x60", "--stream-rows", "16", "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "note: streamed in 4 strips of 16 rows" in r.output and out.is_file()
+    r = CliRunner().invoke(cli, ["render", str(FIG1A), "--size", "96x60", "--stream-rows", "16", "--tiles", "2x2",
+                                 "-o", str(out), "-q"])
+    assert r.exit_code == 1 and "give one or the other" in r.output
