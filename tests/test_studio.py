@@ -429,3 +429,38 @@ def test_a_final_rendered_in_strips_is_the_whole_renders_picture(studio, sets):
                                                                    lambda d, n: None)).result()
     whole = studio.live.submit(lambda: studio.renderer.render(scene, passes=("RGBA",))).result()
     assert np.array_equal(got.passes["RGBA"], whole.passes["RGBA"])
+
+
+@pytest.mark.slow
+def test_render_animation_goes_to_the_executor_the_studio_was_given(files):
+    """clbox studio --executor/--workers/--scheduler: the frames go to that executor (here the serial one,
+    through the same path a Dask cluster takes), and the whole animation gets its video."""
+    import time
+
+    from clbox.farm import make_executor
+    from clbox.studio.studio import Studio
+
+    made = []
+
+    def executor():
+        if not made:
+            made.append(make_executor("serial"))
+        return made[0]
+
+    st = Studio(files / "cube_rotation.toml", job_executor=executor)
+    st.live.start()
+    try:
+        c = _client()
+        for k, v in (("render.width", "32"), ("render.height", "18"), ("render.aa", "1"), ("render.shutter", "0.0")):
+            st.handle({"type": "set", "key": k, "value": v}, c)
+        st.handle({"type": "save"}, c)
+        assert st.handle({"type": "render", "what": "animation"}, c)[0]["type"] == "job"
+        deadline = time.monotonic() + 300
+        while st.job.get("running") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not st.job.get("error"), st.job
+        out = files / "renders" / "cube_rotation"
+        assert made and len(list(out.glob("frame.*.png"))) == 48
+        assert (out / "cube_rotation.mp4").is_file() and st.job["video"].endswith("cube_rotation.mp4")
+    finally:
+        st.live.stop()
