@@ -383,10 +383,19 @@ def test_an_animation_shows_its_camera_path_over_the_view(files):
     assert all(-1.0 < x < 2.0 and -1.0 < y < 2.0 for x, y in path)
 
 
-@pytest.mark.slow
-def test_render_frame_runs_the_animate_job_into_renders_beside_the_file(files):
+def _run_to_the_end(st, client, what: str, seconds: float = 300) -> None:
+    """Start a render job from the page's message and wait for it; it must end without an error."""
     import time
 
+    assert st.handle({"type": "render", "what": what}, client)[0]["type"] == "job"
+    deadline = time.monotonic() + seconds
+    while st.job.get("running") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not st.job.get("running") and not st.job.get("error"), st.job
+
+
+@pytest.mark.slow
+def test_render_frame_runs_the_animate_job_into_renders_beside_the_file(files):
     from clbox.studio.studio import Studio
 
     st = Studio(files / "cube_rotation.toml")
@@ -399,11 +408,7 @@ def test_render_frame_runs_the_animate_job_into_renders_beside_the_file(files):
         assert refused["type"] == "error" and refused["message"].startswith("save first")
         st.handle({"type": "save"}, c)
         st.handle({"type": "frame", "frame": 5}, c)
-        assert st.handle({"type": "render", "what": "frame"}, c)[0]["type"] == "job"
-        deadline = time.monotonic() + 120
-        while st.job.get("running") and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not st.job.get("error"), st.job
+        _run_to_the_end(st, c, "frame")
         out = files / "renders" / "cube_rotation"
         assert (out / "frame.0005.png").is_file() and (out / "manifest.json").is_file()
         assert not (out / "frame.0004.png").exists()
@@ -435,8 +440,6 @@ def test_a_final_rendered_in_strips_is_the_whole_renders_picture(studio, sets):
 def test_render_animation_goes_to_the_executor_the_studio_was_given(files):
     """clbox studio --executor/--workers/--scheduler: the frames go to that executor (here the serial one,
     through the same path a Dask cluster takes), and the whole animation gets its video."""
-    import time
-
     from clbox.farm import make_executor
     from clbox.studio.studio import Studio
 
@@ -454,11 +457,7 @@ def test_render_animation_goes_to_the_executor_the_studio_was_given(files):
         for k, v in (("render.width", "32"), ("render.height", "18"), ("render.aa", "1"), ("render.shutter", "0.0")):
             st.handle({"type": "set", "key": k, "value": v}, c)
         st.handle({"type": "save"}, c)
-        assert st.handle({"type": "render", "what": "animation"}, c)[0]["type"] == "job"
-        deadline = time.monotonic() + 300
-        while st.job.get("running") and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not st.job.get("error"), st.job
+        _run_to_the_end(st, c, "animation")
         out = files / "renders" / "cube_rotation"
         assert made and len(list(out.glob("frame.*.png"))) == 48
         assert (out / "cube_rotation.mp4").is_file() and st.job["video"].endswith("cube_rotation.mp4")
