@@ -419,6 +419,8 @@ def _make_executor(ctx, executor, workers, scheduler):
               help="Bit depth (PNG/TIFF 8|16, EXR 16|32).")
 @click.option("--tiles", default=None, metavar="WxH",
               help="Split the image into W columns x H rows of tiles rendered as tasks and stitched (seam-free).")
+@click.option("--passes", "pass_names", default=None, metavar="LIST",
+              help="An EXR's passes, comma-separated (RGBA,Z,N,...; default: every pass). RGBA is always written.")
 @click.option("--stream-rows", type=click.IntRange(1, 65536), default=None, metavar="N",
               help="Render and write the still in strips of N rows (EXR, PNG, TIFF: the same file). A still too "
                    "large for memory streams by itself.")
@@ -427,7 +429,7 @@ def _make_executor(ctx, executor, workers, scheduler):
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, display, ocio, from_file, bits, tiles,
-           stream_rows, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
+           pass_names, stream_rows, executor, workers, scheduler, chunk, retries, max_worker_failures, wait, quiet):
     """Render one frame of SCENE (a TOML scene file) to an image with its passes and provenance.
 
     With --tiles (and optionally a farm executor) the image is rendered as tile tasks and stitched."""
@@ -446,7 +448,7 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
                               bits=int(bits) if bits else None, progress=not quiet, tiles=grid,
                               executor=ex if farm else None, chunk=chunk, retries=retries,
                               max_worker_failures=max_worker_failures, wait=wait, on_wait=_Waiting(),
-                              stream_rows=stream_rows)
+                              stream_rows=stream_rows, passes=tuple(pass_names.split(",")) if pass_names else None)
     finally:
         if ex is not None:
             ex.close()

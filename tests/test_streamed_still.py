@@ -90,3 +90,19 @@ def test_the_cli_streams_and_says_so(tmp_path):
     r = CliRunner().invoke(cli, ["render", str(FIG1A), "--size", "96x60", "--stream-rows", "16", "--tiles", "2x2",
                                  "-o", str(out), "-q"])
     assert r.exit_code == 1 and "give one or the other" in r.output
+
+
+def test_an_exr_still_writes_the_passes_asked_for(tmp_path, renderer):
+    from clbox.jobs.still import render_still
+    from clbox.output.images import read_image
+
+    out = render_still(FIG1A, tmp_path / "rz.exr", overrides=SMALL, progress=False, renderer=renderer,
+                       passes=("Z",))["path"]
+    assert set(read_image(out)) == {"RGBA", "Z"}
+    streamed = render_still(FIG1A, tmp_path / "rz_s.exr", overrides=SMALL, progress=False, renderer=renderer,
+                            passes=("Z",), stream_rows=20)["path"]
+    assert filecmp.cmp(out, streamed, shallow=False)
+    with pytest.raises(ClboxError, match=r"unknown pass 'depth' for a 3D scene; passes are RGBA, Z"):
+        render_still(FIG1A, tmp_path / "x.exr", overrides=SMALL, progress=False, passes=("depth",))
+    with pytest.raises(ClboxError, match="holds the picture only"):
+        render_still(FIG1A, tmp_path / "x.png", overrides=SMALL, progress=False, passes=("Z",))

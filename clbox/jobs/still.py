@@ -94,7 +94,8 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
                  settings: Settings | None = None, bits: int | None = None, progress: bool = True, renderer=None,
                  tiles: tuple[int, int] | str | None = None, executor=None, chunk: int = 1,
                  retries: int | None = None, max_worker_failures: int | None = None, lock: bool = True,
-                 wait: bool = False, on_wait=None, command: str | None = None, stream_rows: int | None = None) -> dict:
+                 wait: bool = False, on_wait=None, command: str | None = None, stream_rows: int | None = None,
+                 passes: tuple[str, ...] | None = None) -> dict:
     """Render a scene file (or re-render a clbox image) and write it atomically; returns a summary.
 
     The output file is locked first (``out/.pic.png.clbox-lock``; OutputLocked names the holder, or
@@ -103,7 +104,8 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     stitched: the result is the untiled render's bytes. A still whose whole frame does not fit in the memory
     this process may use is streamed: rendered in strips of rows written to the file as they finish (EXR,
     PNG, TIFF: the same bytes as the whole frame's); ``stream_rows`` (--stream-rows) streams in strips of that
-    many rows whatever the memory."""
+    many rows whatever the memory. ``passes`` (--passes): an EXR's passes (default: every one); other
+    formats hold the picture only."""
     from ..scene.loader import load_scene
     from ..scene.model import scene_hash
 
@@ -122,7 +124,9 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
     from ..output import check_output
 
     fmt = check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
-    stream = _memory_plan(scene, fmt, bits, tiles is not None or executor is not None, stream_rows, str(output))
+    passes = _still_passes(output, fmt, passes, scene)
+    stream = _memory_plan(scene, fmt, bits, tiles is not None or executor is not None, stream_rows, str(output),
+                          passes)
     if stream is not None:
         _check_space(stream, output)
     if tiles is not None:
@@ -140,11 +144,11 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
                           command=command or " ".join(sys.argv)).acquire(wait=wait, on_wait=on_wait)
     try:
         if stream is not None:
-            result = _render_streamed(scene, output, stream, bits=bits, settings=settings, progress=progress,
-                                      renderer=renderer, times=times)
+            result = _render_streamed(scene, output, stream, passes, bits=bits, settings=settings,
+                                      progress=progress, renderer=renderer, times=times)
         else:
-            result = _render(scene, output, bits=bits, settings=settings, progress=progress, renderer=renderer,
-                             tiles=tiles, executor=executor, chunk=chunk, retries=retries,
+            result = _render(scene, output, passes, bits=bits, settings=settings, progress=progress,
+                             renderer=renderer, tiles=tiles, executor=executor, chunk=chunk, retries=retries,
                              max_worker_failures=max_worker_failures, times=times)
     finally:
         if held is not None:
@@ -167,7 +171,28 @@ def _times_of(path: Path, overrides) -> list | None:
     return times
 
 
-def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, what: str):
+def _still_passes(output: Path, fmt: str, passes, scene) -> tuple[str, ...] | None:
+    """The passes a still renders: an EXR's (None: every one the render has; or those asked for, the
+    picture always), the picture alone for the other formats. Unknown names are an error naming the
+    valid ones."""
+    from ..engine.adaptive import SAMPLES_PASS
+    from ..engine.program import PASSES_2D, PASSES_3D
+
+    dim = int(scene.fractal.dim)
+    known = PASSES_2D if dim == 2 else PASSES_3D + ((SAMPLES_PASS,) if scene.render.noise > 0 else ())
+    if passes is None:
+        return None if fmt == "exr" else ("RGBA",)
+    asked = tuple(dict.fromkeys(p.strip() for p in passes if p.strip()))
+    unknown = [p for p in asked if p not in known]
+    if unknown:
+        raise ClboxError(f"--passes: unknown pass {unknown[0]!r} for a {dim}D scene; passes are {', '.join(known)}")
+    if fmt != "exr" and set(asked) - {"RGBA"}:
+        raise ClboxError(f"--passes: {output.suffix} holds the picture only (RGBA); passes go into an EXR")
+    return tuple(dict.fromkeys(("RGBA", *asked)))
+
+
+def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, what: str,
+                 passes: tuple[str, ...] | None = None):
     """None (render the whole frame) or the streamed estimate to render by, checked against the memory
     this process may use before anything renders; a whole frame that does not fit streams where it can,
     and the refusal says why where it cannot (JPEG, tiles, a finishing step that needs the whole frame)."""
@@ -176,14 +201,14 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
 
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     if stream_rows is None:
-        whole = render_memory(W, H, dim, None, fmt, bits, tiled=tiled)
+        whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled)
         try:
             check_memory(whole, what=what)
             return None
         except NotEnoughMemory as refusal:
             if tiled or fmt == "jpeg":
                 raise
-            streamed = streamed_memory(W, H, dim, None, fmt, bits)
+            streamed = streamed_memory(W, H, dim, passes, fmt, bits)
             try:
                 check_memory(streamed, what=what)
             except NotEnoughMemory:
@@ -203,7 +228,7 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
         raise ClboxError(f"{what}: a streamed still is written as EXR, PNG or TIFF, not JPEG")
     if finish_wanted(scene):
         raise ClboxError(f"{what}: denoising and bloom need the whole frame: a streamed still cannot have them")
-    streamed = streamed_memory(W, H, dim, None, fmt, bits, stream_rows)
+    streamed = streamed_memory(W, H, dim, passes, fmt, bits, stream_rows)
     check_memory(streamed, what=what)
     return streamed
 
@@ -223,7 +248,7 @@ def _check_space(plan, output: Path) -> None:
             f"or free space")
 
 
-def _render_streamed(scene, output: Path, plan, *, bits, settings, progress, renderer, times=None) -> dict:
+def _render_streamed(scene, output: Path, plan, passes, *, bits, settings, progress, renderer, times=None) -> dict:
     """The still in strips of rows, each written to the file as it finishes (regions render the whole
     frame's bits; the display view is per pixel): memory is a strip's, not the frame's."""
     import resource
@@ -233,7 +258,6 @@ def _render_streamed(scene, output: Path, plan, *, bits, settings, progress, ren
     from ..output.images import StreamedImage
     from .preflight import human
 
-    passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
     renderer = renderer or Renderer(settings=settings)
     W, H, rows = int(scene.render.width), int(scene.render.height), int(plan.rows)
     ep, _ = renderer.program(scene)
@@ -258,13 +282,12 @@ def _render_streamed(scene, output: Path, plan, *, bits, settings, progress, ren
                               f"{human(plan.peak)}; this process's peak RSS {human(peak)})"}
 
 
-def _render(scene, output: Path, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,
+def _render(scene, output: Path, passes, *, bits, settings, progress, renderer, tiles, executor, chunk, retries,
             max_worker_failures, times=None) -> dict:
     from ..engine import Renderer
     from ..engine.camera_space import exr_header
     from ..output import write_image
 
-    passes = None if output.suffix.lower() == ".exr" else ("RGBA",)
     if tiles is not None or executor is not None:
         return _render_tiled(scene, output, passes, tiles or (1, 1), executor=executor, settings=settings, bits=bits,
                              progress=progress, renderer=renderer, chunk=chunk, retries=retries,
