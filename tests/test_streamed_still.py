@@ -106,3 +106,33 @@ def test_an_exr_still_writes_the_passes_asked_for(tmp_path, renderer):
         render_still(FIG1A, tmp_path / "x.exr", overrides=SMALL, progress=False, passes=("depth",))
     with pytest.raises(ClboxError, match="holds the picture only"):
         render_still(FIG1A, tmp_path / "x.png", overrides=SMALL, progress=False, passes=("Z",))
+
+
+def test_a_poster_on_the_farm_is_the_whole_stills_file_and_resumes_its_missing_tiles(tmp_path, monkeypatch):
+    """Tile tasks kept on disk as they finish, the file written band by band: the same bytes; a run whose
+    tile failed keeps the others, and the same command then renders only the missing one."""
+    from clbox.farm import make_executor
+    from clbox.jobs.poster import store_folder
+    from clbox.jobs.still import render_still
+
+    sets = SMALL + ["render.aa=2"]
+    whole = render_still(FIG1A, tmp_path / "whole.exr", overrides=sets, progress=False)["path"]
+    out = tmp_path / "poster.exr"
+    monkeypatch.setenv("CLBOX_FARM_FAULT", "raise:2")  # tile 2 fails on every attempt
+    with pytest.raises(RenderError, match=r"1 of 4 tiles failed; the 3 finished are kept in .* renders only the rest"):
+        render_still(FIG1A, out, overrides=sets, progress=False, executor=make_executor("serial"), stream_rows=20,
+                     retries=0)
+    assert not out.exists() and len(list(store_folder(out).glob("*.done"))) == 3
+    monkeypatch.delenv("CLBOX_FARM_FAULT")
+    result = render_still(FIG1A, out, overrides=sets, progress=False, executor=make_executor("serial"),
+                          stream_rows=20)
+    assert (result["rendered"], result["kept"], result["tiles"]) == (1, 3, 4)
+    assert "a poster of 4 tiles (1 rendered, 3 kept from an earlier run)" in result["notes"][-1]
+    assert filecmp.cmp(whole, out, shallow=False)
+    assert not store_folder(out).exists()  # the kept tiles go once the file is written
+    # another scene's kept tiles are never used
+    store_folder(out).mkdir()
+    (store_folder(out) / "job.json").write_text('{"key": "another poster"}')
+    (store_folder(out) / "tile000000.done").write_text('["RGBA"]')
+    again = render_still(FIG1A, out, overrides=sets, progress=False, executor=make_executor("serial"), stream_rows=20)
+    assert (again["rendered"], again["kept"]) == (4, 0) and filecmp.cmp(whole, out, shallow=False)

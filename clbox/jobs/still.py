@@ -125,10 +125,10 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
 
     fmt = check_output(output, bits)  # a bad extension or bit depth fails before any folder or render
     passes = _still_passes(output, fmt, passes, scene)
-    stream = _memory_plan(scene, fmt, bits, tiles is not None or executor is not None, stream_rows, str(output),
-                          passes)
+    tiled = tiles is not None or executor is not None
+    stream = _memory_plan(scene, fmt, bits, tiled, stream_rows, str(output), passes, tiles)
     if stream is not None:
-        _check_space(stream, output)
+        _check_space(stream, output, tiled)
     if tiles is not None:
         from ..farm.tiles import tile_grid
 
@@ -143,7 +143,11 @@ def render_still(scene_path: Path | None, output: Path | None, *, overrides=(), 
         held = OutputLock(output, kind="file", job=scene_hash(scene)[:12],
                           command=command or " ".join(sys.argv)).acquire(wait=wait, on_wait=on_wait)
     try:
-        if stream is not None:
+        if stream is not None and tiled:
+            result = _render_poster(scene, output, stream, passes, tiles, bits=bits, settings=settings,
+                                    progress=progress, renderer=renderer, executor=executor, chunk=chunk,
+                                    retries=retries, max_worker_failures=max_worker_failures, times=times)
+        elif stream is not None:
             result = _render_streamed(scene, output, stream, passes, bits=bits, settings=settings,
                                       progress=progress, renderer=renderer, times=times)
         else:
@@ -192,10 +196,11 @@ def _still_passes(output: Path, fmt: str, passes, scene) -> tuple[str, ...] | No
 
 
 def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, what: str,
-                 passes: tuple[str, ...] | None = None):
+                 passes: tuple[str, ...] | None = None, tiles: tuple[int, int] | None = None):
     """None (render the whole frame) or the streamed estimate to render by, checked against the memory
-    this process may use before anything renders; a whole frame that does not fit streams where it can,
-    and the refusal says why where it cannot (JPEG, tiles, a finishing step that needs the whole frame)."""
+    this process may use before anything renders; a whole frame that does not fit streams where it can
+    (tiled: as a poster of tile tasks written band by band, a band the tiles' height), and the refusal
+    says why where it cannot (JPEG, a finishing step that needs the whole frame)."""
     from ..engine.finish import wanted as finish_wanted
     from .preflight import NotEnoughMemory, check_memory, human, render_memory, streamed_memory
 
@@ -206,9 +211,9 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
             check_memory(whole, what=what)
             return None
         except NotEnoughMemory as refusal:
-            if tiled or fmt == "jpeg":
+            if fmt == "jpeg":
                 raise
-            streamed = streamed_memory(W, H, dim, passes, fmt, bits)
+            streamed = streamed_memory(W, H, dim, passes, fmt, bits, -(-H // tiles[1]) if tiles else None)
             try:
                 check_memory(streamed, what=what)
             except NotEnoughMemory:
@@ -221,9 +226,9 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
                     f"whole frame: a poster streamed in strips ({human(streamed.peak)}) cannot have it yet. Turn "
                     f"{keys} off to stream it, or render a smaller size") from None
             return streamed
-    if tiled:
-        raise ClboxError(f"{what}: --stream-rows streams a still rendered here; tiles (--tiles, a farm) are "
-                         f"stitched whole: give one or the other")
+    if tiles is not None:
+        raise ClboxError(f"{what}: --stream-rows and --tiles both say how to split the still: give one (a tiled "
+                         f"poster is written a row of tiles at a time)")
     if fmt == "jpeg":
         raise ClboxError(f"{what}: a streamed still is written as EXR, PNG or TIFF, not JPEG")
     if finish_wanted(scene):
@@ -233,12 +238,14 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
     return streamed
 
 
-def _check_space(plan, output: Path) -> None:
-    """A streamed poster's file goes to disk as it is encoded, for as long as the render takes: refuse at
-    once when even its bound (uncompressed) could exceed the free space, rather than fill the disk."""
+def _check_space(plan, output: Path, tiled: bool = False) -> None:
+    """A streamed poster's file goes to disk as it is encoded, for as long as the render takes (a tiled
+    one's finished tiles too, as float32): refuse at once when even its bound (uncompressed) could exceed
+    the free space, rather than fill the disk."""
     from .preflight import NotEnoughMemory, free_space, human, render_memory
 
-    bound = render_memory(plan.width, plan.height, plan.dim, plan.passes, plan.fmt, plan.bits).file
+    whole = render_memory(plan.width, plan.height, plan.dim, plan.passes, plan.fmt, plan.bits)
+    bound = whole.file + (whole.engine if tiled else 0)
     free = free_space(output.parent)
     if bound > free:
         advice = ("write a PNG or TIFF (the picture only)" if plan.fmt == "exr" else "render a smaller size")
@@ -246,6 +253,32 @@ def _check_space(plan, output: Path) -> None:
             f"{output}: a {plan.width}x{plan.height} {plan.fmt.upper()} with {', '.join(plan.passes)} may need up to "
             f"{human(bound)} on disk (uncompressed bound) and {output.parent} has {human(free)} free: {advice}, "
             f"or free space")
+
+
+def _render_poster(scene, output: Path, plan, passes, tiles, *, bits, settings, progress, renderer, executor,
+                   chunk, retries, max_worker_failures, times=None) -> dict:
+    """A poster of tile tasks (--tiles, or bands of ``plan.rows`` rows on a farm), kept on disk as they
+    finish and written into the one file band by band (jobs.poster)."""
+    from ..engine.camera_space import exr_header
+    from ..farm.tiles import tile_grid
+    from .poster import render_poster
+    from .preflight import human
+
+    W, H = int(scene.render.width), int(scene.render.height)
+    grid = tile_grid(W, H, *(tiles or (1, -(-H // int(plan.rows)))))
+    bar = _LateProgress(progress)
+    try:
+        result = render_poster(scene, output, passes, grid, executor=executor, settings=settings, bits=bits,
+                               progress=progress, renderer=renderer, chunk=chunk, retries=retries,
+                               max_worker_failures=max_worker_failures, times=times,
+                               metadata=lambda kernel_hash: still_metadata(scene, kernel_hash, times),
+                               header=exr_header(scene), bar=bar)
+    finally:
+        bar.close()
+    result["notes_streamed"] = (f"a poster of {len(grid)} tiles ({result['rendered']} rendered, {result['kept']} "
+                                f"kept from an earlier run), written a row of tiles at a time (estimated peak "
+                                f"{human(plan.peak)})")
+    return result
 
 
 def _render_streamed(scene, output: Path, plan, passes, *, bits, settings, progress, renderer, times=None) -> dict:
