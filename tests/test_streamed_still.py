@@ -136,3 +136,37 @@ def test_a_poster_on_the_farm_is_the_whole_stills_file_and_resumes_its_missing_t
     (store_folder(out) / "tile000000.done").write_text('["RGBA"]')
     again = render_still(FIG1A, out, overrides=sets, progress=False, executor=make_executor("serial"), stream_rows=20)
     assert (again["rendered"], again["kept"]) == (4, 0) and filecmp.cmp(whole, out, shallow=False)
+
+
+@pytest.mark.slow
+@pytest.mark.farm
+def test_a_farm_poster_killed_and_run_again_renders_only_its_missing_tiles(tmp_path):
+    """`clbox render --workers 1 --stream-rows N`, killed (SIGKILL) while a tile sleeps, then the same command."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from clbox.jobs.poster import store_folder
+
+    out = tmp_path / "poster.png"
+    cmd = [sys.executable, "-m", "clbox", "render", str(FIG1A), "--size", "120x76", "--stream-rows", "10",
+           "--workers", "1", "-o", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CLBOX_FARM_FAULT": "sleep:5:120"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while len(list(store_folder(out).glob("*.done"))) < 5 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the driver and its local cluster, as a crash would
+    proc.wait(timeout=30)
+    kept = len(list(store_folder(out).glob("*.done")))
+    assert kept == 5 and not out.exists()
+    env.pop("CLBOX_FARM_FAULT")
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"a poster of 8 tiles (3 rendered, {kept} kept from an earlier run)" in again.stderr
+    whole = tmp_path / "whole.png"
+    subprocess.run([sys.executable, "-m", "clbox", "render", str(FIG1A), "--size", "120x76", "-o", str(whole), "-q"],
+                   env=env, check=True, timeout=300)
+    assert filecmp.cmp(whole, out, shallow=False)
