@@ -170,3 +170,31 @@ def test_a_farm_poster_killed_and_run_again_renders_only_its_missing_tiles(tmp_p
     subprocess.run([sys.executable, "-m", "clbox", "render", str(FIG1A), "--size", "120x76", "-o", str(whole), "-q"],
                    env=env, check=True, timeout=300)
     assert filecmp.cmp(whole, out, shallow=False)
+
+
+@pytest.mark.slow
+def test_a_poster_larger_than_memory_streams_under_an_address_space_limit(tmp_path):
+    """12000x8000 PNG in a process limited to 3 GiB of address space: the whole frame does not fit (the
+    refusal of before), streamed it does, and the file is complete."""
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+    out = tmp_path / "poster.png"
+    proc = subprocess.run([sys.executable, "-m", "clbox", "render", str(FIG1A), "--size", "12000x8000", "-o", str(out),
+                           "-q"], capture_output=True, text=True, timeout=600, preexec_fn=limit,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    assert "note: streamed in" in proc.stderr and "Traceback" not in proc.stderr
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(out))
+    try:
+        assert (inp.spec().width, inp.spec().height) == (12000, 8000)
+        assert inp.read_scanline(7999, 0, "uint8") is not None  # complete to its last row
+    finally:
+        inp.close()
