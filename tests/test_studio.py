@@ -463,3 +463,36 @@ def test_render_animation_goes_to_the_executor_the_studio_was_given(files):
         assert (out / "cube_rotation.mp4").is_file() and st.job["video"].endswith("cube_rotation.mp4")
     finally:
         st.live.stop()
+
+
+@pytest.mark.parametrize("sets, size", [([], (960, 540)), (["camera.projection=equirect", "render.width=720",
+                                                              "render.height=360"], (1080, 540)),
+                                        (["camera.stereo=over-under", "camera.eye_separation=0.05"], (960, 540)),
+                                        (["camera.stereo=over-under", "camera.eye_separation=0.05"], (960, 541))])
+def test_the_live_view_fits_what_the_scene_allows_inside_the_view(files, sets, size):
+    from clbox.studio.studio import Studio, live_size
+
+    st = Studio(files / "paper" / "fig3d.toml")
+    st.session.apply_sets(dict(s.split("=") for s in sets))
+    for stage in ("coarse", "full", "final"):
+        scene, _, skip = st.scene_for(stage, *size)  # accepted by the loader's rules
+        if skip:  # fig3d samples once: the full picture is the final one
+            continue
+        w, h = scene.render.width, scene.render.height
+        assert w <= size[0] and h <= size[1] and (w, h) == live_size(st.session.scene(), *size)
+
+
+def test_live_sizes():
+    from clbox.scene.loader import load_scene
+    from clbox.studio.studio import live_size
+
+    base = ROOT / "animations" / "paper" / "fig3d.toml"
+    eq = load_scene(base, ["camera.projection=equirect", "render.width=720", "render.height=360"])
+    assert live_size(eq, 960, 540) == (960, 480)
+    ou = load_scene(base, ["camera.stereo=over-under", "camera.eye_separation=0.05"])
+    assert live_size(ou, 960, 541) == (960, 540)
+    sbs = load_scene(base, ["camera.stereo=side-by-side", "camera.eye_separation=0.05"])
+    assert live_size(sbs, 961, 540) == (960, 540)
+    ou_eq = load_scene(base, ["camera.stereo=over-under", "camera.eye_separation=0.05", "camera.projection=equirect",
+                              "render.width=720", "render.height=720"])
+    assert live_size(ou_eq, 960, 541) == (540, 540)

@@ -235,6 +235,7 @@ class LiveView:
         if skip:  # the final picture is this stage's: go straight on
             client.shown = (version, stage)
             return
+        w, h = int(scene.render.width), int(scene.render.height)  # the scene's rules may have fitted the view
         structure = self.studio.structure_key(scene)
         new = structure not in self._built  # this picture is the first of its program here
         compiling = new and not self.studio.program_ready(scene)

@@ -33,6 +33,27 @@ KEY_STEP_FRACTION = 0.5  # of the DE at the eye: Mandelbulber2's relative step
 PATH_SAMPLES = 64  # camera-path points drawn over the view
 
 
+def live_size(scene: Scene, width: int, height: int) -> tuple[int, int]:
+    """The largest size inside the view's that the scene's shape rules allow: an equirect eye is 2:1 (a
+    mono frame 2:1, over-under 1:1, side-by-side 4:1), packed stereo halves whole pixels. The page shows
+    the picture letterboxed in its view."""
+    cam = scene.camera
+    if scene.fractal.dim == 2:
+        return width, height
+    packed = cam.stereo if cam.stereo in ("over-under", "side-by-side") else None
+    if cam.projection == "equirect":
+        aspect = {"over-under": 1, "side-by-side": 4}.get(packed or "", 2)
+        height = max(2, min(height, width // aspect))
+        if packed == "over-under":
+            height -= height % 2
+        width = aspect * height
+    elif packed == "over-under":
+        height = max(2, height - height % 2)
+    elif packed == "side-by-side":
+        width = max(2, width - width % 2)
+    return width, height
+
+
 def _error(err: Exception, key: str | None = None) -> dict[str, Any]:
     """A ClboxError as the page shows it: the CLI's message, and where (line, column) when it has one."""
     out: dict[str, Any] = {"type": "error", "message": str(err)}
@@ -64,9 +85,10 @@ class Studio:
     def scene_for(self, stage: str, width: int, height: int) -> tuple[Scene, tuple | None, bool]:
         """(scene, time strata, skip) of a live picture: ``final`` is the file's frame as the CLI renders
         it at the view's size; ``coarse``/``full`` one sample of the same values (skip: final is that)."""
-        size = {"render.width": int(width), "render.height": int(height)}
         with self.lock:
             s = self.session
+            width, height = live_size(s.scene(), int(width), int(height))
+            size = {"render.width": width, "render.height": height}
             if stage == "final":
                 if s.kind == "animation":
                     scene, times = s.frame_scenes(size)

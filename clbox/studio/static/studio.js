@@ -39,7 +39,12 @@ async function picture(buf) {
   const data = buf.slice(4 + n);
   const bitmap = await createImageBitmap(new Blob([data], { type: header.format === "png" ? "image/png" : "image/jpeg" }));
   ctx.imageSmoothingEnabled = header.stage !== "final";
-  ctx.drawImage(bitmap, 0, 0, view.width, view.height);
+  // letterboxed where the scene's shape differs from the view's (equirect 2:1, packed stereo)
+  const scale = Math.min(view.width / header.width, view.height / header.height);
+  const aspectView = view.width / view.height, aspectPic = header.width / header.height;
+  let dw = view.width, dh = view.height;
+  if (Math.abs(aspectPic - aspectView) > 0.02) { dw = header.width * scale; dh = header.height * scale; ctx.clearRect(0, 0, view.width, view.height); }
+  ctx.drawImage(bitmap, (view.width - dw) / 2, (view.height - dh) / 2, dw, dh);
   bitmap.close();
   S.frames++; S.header = header; S.lastImage = data; S.maxInflight = Math.max(S.maxInflight, header.inflight);
   S.log.push({ seq: header.seq, stage: header.stage, version: header.version, t: performance.now(),
