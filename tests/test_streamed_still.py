@@ -89,7 +89,7 @@ def test_the_cli_streams_and_says_so(tmp_path):
     assert "note: streamed in 4 strips of 16 rows" in r.output and out.is_file()
     r = CliRunner().invoke(cli, ["render", str(FIG1A), "--size", "96x60", "--stream-rows", "16", "--tiles", "2x2",
                                  "-o", str(out), "-q"])
-    assert r.exit_code == 1 and "give one or the other" in r.output
+    assert r.exit_code == 1 and "--stream-rows and --tiles both say how to split the still: give one" in r.output
 
 
 def test_an_exr_still_writes_the_passes_asked_for(tmp_path, renderer):

@@ -55,7 +55,7 @@ MiB, GiB = 1 << 20, 1 << 30
 # Copies of the engine's and writer's layout (tests check they still match the code they describe).
 TILE = (1024, 512)  # engine.render.DEFAULT_TILE
 PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4, "beauty": 4, "background": 3,
-                 "distance": 1, "P": 3, "albedo": 3, "samples": 1}
+                 "distance": 1, "P": 3, "albedo": 3}
 ALL_PASSES = {2: ("RGBA", "iterations"),
               3: ("RGBA", "Z", "N", "steps", "trap", "beauty", "background", "distance", "P", "albedo")}
 ALL_PASSES[4] = ALL_PASSES[3]  # a 4D slice renders like 3D
@@ -234,7 +234,7 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     bits = bits or _DEFAULT_BITS[fmt]
     passes = tuple(dict.fromkeys(passes if passes is not None else ALL_PASSES[dim] if fmt == "exr" else ("RGBA",)))
     width, height = int(width), int(height)
-    px, ch = width * height, sum(PASS_CHANNELS[p] for p in passes)
+    px, ch = width * height, sum(PASS_CHANNELS.get(p, 1) for p in passes)  # "samples" (adaptive EXR): 1
     engine = px * ch * 4 * (in_flight + (1 if tiled else 0))
     tiles = 2 * min(TILE[0], width) * min(TILE[1], height) * ch * 4
     if fmt == "exr":  # one float32 array of every channel; the file: RGBA half (or float) + float data
@@ -260,7 +260,7 @@ def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] |
     if whole.fmt == "jpeg":
         raise ValueError("a JPEG is not written in strips")
     width, height = int(width), int(height)
-    ch = sum(PASS_CHANNELS[p] for p in whole.passes)
+    ch = sum(PASS_CHANNELS.get(p, 1) for p in whole.passes)
     if rows is None:
         rows = STREAM_STRIP_BYTES // max(1, width * ch * 4)
     rows = max(1, min(int(rows), height))
