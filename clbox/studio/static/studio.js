@@ -37,7 +37,14 @@ async function picture(buf) {
   const n = new DataView(buf).getUint32(0);
   const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
   const data = buf.slice(4 + n);
-  const bitmap = await createImageBitmap(new Blob([data], { type: header.format === "png" ? "image/png" : "image/jpeg" }));
+  let bitmap;
+  try {
+    bitmap = await createImageBitmap(new Blob([data], { type: header.format === "png" ? "image/png" : "image/jpeg" }));
+  } catch (err) {  // never leave the server waiting: it sends the next picture only after this ack
+    send({ type: "ack", seq: header.seq });
+    message(`a picture could not be decoded: ${err}`, true);
+    return;
+  }
   ctx.imageSmoothingEnabled = header.stage !== "final";
   // letterboxed where the scene's shape differs from the view's (equirect 2:1, packed stereo)
   const scale = Math.min(view.width / header.width, view.height / header.height);
