@@ -131,6 +131,10 @@ class LiveView:
             self._cv.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=30)
+        for proc in list(self._compiles.values()):  # builds nobody will use: don't leave them running
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
 
     def add(self, client: Client) -> None:
         with self._cv:
