@@ -475,3 +475,17 @@ def test_play_previews_the_frames_at_the_coarse_size(browser, serve, workdir):
     frame = page.evaluate("() => clboxStudio.state.frame")
     _settled(page)  # stopped: the frame settles to its final picture
     assert page.evaluate("() => clboxStudio.header.frame") == page.evaluate("() => clboxStudio.state.frame") >= frame
+
+
+def test_a_4d_slice_control_moves_the_slice_and_the_picture_is_clbox_render(browser, serve, workdir, tmp_path):
+    s = serve(workdir / "paper" / "fig5a.toml")
+    page = _open(browser, s)
+    _settled(page)
+    assert page.locator('input[name="slice.w"]').count() == 1  # 4D: the slice's controls are there
+    _enter(page, "slice.w", "0.35")
+    page.wait_for_function("() => clboxStudio.state.sets.includes('slice.w=0.35')")
+    _settled(page)
+    out = tmp_path / "cli.png"
+    cli = _cli_png(["render", str(workdir / "paper" / "fig5a.toml"), "--set", "slice.w=0.35", "--size", VIEW, "-o",
+                    str(out), "-q"], out)
+    assert np.array_equal(_picture(page), cli)
