@@ -90,15 +90,55 @@ class TileStore:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
+def dispatch_tiles(scene, passes, grid, ids, on_done, *, executor, settings, renderer, chunk, retries,
+                   max_worker_failures, times):
+    """Render the tiles ``ids`` of ``grid`` as tasks on the executor (default: this process, serially),
+    calling ``on_done(tid, result)`` as each arrives; returns the dispatcher's report and where it ran.
+    The one tile loop of tiled stills and posters."""
+    from ..config import Settings
+    from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
+    from ..farm.executors import SerialExecutor
+    from ..farm.tasks import run_tiles
+
+    policy = Policy(retries=DEFAULT_RETRIES if retries is None else retries,
+                    max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
+                    else max_worker_failures, chunk=chunk)
+    own = executor is None
+    settings = settings or getattr(executor, "settings", None) or Settings()
+    executor = executor or SerialExecutor(settings, renderer=renderer)
+    try:
+        executor.start()
+        pocl_per_host = executor.pocl_per_host()
+        where = executor.describe()
+
+        def payload(tids, attempts):
+            return {"scene": scene, "passes": passes, "settings": settings, "times": times,
+                    "pocl_per_host": pocl_per_host,
+                    "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in tids]}
+
+        report = Dispatcher(executor, run_tiles, list(ids), payload, policy=policy,
+                            on_done=lambda tid, result, outcome: on_done(tid, result), label="tile").run()
+    finally:
+        if own:
+            executor.close()
+    return report, where
+
+
+def failed_tiles(report, grid) -> list[str]:
+    """One line per failed tile: where it is, its attempts, its last message."""
+    lines = []
+    for tid, message in sorted(report.failed.items()):
+        x0, y0, w, h = grid[tid]
+        n = report.attempts.get(tid, 1)
+        lines.append(f"tile {tid} ({w}x{h} at {x0},{y0}) failed{f' after {n} attempts' if n > 1 else ''}: {message}")
+    return lines
+
+
 def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, int]], *, executor, settings,
                   bits, progress, renderer, chunk, retries, max_worker_failures, times, metadata, header,
                   bar) -> dict:
     """Render the grid's missing tiles on the executor (kept on disk as they finish), then write the file
     band by band from the kept tiles; returns the still's summary."""
-    from ..config import Settings
-    from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
-    from ..farm.executors import SerialExecutor
-    from ..farm.tasks import run_tiles
     from ..farm.tiles import stitch
     from ..output.images import StreamedImage
 
@@ -106,47 +146,27 @@ def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, i
     store = TileStore(output, job_key(scene, passes, grid, times))
     kept = store.done()
     missing = [i for i in range(len(grid)) if i not in kept]
-    policy = Policy(retries=DEFAULT_RETRIES if retries is None else retries,
-                    max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
-                    else max_worker_failures, chunk=chunk)
-    own = executor is None
-    settings = settings or getattr(executor, "settings", None) or Settings()
-    executor = executor or SerialExecutor(settings, renderer=renderer)
     t0 = time.perf_counter()
     kernel_hash = None
-    where = ""
-    try:
-        executor.start()
-        pocl_per_host = executor.pocl_per_host()
-        where = executor.describe()
 
-        def payload(ids, attempts):
-            return {"scene": scene, "passes": passes, "settings": settings, "times": times,
-                    "pocl_per_host": pocl_per_host,
-                    "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
+    def on_done(tid, result):
+        nonlocal kernel_hash
+        if kernel_hash is None:
+            kernel_hash = result["kernel_hash"]
+            store.set_kernel(kernel_hash)
+        store.save(tid, result["passes"])  # on disk at once: the driver holds no finished tile
+        result["passes"] = None
+        bar(len(kept) + len(store.done() - kept), len(grid))
 
-        def on_done(tid, result, outcome):
-            nonlocal kernel_hash
-            if kernel_hash is None:
-                kernel_hash = result["kernel_hash"]
-                store.set_kernel(kernel_hash)
-            store.save(tid, result["passes"])  # on disk at once: the driver holds no finished tile
-            result["passes"] = None
-            bar(len(kept) + len(store.done() - kept), len(grid))
-
-        report = Dispatcher(executor, run_tiles, missing, payload, policy=policy, on_done=on_done,
-                            label="tile").run() if missing else None
-    finally:
-        if own:
-            executor.close()
+    report, where = None, ""
+    if missing:
+        report, where = dispatch_tiles(scene, passes, grid, missing, on_done, executor=executor, settings=settings,
+                                       renderer=renderer, chunk=chunk, retries=retries,
+                                       max_worker_failures=max_worker_failures, times=times)
     if report is not None and report.failed:
-        lines = []
-        for tid, message in sorted(report.failed.items()):
-            x0, y0, w, h = grid[tid]
-            lines.append(f"tile {tid} ({w}x{h} at {x0},{y0}) failed: {message}")
         raise RenderError(f"{len(report.failed)} of {len(grid)} tiles failed; the {len(grid) - len(report.failed)} "
                           f"finished are kept in {store.folder} and the same command renders only the rest\n  "
-                          + "\n  ".join(lines))
+                          + "\n  ".join(failed_tiles(report, grid)))
     seconds = time.perf_counter() - t0
     kernel_hash = kernel_hash or store.kernel()  # every tile kept from an earlier run: the kernel it noted
     if kernel_hash is None:

@@ -346,52 +346,29 @@ def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, execut
     from ..engine.finish import finish_passes
     from ..engine.finish import wanted as finish_wanted
     from ..errors import RenderError
-    from ..farm.driver import DEFAULT_MAX_WORKER_FAILURES, DEFAULT_RETRIES, Dispatcher, Policy
-    from ..farm.executors import SerialExecutor
-    from ..farm.tasks import run_tiles
     from ..farm.tiles import stitch, tile_grid
     from ..output import write_image
+    from .poster import dispatch_tiles, failed_tiles
 
     W, H = int(scene.render.width), int(scene.render.height)
     grid = tile_grid(W, H, *tiles)
-    policy = Policy(retries=DEFAULT_RETRIES if retries is None else retries,
-                    max_worker_failures=DEFAULT_MAX_WORKER_FAILURES if max_worker_failures is None
-                    else max_worker_failures, chunk=chunk)
-    own = executor is None
-    settings = settings or getattr(executor, "settings", None) or Settings()
-    executor = executor or SerialExecutor(settings, renderer=renderer)
     t0 = time.perf_counter()
     results: dict[int, dict] = {}
     bar = _LateProgress(progress)
+
+    def on_done(tid, result):
+        results[tid] = result
+        bar(len(results), len(grid))
+
     try:
-        executor.start()
-        pocl_per_host = executor.pocl_per_host()
-        where = executor.describe()
-
-        def payload(ids, attempts):
-            return {"scene": scene, "passes": passes, "settings": settings, "times": times,
-                    "pocl_per_host": pocl_per_host,
-                    "tiles": [{"id": i, "region": grid[i], "attempt": attempts[i]} for i in ids]}
-
-        def on_done(tid, result, outcome):
-            results[tid] = result
-            bar(len(results), len(grid))
-
-        report = Dispatcher(executor, run_tiles, list(range(len(grid))), payload, policy=policy,
-                            on_done=on_done, label="tile").run()
+        report, where = dispatch_tiles(scene, passes, grid, range(len(grid)), on_done, executor=executor,
+                                       settings=settings, renderer=renderer, chunk=chunk, retries=retries,
+                                       max_worker_failures=max_worker_failures, times=times)
     finally:
         bar.close()
-        if own:
-            executor.close()
     if report.failed:
-        lines = []
-        for tid, message in sorted(report.failed.items()):
-            x0, y0, w, h = grid[tid]
-            n = report.attempts.get(tid, 1)
-            lines.append(f"tile {tid} ({w}x{h} at {x0},{y0}) failed{f' after {n} attempts' if n > 1 else ''}: "
-                         f"{message}")
         raise RenderError(f"{len(report.failed)} of {len(grid)} tiles failed; nothing was written\n  "
-                          + "\n  ".join(lines))
+                          + "\n  ".join(failed_tiles(report, grid)))
     seconds = time.perf_counter() - t0
     kernel_hash = results[0]["kernel_hash"]
     image = stitch(W, H, [(grid[i], results[i]["passes"]) for i in range(len(grid))])
