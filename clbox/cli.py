@@ -795,3 +795,35 @@ def studio(ctx, file, port, host, open_browser, executor, workers, scheduler):
         server.stop()
         if "executor" in ctx.obj:  # the farm "Render animation" started
             ctx.obj["executor"].__exit__(None, None, None)
+
+
+@cli.command("check-de")
+@click.argument("scene", type=_Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--target", default="0.1%", show_default=True, metavar="SHARE",
+              help="The share of pixels that may differ from the careful march (0.1% or 0.001).")
+@click.option("--size", metavar="WxH", default="128x72", show_default=True, help="The small frame's size.")
+@_SCENE_SET
+@click.pass_context
+def check_de_command(ctx, scene, target, size, sets):
+    """Does SCENE's ray march step through its surface? Compares its small frame with a careful march
+    (holes, spurious hits, wrong depths) and finds the largest render.fudge that meets --target. Exits 1
+    when the scene's own fudge does not."""
+    from .engine import Renderer
+    from .jobs.check_de import check_de
+    from .scene.loader import load_scene
+
+    text = target.strip()
+    try:
+        share = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+    except ValueError:
+        raise click.BadParameter(f"{target!r}: a share such as 0.1% or 0.001", param_hint="--target") from None
+    w, x, h = size.lower().partition("x")
+    if not x or not w.isdigit() or not h.isdigit() or int(w) < 1 or int(h) < 1:
+        raise click.BadParameter(f"{size!r}: write WIDTHxHEIGHT, e.g. 128x72", param_hint="--size")
+    loaded = load_scene(scene, list(sets))
+    result = check_de(loaded, Renderer(settings=_settings(ctx)), size=(int(w), int(h)), target=share,
+                      name=str(scene))
+    for line in result.lines():
+        click.echo(line)
+    if not result.ok:
+        ctx.exit(1)

@@ -1,0 +1,131 @@
+"""`clbox check-de`: does the scene's march step through its surface? Measured against a careful march.
+
+The ray marcher trusts the distance estimate times ``render.fudge``. For a sphere of inversion the DE is a
+bound; for other shapes the fold stretches space more than the running derivative says, and a step factor
+that is too large marches through thin structure (holes) or stops too deep. No setting shows it; this
+does: the scene is rendered small at its own settings and with a conservative march (a small step factor
+with as many more steps), and the two hit masks and depths compared (Mandelbulber2 optimises its DE factor
+against a share of "missed DE" pixels the same way). The largest step factor whose frame differs from the
+conservative one in at most ``target`` of its pixels is found by bisection on the same small renders.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ClboxError
+
+DEEPER = 0.05  # a hit this much deeper (relative) than the careful march's counts as a wrong depth
+REFERENCE_FUDGE = 0.05
+STEP_FACTOR = 8  # the careful march: fudge / 8 at most, with 8x the steps
+
+
+@dataclass
+class Comparison:
+    fudge: float
+    pixels: int
+    holes: int  # the careful march hits, this one does not
+    spurious: int  # this one hits, the careful one does not
+    deeper: int  # both hit, this one more than DEEPER deeper
+
+    @property
+    def differ(self) -> float:
+        return (self.holes + self.spurious + self.deeper) / max(self.pixels, 1)
+
+    def line(self) -> str:
+        def pct(n: int) -> str:
+            return f"{100 * n / max(self.pixels, 1):.2f}%"
+
+        return (f"fudge {self.fudge:.6g}: {100 * self.differ:.2f}% of pixels differ (holes {pct(self.holes)}, "
+                f"spurious hits {pct(self.spurious)}, > {DEEPER:.0%} deeper {pct(self.deeper)})")
+
+
+@dataclass
+class DeCheck:
+    scene: str
+    size: tuple[int, int]
+    reference: tuple[float, int]  # (fudge, max_steps) of the careful march
+    at_scene: Comparison
+    best: float | None  # the largest fudge that meets the target (None: none of those tried did)
+    target: float
+    renders: int
+    closest: Comparison | None = None  # without a best: the smallest factor tried
+
+    @property
+    def ok(self) -> bool:
+        return self.at_scene.differ <= self.target
+
+    def lines(self) -> list[str]:
+        w, h = self.size
+        out = [f"{self.scene} at {w}x{h}, against a march with fudge {self.reference[0]:.6g} and max_steps "
+               f"{self.reference[1]}:", f"  at its settings, {self.at_scene.line()}"]
+        if self.best is not None:
+            out.append(f"  the largest fudge within {100 * self.target:g}%: {self.best:.4g} (bisection, "
+                       f"{self.renders} renders)")
+        elif self.closest is not None:
+            out.append(f"  no fudge tried down to {self.closest.fudge:.4g} meets it ({self.renders} renders); there, "
+                       f"{self.closest.line()}")
+        verdict = "meets" if self.ok else "does not meet"
+        out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
+                   + ("" if self.ok or self.best is None else f": set render.fudge = {self.best:.4g}"))
+        return out
+
+
+def _small(scene, size, fudge: float, steps: int):
+    w, h = size
+    return scene.replace(**{"render.width": w, "render.height": h, "render.aa": 1, "render.noise": 0.0,
+                            "render.time_samples": 0, "render.denoise": False, "shading.bloom": 0.0,
+                            "camera.aperture": 0.0, "camera.stereo": "off", "render.fudge": float(fudge),
+                            "render.max_steps": int(min(steps, 1_000_000))})
+
+
+def _depth(renderer, scene) -> np.ndarray:
+    return renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
+
+
+def compare(z: np.ndarray, ref: np.ndarray, fudge: float) -> Comparison:
+    hit, ref_hit = np.isfinite(z), np.isfinite(ref)
+    both = hit & ref_hit
+    with np.errstate(invalid="ignore"):  # misses are inf: only pixels that both hit are compared
+        deeper = both & (np.where(both, z - ref, 0.0) > DEEPER * np.maximum(np.where(both, ref, 0.0), 1e-12))
+    return Comparison(fudge, int(z.size), int((ref_hit & ~hit).sum()), int((hit & ~ref_hit).sum()),
+                      int(deeper.sum()))
+
+
+def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: float = 0.001,
+             name: str = "", bisect_steps: int = 7) -> DeCheck:
+    """Compare the scene's march with a careful one on a small frame; find the largest fudge that meets
+    ``target`` (a share of pixels) by bisection between the careful factor and the scene's (or 1)."""
+    if scene.fractal.dim == 2:
+        raise ClboxError("check-de is for 3D and 4D scenes: a 2D frame is escape time, not a ray march")
+    if not 0 < target < 1:
+        raise ClboxError(f"--target must be a share of pixels between 0 and 1 (0.001 = 0.1%), got {target!r}")
+    r = scene.render
+    fudge, steps = float(r.fudge), int(r.max_steps)
+    ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
+    ref_steps = int(math.ceil(steps * fudge / ref_fudge))
+    ref = _depth(renderer, _small(scene, size, ref_fudge, ref_steps))
+    renders = 1
+
+    def at(f: float) -> Comparison:
+        nonlocal renders
+        renders += 1
+        return compare(_depth(renderer, _small(scene, size, f, math.ceil(steps * fudge / f))), ref, f)
+
+    here = at(fudge)
+    lo, hi = ref_fudge, max(fudge, 1.0) if here.differ <= target else fudge
+    best = fudge if here.differ <= target else None
+    if best is not None and hi > fudge:  # the scene is fine: how much further could it go?
+        lo = fudge
+    closest = here
+    for _ in range(bisect_steps):
+        mid = math.sqrt(lo * hi)  # step factors span decades: bisect their logarithm
+        c = at(mid)
+        if c.differ <= target:
+            lo = best = mid
+        else:
+            hi, closest = mid, c
+    return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
+                   None if best is not None else closest)

@@ -1,0 +1,56 @@
+"""clbox check-de: the scene's march against a careful one on a small frame, and the step factor bisection."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from clbox.cli import cli
+from clbox.errors import ClboxError
+from clbox.jobs.check_de import check_de, compare
+from clbox.scene.loader import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG1A = ROOT / "animations" / "paper" / "fig1a.toml"
+
+
+def test_compare_counts_holes_spurious_hits_and_deeper_hits():
+    inf = np.inf
+    ref = np.array([[1.0, 1.0, inf, 2.0]])
+    z = np.array([[inf, 1.2, 3.0, 2.01]])
+    c = compare(z, ref, 0.5)
+    assert (c.holes, c.spurious, c.deeper, c.pixels) == (1, 1, 1, 4) and c.differ == 0.75
+
+
+def test_a_reckless_step_factor_leaves_holes_that_a_smaller_one_closes(renderer):
+    """The issue's measurement: Fig. 1a with a sharp supershape loses ~11% of its pixels to holes at its
+    fudge 0.7; a step factor far too large loses more, and the bisection's smaller factors fewer."""
+    scene = load_scene(FIG1A, ["fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
+    at_own = check_de(scene, renderer, size=(64, 36), target=0.001, bisect_steps=3)
+    assert not at_own.ok and at_own.at_scene.holes > 0.05 * at_own.at_scene.pixels
+    assert at_own.closest is not None and at_own.closest.fudge < 0.7
+    assert at_own.closest.holes < at_own.at_scene.holes  # a smaller step factor misses less
+    reckless = check_de(scene.replace(**{"render.fudge": 2.0}), renderer, size=(64, 36), target=0.001,
+                        bisect_steps=1)
+    assert reckless.at_scene.holes > at_own.at_scene.holes
+    assert "does not meet the target" in "\n".join(reckless.lines())
+
+
+def test_check_de_refuses_2d_and_bad_targets(renderer):
+    with pytest.raises(ClboxError, match="for 3D and 4D scenes"):
+        check_de(load_scene(ROOT / "animations" / "paper" / "fig3a.toml"), renderer)
+    with pytest.raises(ClboxError, match="share of pixels between 0 and 1"):
+        check_de(load_scene(FIG1A), renderer, target=5)
+
+
+def test_the_cli_exits_1_when_the_scene_does_not_meet_its_target():
+    r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "90%"])
+    assert r.exit_code == 0, r.output
+    assert "meets the target (90% of pixels)" in r.output and "the largest fudge within 90%" in r.output
+    r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "0.0001%",
+                                 "--set", "fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
+    assert r.exit_code == 1 and "does not meet the target" in r.output
+    r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--target", "lots"])
+    assert r.exit_code == 2 and "a share such as 0.1%" in r.output
