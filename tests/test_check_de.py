@@ -35,6 +35,7 @@ def test_a_reckless_step_factor_leaves_holes_that_a_smaller_one_closes(renderer)
     reckless = check_de(scene.replace(**{"render.fudge": 2.0}), renderer, size=(64, 36), target=0.001,
                         bisect_steps=1)
     assert reckless.at_scene.holes > at_own.at_scene.holes
+    assert at_own.floor is not None and at_own.floor.differ < at_own.at_scene.differ  # the measure's own noise
     assert "does not meet the target" in "\n".join(reckless.lines())
 
 

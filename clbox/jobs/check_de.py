@@ -52,6 +52,7 @@ class DeCheck:
     target: float
     renders: int
     closest: Comparison | None = None  # without a best: the smallest factor tried
+    floor: Comparison | None = None  # the careful march against one 25% bolder: its own noise
 
     @property
     def ok(self) -> bool:
@@ -67,6 +68,11 @@ class DeCheck:
         elif self.closest is not None:
             out.append(f"  no fudge tried down to {self.closest.fudge:.4g} meets it ({self.renders} renders); there, "
                        f"{self.closest.line()}")
+        if self.floor is not None:
+            below = self.floor.differ > self.target
+            out.append(f"  the careful march's own floor: {100 * self.floor.differ:.2f}% of pixels differ at "
+                       f"fudge {self.floor.fudge:.4g}"
+                       + (" (the target is below it: no factor can be shown to meet it at this size)" if below else ""))
         verdict = "meets" if self.ok else "does not meet"
         out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
                    + ("" if self.ok or self.best is None else f": set render.fudge = {self.best:.4g}"))
@@ -114,6 +120,7 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         renders += 1
         return compare(_depth(renderer, _small(scene, size, f, math.ceil(steps * fudge / f))), ref, f)
 
+    floor = at(ref_fudge * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
     here = at(fudge)
     lo, hi = ref_fudge, max(fudge, 1.0) if here.differ <= target else fudge
     best = fudge if here.differ <= target else None
@@ -128,4 +135,4 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         else:
             hi, closest = mid, c
     return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
-                   None if best is not None else closest)
+                   None if best is not None else closest, floor)
