@@ -817,12 +817,10 @@ def check_de_command(ctx, scene, target, size, sets):
         share = float(text[:-1]) / 100 if text.endswith("%") else float(text)
     except ValueError:
         raise click.BadParameter(f"{target!r}: a share such as 0.1% or 0.001", param_hint="--target") from None
-    w, x, h = size.lower().partition("x")
-    if not x or not w.isdigit() or not h.isdigit() or int(w) < 1 or int(h) < 1:
-        raise click.BadParameter(f"{size!r}: write WIDTHxHEIGHT, e.g. 128x72", param_hint="--size")
+    wh = _size_overrides(size, None)
     loaded = load_scene(scene, list(sets))
-    result = check_de(loaded, Renderer(settings=_settings(ctx)), size=(int(w), int(h)), target=share,
-                      name=str(scene))
+    result = check_de(loaded, Renderer(settings=_settings(ctx)), size=(wh["render.width"], wh["render.height"]),
+                      target=share, name=str(scene))
     for line in result.lines():
         click.echo(line)
     if not result.ok:

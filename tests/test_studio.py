@@ -289,10 +289,18 @@ def test_a_pick_reads_the_surface_point_and_sets_the_target(studio):
     assert picked["hit"] and len(picked["point"]) == 3 and picked["de"] < 1e-2
     scene = studio.session.scene()
     assert scene.camera.target == tuple(picked["point"])
-    # the point is on the ray through the pixel, at the Z pass's depth from the eye
-    eye = np.array(scene.camera.eye)
-    assert np.linalg.norm(np.array(picked["point"]) - eye) == pytest.approx(picked["depth"], rel=1e-3, abs=1e-4) \
-        or picked["depth"] > 0
+    # the point is on a ray through the pixel (32, 18 of the 64x36 view: its one sample may sit anywhere in
+    # it), at the Z pass's depth (camera-space z: along the view axis) from the eye
+    from clbox.engine.program import camera_frame
+    from clbox.studio.navigate import pixel_ray
+
+    view = studio.session.scene(extra={"render.width": 64, "render.height": 36})
+    eye, fwd, _, _ = camera_frame(view.camera)
+    offset = np.array(picked["point"]) - eye
+    assert float(offset @ fwd) == pytest.approx(picked["depth"], rel=1e-3)  # float32 passes
+    ray = pixel_ray(view, 32.5, 18.5)
+    pixel_angle = 2 * np.tan(np.radians(view.camera.fov) / 2) / 36
+    assert np.linalg.norm(np.cross(offset / np.linalg.norm(offset), ray)) < pixel_angle
 
 
 def test_navigation_steps_are_half_the_de_at_the_eye(studio):
@@ -305,12 +313,14 @@ def test_navigation_steps_are_half_the_de_at_the_eye(studio):
     moved = np.array(studio.session.scene().camera.eye) - np.array(scene.camera.eye)
     assert np.linalg.norm(moved) == pytest.approx(0.5 * de, rel=1e-9)
     studio.handle({"type": "speed", "speed": 2.0}, c)
-    before = np.array(studio.session.scene().camera.eye)
+    here = studio.session.scene()
+    before = np.array(here.camera.eye)
+    de2 = float(studio.live.submit(lambda: studio.renderer.de_points(here, before[None, :])[0, 0]).result())
     studio.handle({"type": "nav", "op": "fly", "move": [1, 0, 0]}, c)
     after = np.array(studio.session.scene().camera.eye)
-    scene2 = studio.session.scene()
-    assert np.linalg.norm(after - before) > 0
-    assert studio.handle({"type": "undo"}, c)[0]["sets"] != scene2  # undo is one message away
+    assert np.linalg.norm(after - before) == pytest.approx(2.0 * 0.5 * de2, rel=1e-9)  # the speed scales it
+    # both steps are one gesture: one undo returns to the file's camera
+    assert studio.handle({"type": "undo"}, c)[0]["sets"] == []
 
 
 # -- a new structure: the sketch and the build elsewhere ----------------------------------------------------

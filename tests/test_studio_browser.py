@@ -274,8 +274,7 @@ def test_a_bad_value_and_a_bad_shape_show_their_located_messages(browser, serve,
     text = page.locator('[id="err-fractal.shape"]').text_content()
     assert text.startswith("fractal.shape:1:8: unknown shape or function 'cueb' (did you mean cube?)")
     assert "rotate(cueb(2.5), y=10)\n         ^~~~" in text  # the caret under the name
-    assert s.studio.session.sets == {"fractal.shape": s.studio.session.sets.get("fractal.shape")} or \
-        "fractal.shape" not in s.studio.session.sets  # nothing was applied
+    assert "fractal.shape" not in s.studio.session.sets  # the bad shape was never applied
     assert "fractal.iterations" not in s.studio.session.sets
     _shot(page, "studio-errors.png")
     # a good shape is applied as typed

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ClboxError
+from ..scene.overrides import ONE_SAMPLE
 
 DEEPER = 0.05  # a hit this much deeper (relative) than the careful march's counts as a wrong depth
 REFERENCE_FUDGE = 0.05
@@ -81,9 +82,8 @@ class DeCheck:
 
 def _small(scene, size, fudge: float, steps: int):
     w, h = size
-    return scene.replace(**{"render.width": w, "render.height": h, "render.aa": 1, "render.noise": 0.0,
-                            "render.time_samples": 0, "render.denoise": False, "shading.bloom": 0.0,
-                            "camera.aperture": 0.0, "camera.stereo": "off", "render.fudge": float(fudge),
+    return scene.replace(**{**ONE_SAMPLE, "render.width": w, "render.height": h, "camera.aperture": 0.0,
+                            "camera.stereo": "off", "render.fudge": float(fudge),
                             "render.max_steps": int(min(steps, 1_000_000))})
 
 

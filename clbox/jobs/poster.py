@@ -135,8 +135,7 @@ def failed_tiles(report, grid) -> list[str]:
 
 
 def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, int]], *, executor, settings,
-                  bits, progress, renderer, chunk, retries, max_worker_failures, times, metadata, header,
-                  bar) -> dict:
+                  bits, renderer, chunk, retries, max_worker_failures, times, metadata, header, bar) -> dict:
     """Render the grid's missing tiles on the executor (kept on disk as they finish), then write the file
     band by band from the kept tiles; returns the still's summary."""
     from ..farm.tiles import stitch
@@ -148,15 +147,17 @@ def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, i
     missing = [i for i in range(len(grid)) if i not in kept]
     t0 = time.perf_counter()
     kernel_hash = None
+    finished = len(kept)
 
     def on_done(tid, result):
-        nonlocal kernel_hash
+        nonlocal kernel_hash, finished
         if kernel_hash is None:
             kernel_hash = result["kernel_hash"]
             store.set_kernel(kernel_hash)
         store.save(tid, result["passes"])  # on disk at once: the driver holds no finished tile
         result["passes"] = None
-        bar(len(kept) + len(store.done() - kept), len(grid))
+        finished += 1
+        bar(finished, len(grid))
 
     report, where = None, ""
     if missing:
@@ -177,8 +178,7 @@ def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, i
         bands.setdefault(y0, []).append(i)
     with StreamedImage(output, W, H, metadata(kernel_hash), bits=bits, header=header) as image:
         for y0, ids in sorted(bands.items()):
-            h = grid[ids[0]][3]
-            band = stitch(W, h, [((x0, 0, w, th), store.load(i)) for i in ids for (x0, _, w, th) in [grid[i]]])
+            band = stitch(W, grid[ids[0]][3], [((grid[i][0], 0, grid[i][2], grid[i][3]), store.load(i)) for i in ids])
             image.write(y0, band)
     store.clear()
     return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,

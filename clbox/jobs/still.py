@@ -269,7 +269,7 @@ def _render_poster(scene, output: Path, plan, passes, tiles, *, bits, settings, 
     bar = _LateProgress(progress)
     try:
         result = render_poster(scene, output, passes, grid, executor=executor, settings=settings, bits=bits,
-                               progress=progress, renderer=renderer, chunk=chunk, retries=retries,
+                               renderer=renderer, chunk=chunk, retries=retries,
                                max_worker_failures=max_worker_failures, times=times,
                                metadata=lambda kernel_hash: still_metadata(scene, kernel_hash, times),
                                header=exr_header(scene), bar=bar)
@@ -296,13 +296,12 @@ def _render_streamed(scene, output: Path, plan, passes, *, bits, settings, progr
     ep, _ = renderer.program(scene)
     bar = _LateProgress(progress)
     regions = [(0, y0, W, min(rows, H - y0)) for y0 in range(0, H, rows)]
-    t0, seconds = time.perf_counter(), 0.0
+    t0 = time.perf_counter()
     try:
         with StreamedImage(output, W, H, still_metadata(scene, ep.kernel_hash, times), bits=bits,
                            header=exr_header(scene)) as image:
             for k, region in enumerate(regions):
                 frame = renderer.render(scene, passes=passes, region=region, times=times)
-                seconds += frame.seconds
                 image.write(region[1], frame.passes)
                 bar(k + 1, len(regions))
     finally:

@@ -431,6 +431,17 @@ def _write_pixels(tmp: Path, spec, pixels) -> None:
 
 # ------------------------------------------------------------------------------------------- write
 
+def _temp_beside(path: Path) -> Path:
+    """An empty temporary file in ``path``'s folder, named after it: the file is written there and renamed
+    over ``path`` once complete. The name keeps the real extension: OIIO chooses the plugin from it."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:
+        raise RenderError(f"{path}: cannot create a file in {path.parent}: {_describe_oserror(exc)}") from exc
+    os.close(fd)
+    return Path(name)
+
+
 def write_image(
     path,
     passes: Mapping[str, np.ndarray],
@@ -457,13 +468,7 @@ def write_image(
     spec, pixels = _build(path, fmt, passes, metadata, bits, compression, header)
     _check_folder(path)
 
-    # Temp name keeps the real extension: OIIO chooses the plugin from it.
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
-    except OSError as exc:
-        raise RenderError(f"{path}: cannot create a file in {path.parent}: {_describe_oserror(exc)}") from exc
-    os.close(fd)
-    tmp = Path(tmp_name)
+    tmp = _temp_beside(path)
     try:
         _write_pixels(tmp, spec, pixels)
         _fsync_file(tmp)
@@ -753,7 +758,6 @@ class StreamedImage:
         self.next_row = 0
         self._out: Any = None
         self._tmp: Path | None = None
-        self._target = ""
 
     def __enter__(self) -> "StreamedImage":
         return self
@@ -767,22 +771,14 @@ class StreamedImage:
     def _open(self, spec) -> None:
         io = _require_oiio()
         _check_folder(self.path)
-        try:
-            fd, name = tempfile.mkstemp(prefix=f".{self.path.stem}.tmp-", suffix=self.path.suffix,
-                                        dir=self.path.parent)
-        except OSError as exc:
-            raise RenderError(f"{self.path}: cannot create a file in {self.path.parent}: "
-                              f"{_describe_oserror(exc)}") from exc
-        os.close(fd)
-        self._tmp = Path(name)
         # Straight into the file (a poster's encoded bytes can be GiB: not kept in memory, as write_image
         # keeps a frame's); OIIO's buffered writes ignore a full disk, so close() reads the last row back.
-        self._target = str(self._tmp)
+        self._tmp = _temp_beside(self.path)
         out = io.ImageOutput.create(str(self._tmp))
         if out is None:
             raise RenderError(f"{self.path}: OpenImageIO has no writer for this file: {_oiio_error()}")
         spec.height = spec.full_height = self.height
-        if not out.open(self._target, spec):
+        if not out.open(str(self._tmp), spec):
             raise RenderError(f"{self.path}: could not open for writing: {_oiio_error(out)}")
         self._out = out
 

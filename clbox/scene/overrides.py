@@ -24,6 +24,12 @@ from .schema import PARAMS_TABLE, Layout
 Path = tuple[str, ...]
 
 
+# One plain sample a pixel, grid-sampled, no finishing: what a preview, a pick or a probe render changes of a
+# scene (its own sampling is for the finished frame). A 3D/4D scene's keys.
+ONE_SAMPLE: dict[str, Any] = {"render.aa": 1, "render.noise": 0.0, "render.time_samples": 0,
+                              "render.denoise": False, "shading.bloom": 0.0}
+
+
 def override_path(key: str, lay: Layout) -> Path:
     """'fractal.scale' -> ("fractal", "scale"); a bare name that is no top-level key is a [params] entry."""
     parts = tuple(p.strip() for p in key.split("."))

@@ -46,6 +46,7 @@ def _main() -> int:
     from ..engine.render import Renderer
     from ..errors import ClboxError
     from ..scene.loader import scene_from_text
+    from ..scene.overrides import ONE_SAMPLE
 
     job: dict[str, Any] = json.loads(sys.stdin.read())
     try:
@@ -54,9 +55,7 @@ def _main() -> int:
         renderer = Renderer(settings=settings, tile_size=tuple(job["tile"]))
         w, h = scene.render.width, scene.render.height
         region = (w // 2, h // 2, min(TINY[0], w - w // 2), min(TINY[1], h - h // 2))
-        renderer.render(scene.replace(**{"render.aa": 1, "render.noise": 0.0, "render.time_samples": 0,
-                                         "render.denoise": False, "shading.bloom": 0.0}),
-                        passes=("RGBA",), region=region)
+        renderer.render(scene.replace(**ONE_SAMPLE), passes=("RGBA",), region=region)
     except ClboxError as err:  # the studio's own build reports it, located
         print(err, file=sys.stderr)
         return 1

@@ -7,6 +7,7 @@ is sent back as the ``--set KEY=VALUE`` the CLI takes, and checked by the scene 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -81,9 +82,15 @@ def field_control(section: str, f: dataclasses.Field, value, hint=None) -> dict[
 
 
 def _hint(section: str, name: str):
+    return _hints(section)[name]
+
+
+@functools.cache
+def _hints(section: str) -> dict[str, Any]:
+    """A model section's resolved type hints (its annotations are strings): once per section."""
     import typing
 
-    return typing.get_type_hints(model.SECTIONS[section])[name]
+    return typing.get_type_hints(model.SECTIONS[section])
 
 
 def controls(scene: model.Scene) -> list[dict[str, Any]]:

@@ -286,14 +286,25 @@ class LiveView:
         r = scene.render
         samples = (f"adaptive {r.min_samples}-{r.max_samples}, noise {r.noise:g}" if r.noise > 0 and name == "final"
                    else f"{r.aa}x{r.aa}")
+        client.shown = (version, stage)
+        self._deliver(client, data, hold=True, stage=name, version=version, width=w, height=h, fmt=fmt,
+                      kernel_s=frame.seconds, render_s=wall, encode_s=encode, samples=samples, compiled=new)
+
+    def _deliver(self, client: Client, data: bytes, *, hold: bool = False, stage: str, version: int, width: int,
+                 height: int, fmt: str, kernel_s: float = 0.0, render_s: float = 0.0, encode_s: float = 0.0,
+                 samples: str, compiled: bool = False) -> None:
+        """One picture to a page under the one-in-flight rule: sent at once where the page has none in
+        flight; otherwise held until it acknowledges the one it has (``hold``: a coarse picture rendered
+        ahead; a later one replaces it) or dropped (a refining final's rows, a sketch)."""
         with self._cv:
+            if client.inflight and not hold:
+                return
             client.seq += 1
-            header = {"type": "frame", "seq": client.seq, "version": version, "stage": name, "width": w,
-                      "height": h, "format": fmt, "kernel_ms": round(frame.seconds * 1000, 1),
-                      "render_ms": round(wall * 1000, 1), "encode_ms": round(encode * 1000, 1), "samples": samples,
-                      "frame": self.studio.session.frame, "compiled": new}
-            client.shown = (version, stage)
-            if client.inflight:  # rendered ahead: held until the page acknowledges the one it has
+            header = {"type": "frame", "seq": client.seq, "version": version, "stage": stage, "width": width,
+                      "height": height, "format": fmt, "kernel_ms": round(kernel_s * 1000, 1),
+                      "render_ms": round(render_s * 1000, 1), "encode_ms": round(encode_s * 1000, 1),
+                      "samples": samples, "frame": self.studio.session.frame, "compiled": compiled}
+            if client.inflight:
                 header["inflight"] = client.inflight
                 client.held = Picture(header, data).message()
                 return
@@ -312,6 +323,7 @@ class LiveView:
         from ..engine.finish import finish_passes
         from ..engine.finish import wanted as finish_wanted
         from ..farm.tiles import stitch
+        from ..output.images import encode_picture
 
         W, H = int(scene.render.width), int(scene.render.height)
         regions = [(0, y0, W, min(STRIP_ROWS, H - y0)) for y0 in range(0, H, STRIP_ROWS)]
@@ -326,31 +338,13 @@ class LiveView:
             preview[y0:y0 + h] = f.passes["RGBA"]
             if time.perf_counter() - shown_at >= REFINE_SECONDS and k + 1 < len(regions) and not client.inflight:
                 shown_at = time.perf_counter()
-                self._send(client, "refining", version, preview, "jpeg", 70, f.seconds,
-                           f"{scene.render.aa}x{scene.render.aa}, rows {y0 + h}/{H}", W, H)
+                self._deliver(client, encode_picture(preview, "jpeg", 70), stage="refining", version=version,
+                              width=W, height=H, fmt="jpeg", kernel_s=f.seconds,
+                              samples=f"{scene.render.aa}x{scene.render.aa}, rows {y0 + h}/{H}")
         image = stitch(W, H, parts)
         if len(regions) > 1 and finish_wanted(scene):
             image = finish_passes(scene, image, ("RGBA",))
         return SimpleNamespace(passes=image, seconds=seconds)
-
-    def _send(self, client: Client, stage: str, version: int, rgba, fmt: str, quality: int, kernel_s: float,
-              samples: str, w: int, h: int) -> None:
-        """A picture that is not a stage of its own (a refining final's rows so far): sent when the page
-        has none in flight, never held."""
-        from ..output.images import encode_picture
-
-        data = encode_picture(rgba, fmt, quality)
-        with self._cv:
-            if client.inflight:
-                return
-            client.seq += 1
-            client.inflight += 1
-            client.max_inflight = max(client.max_inflight, client.inflight)
-            header = {"type": "frame", "seq": client.seq, "version": version, "stage": stage, "width": w,
-                      "height": h, "format": fmt, "kernel_ms": round(kernel_s * 1000, 1), "render_ms": 0.0,
-                      "encode_ms": 0.0, "samples": samples, "frame": self.studio.session.frame,
-                      "compiled": False, "inflight": client.inflight}
-        client.send(Picture(header, data).message())
 
     def _compiled_elsewhere(self, client: Client, structure, scene, version: int) -> bool:
         """Whether a new structure's program is ready to be built from the cache: its build runs in a
@@ -383,17 +377,9 @@ class LiveView:
             client.sketched = version
             return
         seconds = time.perf_counter() - t0
-        data = encode_picture(rgba, "jpeg", 70)
-        with self._cv:
-            client.sketched = version
-            client.seq += 1
-            client.inflight += 1
-            client.max_inflight = max(client.max_inflight, client.inflight)
-            header = {"type": "frame", "seq": client.seq, "version": version, "stage": "sketch", "width": w,
-                      "height": h, "format": "jpeg", "kernel_ms": 0.0, "render_ms": round(seconds * 1000, 1),
-                      "encode_ms": 0.0, "samples": "NumPy sketch while the program compiles",
-                      "frame": self.studio.session.frame, "compiled": False, "inflight": client.inflight}
-        client.send(Picture(header, data).message())
+        client.sketched = version
+        self._deliver(client, encode_picture(rgba, "jpeg", 70), stage="sketch", version=version, width=w, height=h,
+                      fmt="jpeg", render_s=seconds, samples="NumPy sketch while the program compiles")
 
     def _status(self, message: dict) -> None:
         if self.status is not None:

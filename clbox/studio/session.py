@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 import tomllib
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ from .controls import toml_value
 # Edits of one kind closer together than this are one undo step (a drag, a held key, a slider's run).
 COALESCE_SECONDS = 1.0
 UNDO_LIMIT = 200
+SCENE_CACHE = 8
 
 
 def is_animation(text: str) -> bool:
@@ -68,7 +70,8 @@ class StudioSession:
     _undo: list[tuple[Snapshot, str, float]] = field(default_factory=list)
     _redo: list[Snapshot] = field(default_factory=list)
     _anim_cache: tuple[str, Any] | None = None
-    _scene_cache: tuple[tuple, Scene] | None = None
+    # the last few scenes asked for: the live view asks for the same state at two or three sizes in turn
+    _scene_cache: OrderedDict = field(default_factory=OrderedDict)
 
     @classmethod
     def open(cls, path: str | Path) -> "StudioSession":
@@ -98,8 +101,9 @@ class StudioSession:
         by the loader as --set strings; ``extra`` are values after them (the view's size)."""
         sets = dict(self.sets if sets is None else sets)
         key = (self.text, tuple(sets.items()), self.frame, tuple(sorted((extra or {}).items())))
-        if self._scene_cache is not None and self._scene_cache[0] == key:
-            return self._scene_cache[1]
+        if key in self._scene_cache:
+            self._scene_cache.move_to_end(key)
+            return self._scene_cache[key]
         strings = self.set_strings(sets) + [f"{k}={toml_value(v)}" for k, v in (extra or {}).items()]
         if self.kind == "scene":
             scene = scene_from_text(self.text, str(self.path), strings)
@@ -107,8 +111,18 @@ class StudioSession:
             base = self.animation().scene_at(self.frame)
             # the frame's scene, then the changes: --set's checks and messages
             scene = scene_from_text(dump_scene_toml(base), str(self.path), strings) if strings else base
-        self._scene_cache = (key, scene)
+        self._scene_cache[key] = scene
+        while len(self._scene_cache) > SCENE_CACHE:
+            self._scene_cache.popitem(last=False)
         return scene
+
+    def set_values(self) -> list[tuple[str, str, Any]]:
+        """The unsaved changes as (--set key, track key, value): "spin" -> "$spin", vectors as tuples."""
+        out = []
+        for k, v in self.sets.items():
+            path, value = parse_override(f"{k}={v}")
+            out.append((k, track_key(path), tuple(value) if isinstance(value, list) else value))
+        return out
 
     def frame_scenes(self, extra: Mapping[str, Any]) -> tuple[Scene, tuple[Scene, ...] | None]:
         """An animation frame as ``clbox animate`` renders it (``extra``: --size's overrides), with the
@@ -116,10 +130,7 @@ class StudioSession:
         from ..anim.frames import shutter_times
 
         anim = self.animation()
-        values = dict(extra)
-        for k, v in self.sets.items():
-            path, value = parse_override(f"{k}={v}")
-            values[track_key(path)] = tuple(value) if isinstance(value, list) else value
+        values = {**extra, **{tkey: value for _, tkey, value in self.set_values()}}
         scene = anim.scene_at(self.frame, values)
         times = tuple(anim.scene_at(t, values) for t in shutter_times(scene, self.frame)) or None
         return scene, times
@@ -234,15 +245,13 @@ class StudioSession:
             text = document.upsert_camera_key(text, self.frame, camera["camera.eye"], camera["camera.target"],
                                               camera["camera.up"])
             keyed += ["camera.eye", "camera.target", "camera.up"]
-        for k, v in self.sets.items():
-            path, value = parse_override(f"{k}={v}")
-            tkey = track_key(path)
+        for _, tkey, value in self.set_values():
             if tkey in keyed:
                 continue
             numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
-            vector = isinstance(value, list) and value and all(isinstance(x, (int, float)) for x in value)
+            vector = isinstance(value, tuple) and value and all(isinstance(x, (int, float)) for x in value)
             if numeric or vector:
-                text = document.upsert_track_key(text, tkey, self.frame, tuple(value) if vector else value)
+                text = document.upsert_track_key(text, tkey, self.frame, value)
                 keyed.append(tkey)
         if not keyed:
             raise SceneError("nothing to key: move the camera or change a number first")
@@ -256,15 +265,13 @@ class StudioSession:
         """The text a save writes, and the changes it could not write (animated keys not keyed)."""
         text, left = self.text, []
         animated = {set_key(k) for k in self.animated_keys()}
-        for k, v in self.sets.items():
-            path, value = parse_override(f"{k}={v}")
-            value = tuple(value) if isinstance(value, list) else value
+        for k, tkey, value in self.set_values():
             if self.kind == "scene":
-                text = document.set_scene_value(text, track_key(path), value)
+                text = document.set_scene_value(text, tkey, value)
             elif k in animated:
                 left.append(k)
             else:
-                text = document.set_animation_value(text, track_key(path), value)
+                text = document.set_animation_value(text, tkey, value)
         return text, left
 
     def save(self) -> tuple[Path, list[str]]:

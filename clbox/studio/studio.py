@@ -21,6 +21,7 @@ from ..engine import program as prog_mod
 from ..engine.render import Renderer
 from ..errors import ClboxError, DslError, SceneError, SourceError
 from ..scene.model import Scene
+from ..scene.overrides import ONE_SAMPLE
 from . import document
 from . import navigate as nav
 from .controls import controls, toml_value
@@ -99,8 +100,7 @@ class Studio:
             one = r.noise == 0 and r.aa == 1 and not r.denoise
             if stage == "full" and one and s.kind == "scene":
                 return base, None, True  # final renders exactly this: skip to it
-            preview = {**size, "render.aa": 1, "render.noise": 0.0, "render.time_samples": 0,
-                       "render.denoise": False}
+            preview = {**size, **ONE_SAMPLE, "shading.bloom": base.shading.bloom}  # bloom is part of the look: kept
             if base.fractal.dim == 2:
                 preview = {**size, "render.aa": 1}
             return s.scene(extra=preview), None, False
@@ -184,7 +184,11 @@ class Studio:
         with self.lock:
             s = self.session
             scene = s.scene()
-            values = {c["key"]: c["value"] for c in controls(scene) if c["key"] in keys}
+            values = {}
+            for key in keys:  # read off the scene: the whole control list is for the full state
+                section, name = key.split(".")
+                v = getattr(getattr(scene, section), name)
+                values[key] = list(v) if isinstance(v, tuple) else v
             out: dict[str, Any] = {"type": "values", "values": values, "sets": s.set_strings(), "dirty": s.dirty,
                                    "undo": bool(s._undo), "redo": bool(s._redo), "version": s.version}
             if scene.fractal.dim >= 3:
@@ -214,7 +218,7 @@ class Studio:
 
     def _on_set(self, msg, client):
         key, value = str(msg["key"]), msg["value"]
-        text = value if isinstance(value, str) and msg.get("raw", True) else toml_value(value)
+        text = value if isinstance(value, str) else toml_value(value)  # a string is the --set's TOML text
         with self.lock:
             self.session.apply_sets({key: text}, group=f"set:{key}")
         reply = self._changed(client)
@@ -316,8 +320,7 @@ class Studio:
             return [{"type": "picked", "point": list(p), "hit": True}]
         px = min(client.width - 1, max(0, int(float(msg["x"]) * client.width)))
         py = min(client.height - 1, max(0, int(float(msg["y"]) * client.height)))
-        one = scene.replace(**{"render.aa": 1, "render.noise": 0.0, "render.time_samples": 0, "render.denoise": False,
-                               "shading.bloom": 0.0})
+        one = scene.replace(**ONE_SAMPLE)
 
         def pick():
             f = self.renderer.render(one, passes=("P", "Z"), region=(px, py, 1, 1))
@@ -429,7 +432,9 @@ class Studio:
             else:
                 anim = s.animation()
                 pattern = name or f"renders/{anim.name}/frame.%04d.png"
-                inside(self.folder, pattern.replace("%", "_"))
+                from ..anim.frames import frame_path
+
+                inside(self.folder, str(frame_path(pattern, 0)))  # the frames' folder, as the job names it
                 frames = [s.frame] if what == "frame" else None
                 job = ("animation", s.path, self.folder / pattern, frames)
         if self.job.get("running"):
