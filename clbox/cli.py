@@ -23,6 +23,11 @@ class _Group(click.Group):
         except KeyboardInterrupt:
             click.echo("interrupted; finished files are intact", err=True)
             ctx.exit(130)
+        except MemoryError:  # past the preflight's estimate: say so, never a traceback
+            click.echo("error: out of memory: this render needed more than the memory preflight estimated and "
+                       "this process may use; nothing half-written was kept. Render a smaller size (or fewer "
+                       "passes, or --stream-rows with fewer rows), or raise the memory limit", err=True)
+            ctx.exit(1)
 
 
 class _Path(click.Path):

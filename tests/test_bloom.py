@@ -49,6 +49,34 @@ def test_the_blur_is_a_normalised_gaussian_of_the_stated_width():
     assert abs(gaussian_blur(corner, 3.0).sum() / 3 - 1.0) < 1e-9  # reflected back in, not lost
 
 
+def test_the_column_pass_in_blocks_is_the_same_blur(monkeypatch):
+    """The columns blurred block by block (each from its rows and the reach either side, reflected at the
+    edges as numpy's symmetric padding does) give the one-block blur to rounding; a frame of up to 2048
+    rows is one block, and a block's column groups are its bits."""
+    from clbox.engine import bloom
+
+    for lo, hi, n in ((-30, 40, 25), (-3, 13, 10), (0, 9, 9), (-70, 80, 7)):
+        padded = np.pad(np.arange(n), (max(0, -lo), max(0, hi - n)), mode="symmetric")
+        assert np.array_equal(bloom.reflected_rows(lo, hi, n), padded[lo + max(0, -lo):hi + max(0, -lo)])
+    assert bloom.column_blocks(2048, 100, 64) == [(0, 2048)] and bloom.column_blocks(2400, 600, 64) == [(0, 2400)]
+    assert bloom.column_blocks(2100, 100, 64) == [(0, 1024), (1024, 2048), (2048, 2100)]
+    assert bloom.column_blocks(12000, 288, 20000)[0] == (0, 576)  # a wide poster: 2 reaches, not 1024 rows
+    assert bloom.column_blocks(12000, 100, 20000)[0] == (0, 279)  # 128 MiB of float64 RGB rows
+    image = np.random.default_rng(5).random((150, 37, 3))
+    one = gaussian_blur(image, 4.0)
+    monkeypatch.setattr(bloom, "COLUMN_WHOLE", 8)
+    monkeypatch.setattr(bloom, "COLUMN_BLOCK", 8)
+    assert len(bloom.column_blocks(150, 12, 37)) == 7
+    blocks = gaussian_blur(image, 4.0)
+    assert np.abs(blocks - one).max() < 1e-14 and not np.array_equal(blocks, one)
+    rows = bloom.blur_rows(image, 4.0)
+    index = bloom.reflected_rows(24 - 12, 48 + 12, 150)
+    block = bloom.blur_column_block(rows[index], 4.0)
+    assert np.array_equal(block, blocks[24:48])
+    assert np.array_equal(bloom.blur_column_block(rows[index][:, 5:12], 4.0), block[:, 5:12])  # a column group
+    assert np.array_equal(bloom.blur_rows(image[30:41], 4.0), rows[30:41])  # a strip of rows
+
+
 def test_only_light_above_the_threshold_blooms_with_its_hue():
     light = np.array([[[0.2, 0.4, 0.3], [2.0, 1.0, 0.5], [0.5, 0.5, 0.5]]])
     b = bright_part(light, 0.5)

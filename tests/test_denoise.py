@@ -49,6 +49,29 @@ def test_denoising_brings_a_noisy_frame_closer_to_the_reference(renderer: Render
     assert np.abs(look - _display(clean)).max() < 1e-5
 
 
+def test_a_window_of_rows_on_the_alignment_with_the_apron_denoises_to_the_whole_images_bits():
+    """What a streamed poster's denoising stands on: OIDN at the fixed exposure, given rows that start on
+    its tile alignment and reach its overlap past the rows wanted (or the image's edge), gives those rows
+    the whole image's bits; a window that starts off the alignment does not."""
+    from clbox.engine import denoise
+
+    align, apron = denoise.tiling()
+    assert align >= 1 and apron >= 0 and apron % align == 0
+    rng = np.random.default_rng(2)
+    h, w = 6 * align + apron * 3, 40
+    colour, albedo = rng.random((h, w, 3)) * 2, rng.random((h, w, 3))
+    normal = rng.random((h, w, 3)) * 2 - 1
+    whole = denoise.denoise_rgb(colour, albedo, normal)
+    for b0, b1 in ((0, 2 * align), (4 * align, 5 * align), (5 * align, h)):
+        lo, hi = max(0, b0 - apron), min(h, b1 + apron)
+        part = denoise.denoise_rgb(colour[lo:hi], albedo[lo:hi], normal[lo:hi])
+        assert np.array_equal(part[b0 - lo:b1 - lo], whole[b0:b1]), (b0, b1)
+    off = 4 * align - apron - align // 2 if align > 1 else None
+    if off is not None and off > 0:
+        part = denoise.denoise_rgb(colour[off:], albedo[off:], normal[off:])
+        assert not np.array_equal(part[4 * align - off:5 * align - off], whole[4 * align:5 * align])
+
+
 def test_tiles_denoise_the_stitched_frame(tmp_path, dof):
     """A denoiser sees the whole image: a tiled render denoises once stitched, equal to a whole render."""
     paths = {}

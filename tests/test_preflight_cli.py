@@ -50,3 +50,17 @@ def test_a_sequence_that_will_not_fit_is_refused_before_rendering(tmp_path, monk
                                  "--frames", "0-1"])
     assert r.exit_code == 0, r.output
     assert len(list(out.glob("f.*.exr"))) == 2
+
+
+def test_running_out_of_memory_past_the_estimate_is_a_message_not_a_traceback(tmp_path, monkeypatch):
+    import clbox.jobs.still as still
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(still, "render_still", exhausted)
+    r = CliRunner().invoke(cli, ["render", str(ROOT / "animations/paper/fig3d.toml"), "-o", str(tmp_path / "x.png"),
+                                 "--size", "32x18", "-q"])
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert "error: out of memory" in r.output and "more than the memory preflight estimated" in r.output
+    assert list(tmp_path.iterdir()) == []

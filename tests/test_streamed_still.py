@@ -9,16 +9,34 @@ import numpy as np
 import pytest
 
 from clbox.errors import ClboxError, RenderError
+from clbox.scene.loader import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG1A = ROOT / "animations" / "paper" / "fig1a.toml"
 SMALL = ["render.width=120", "render.height=76"]
 
 
+BLOOM = ["shading.bloom=1.5", "shading.bloom_threshold=0.3", "shading.bloom_radius=0.05"]
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    """The finishing steps' block grids shrunk to a small frame's scale (whole frame and strips alike), so
+    that a test frame has several bloom blocks (of 24 rows at 76 rows) in column groups of 7, and
+    denoiser windows of 48 rows that start inside it."""
+    from clbox.engine import bloom, finish_stream
+
+    monkeypatch.setattr(bloom, "COLUMN_WHOLE", 8)
+    monkeypatch.setattr(bloom, "COLUMN_BLOCK", 8)
+    monkeypatch.setattr(finish_stream, "COLUMN_GROUP", 7)
+    monkeypatch.setattr(finish_stream, "DENOISE_BLOCK_APRONS", 0.5)
+
+
 @pytest.mark.parametrize("ext", [".png", ".tif", ".exr"])
 @pytest.mark.parametrize("extra", [[], ["render.aa=2"], ["output.view=ACES 2.0 - SDR 100 nits (Rec.709)"],
-                                   ["camera.stereo=over-under", "camera.eye_separation=0.05"]])
-def test_a_streamed_still_is_the_whole_stills_file(tmp_path, renderer, ext, extra):
+                                   ["camera.stereo=over-under", "camera.eye_separation=0.05"], BLOOM,
+                                   ["render.denoise=true", "render.aa=2"]])
+def test_a_streamed_still_is_the_whole_stills_file(tmp_path, renderer, small_blocks, ext, extra):
     from clbox.jobs.still import render_still
 
     sets = SMALL + extra
@@ -28,6 +46,42 @@ def test_a_streamed_still_is_the_whole_stills_file(tmp_path, renderer, ext, extr
     assert filecmp.cmp(whole["path"], strips["path"], shallow=False)
     assert strips["streamed"]["strips"] == 5 and "streamed in 5 strips of 17 rows" in strips["notes"][-1]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"whole{ext}", f"strips{ext}"])  # no temp left
+
+
+@pytest.mark.parametrize("ext", [".png", ".exr"])
+@pytest.mark.parametrize("extra", [["render.denoise=true"] + BLOOM,
+                                   ["render.denoise=true", "shading.bloom=1.0", "camera.eye_separation=0.05",
+                                    "camera.stereo=over-under"],
+                                   ["render.denoise=true", "shading.bloom=1.0", "camera.eye_separation=0.05",
+                                    "camera.stereo=side-by-side"]])
+def test_denoise_and_bloom_stream_with_their_aprons(tmp_path, renderer, small_blocks, ext, extra):
+    """A frame tall enough for the denoiser's windows (its 96-row apron) to start inside it, in strips of
+    37 rows that fall across the blocks: the whole frame's file, byte for byte (each stereo eye its own)."""
+    from clbox.engine import finish_stream
+    from clbox.jobs.still import render_still
+
+    sets = ["render.width=40", "render.height=320", "render.aa=2"] + extra
+    scene = load_scene(FIG1A, sets)
+    eye = finish_stream.StripFinisher(scene, ("RGBA",))._eyes[0][1]
+    assert len(eye._dblocks) > 2 and len(eye._bblocks) > 2  # the test crosses blocks of both steps
+    whole = render_still(FIG1A, tmp_path / f"whole{ext}", overrides=sets, progress=False, renderer=renderer)
+    strips = render_still(FIG1A, tmp_path / f"strips{ext}", overrides=sets, progress=False, renderer=renderer,
+                          stream_rows=37)
+    assert strips["streamed"]["strips"] == 9
+    assert filecmp.cmp(whole["path"], strips["path"], shallow=False)
+
+
+def test_the_finisher_takes_strips_in_order_and_all_of_them(renderer):
+    from clbox.engine.finish_stream import StripFinisher
+
+    scene = load_scene(FIG1A, ["render.width=16", "render.height=12"] + BLOOM)
+    part = renderer.render(scene, passes=("RGBA",), region=(0, 0, 16, 6)).passes
+    fin = StripFinisher(scene, ("RGBA",))
+    with pytest.raises(ValueError, match="strips must come in order: rows from 0, not 6"):
+        list(fin.feed(6, part))
+    assert list(fin.feed(0, part)) == []  # the bloom's one block waits for the rest
+    with pytest.raises(RuntimeError, match="ended at row 0 of 12"):
+        fin.close()
 
 
 def test_strips_must_come_in_order_and_all_of_them(tmp_path):
@@ -48,7 +102,6 @@ def test_strips_must_come_in_order_and_all_of_them(tmp_path):
 def test_the_preflight_streams_what_does_not_fit_whole_and_says_why_it_cannot(tmp_path, monkeypatch):
     from clbox.jobs import preflight
     from clbox.jobs.still import _memory_plan
-    from clbox.scene.loader import load_scene
 
     scene = load_scene(FIG1A, ["render.width=20000", "render.height=12000"])
     whole = preflight.render_memory(20000, 12000, 3, None, "png", 8)
@@ -58,13 +111,20 @@ def test_the_preflight_streams_what_does_not_fit_whole_and_says_why_it_cannot(tm
     plan = _memory_plan(scene, "png", None, False, None, "poster.png")
     assert plan is not None and plan.rows == streamed.rows
     assert _memory_plan(load_scene(FIG1A, SMALL), "png", None, False, None, "small.png") is None  # fits whole
+    # bloom streams with its apron (3 x bloom_radius x the height in rows): too wide a reach is refused
+    # with the radius that fits, which then streams
     bloom = load_scene(FIG1A, ["render.width=20000", "render.height=12000", "shading.bloom=0.5"])
-    with pytest.raises(preflight.NotEnoughMemory, match=r"shading.bloom needs the whole frame.*Turn shading.bloom off"):
+    with pytest.raises(preflight.ApronsDoNotFit, match=r"shading.bloom holds .* for its apron .*"
+                                                       r"shading.bloom_radius = ([0-9.]+) fits .*720 rows") as refused:
         _memory_plan(bloom, "png", None, False, None, "poster.png")
+    radius = float(refused.value.args[0].split("shading.bloom_radius = ")[1].split()[0])
+    assert 0.001 < radius < 0.02
+    plan = _memory_plan(bloom.replace(**{"shading.bloom_radius": radius * 0.99}), "png", None, False, None, "p.png")
+    assert plan is not None and plan.finish > 0 and plan.required <= 3 << 30
     with pytest.raises(preflight.NotEnoughMemory):  # JPEG does not stream: the refusal of the whole frame
         _memory_plan(scene, "jpeg", None, False, None, "poster.jpg")
-    with pytest.raises(ClboxError, match="cannot have them"):
-        _memory_plan(load_scene(FIG1A, SMALL + ["render.denoise=true"]), "png", None, False, 8, "x.png")
+    denoised = _memory_plan(load_scene(FIG1A, SMALL + ["render.denoise=true"]), "png", None, False, 8, "x.png")
+    assert denoised.finish > 0 and "the finishing's aprons" in denoised.describe()
 
 
 def test_a_streamed_poster_that_could_fill_the_disk_is_refused_at_once(tmp_path, monkeypatch):
@@ -106,6 +166,18 @@ def test_an_exr_still_writes_the_passes_asked_for(tmp_path, renderer):
         render_still(FIG1A, tmp_path / "x.exr", overrides=SMALL, progress=False, passes=("depth",))
     with pytest.raises(ClboxError, match="holds the picture only"):
         render_still(FIG1A, tmp_path / "x.png", overrides=SMALL, progress=False, passes=("Z",))
+
+
+def test_a_farm_poster_is_denoised_and_bloomed_band_by_band(tmp_path, renderer, small_blocks):
+    """Tiles come unfinished; the driver finishes the bands with their aprons as it writes the file."""
+    from clbox.farm import make_executor
+    from clbox.jobs.still import render_still
+
+    sets = ["render.width=48", "render.height=200", "render.aa=2", "render.denoise=true"] + BLOOM
+    whole = render_still(FIG1A, tmp_path / "whole.exr", overrides=sets, progress=False, renderer=renderer)["path"]
+    poster = render_still(FIG1A, tmp_path / "poster.exr", overrides=sets, progress=False,
+                          executor=make_executor("serial"), stream_rows=30)
+    assert poster["tiles"] == 7 and filecmp.cmp(whole, poster["path"], shallow=False)
 
 
 def test_a_poster_on_the_farm_is_the_whole_stills_file_and_resumes_its_missing_tiles(tmp_path, monkeypatch):

@@ -47,6 +47,15 @@ def test_host_check_of_a_server_on_every_interface_takes_its_own_names():
     assert not security.host_allowed("other:8766", "0.0.0.0,myhost")
 
 
+@pytest.mark.parametrize("address, local", [("127.0.0.1", True), ("127.8.0.2", True), ("::1", True),
+                                            ("::ffff:127.0.0.1", True), ("192.168.1.5", False), ("::ffff:10.0.0.1", False), (None, False),
+                                            ("not an address", False)])
+def test_a_settled_picture_goes_unencoded_only_to_this_machine(address, local):
+    from clbox.studio.server import _loopback
+
+    assert _loopback(address) is local
+
+
 @pytest.mark.parametrize("origin, ok", [("http://127.0.0.1:8766", True), ("http://evil.example", False),
                                         ("http://127.0.0.1:9999", False), (None, False), ("null", False),
                                         ("file://127.0.0.1:8766", False)])

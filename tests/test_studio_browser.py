@@ -115,11 +115,15 @@ def _settled(page, timeout=90_000) -> dict:
 
 
 def _picture(page) -> np.ndarray:
-    """The page's last picture (the PNG bytes it received), decoded to 8-bit RGB."""
+    """The page's last picture (the bytes it received: a settled picture's unencoded 8-bit RGBA on this
+    local connection, else PNG or JPEG), as 8-bit RGB."""
     from clbox.output.images import read_display
 
     data = base64.b64decode(page.evaluate("() => clboxStudio.lastImageBase64()"))
-    with tempfile.NamedTemporaryFile(suffix=".png") as f:
+    header = page.evaluate("() => clboxStudio.header")
+    if header["format"] == "rgba8":
+        return np.frombuffer(data, np.uint8).reshape(header["height"], header["width"], 4)[..., :3]
+    with tempfile.NamedTemporaryFile(suffix=".png" if header["format"] == "png" else ".jpg") as f:
         f.write(data)
         f.flush()
         return read_display(f.name)

@@ -8,11 +8,14 @@ frame bloom alike), times ``bloom`` and added to the light (beauty + background)
 the picture. The beauty itself stays as rendered: a compositor has the raw light, the picture (PNG,
 the EXR's display layer, video) has the bloom.
 
-A blur sees the whole image, so, like the denoiser, it runs once a frame is whole: a tile of a tiled
-render or a farm task carries the light and the job blooms the stitched frame (``jobs.still``), and a
-packed stereo frame blooms eye by eye (no light crosses the seam between the eyes). The image's edges
-reflect (a bright edge does not darken). Float64 throughout: the same frame gives the same bits
-however it was split.
+A blur sees far: a tile of a tiled render or a farm task carries the light and the job blooms the
+stitched frame (``jobs.still``), and a packed stereo frame blooms eye by eye (no light crosses the seam
+between the eyes). The image's edges reflect (a bright edge does not darken). Float64 throughout. The
+blur runs along each row (by FFT, a row at a time in effect), then down the columns in blocks of rows
+on a grid fixed by the image's height and the kernel's reach (``column_block``), each block from its
+rows and the ``reach`` rows either side: so a poster streamed in strips blooms, block by block as its
+rows arrive, to the same bits as the whole frame (``engine.finish_stream``). A frame of up to 2048 rows
+is one block, the whole column.
 """
 from __future__ import annotations
 
@@ -23,6 +26,9 @@ import numpy as np
 from ..scene.model import Scene
 
 INPUTS = ("beauty", "background")  # the light the bloom and the picture are made from
+COLUMN_WHOLE = 2048  # rows up to which the column pass is one block (or 4 reaches)
+COLUMN_BLOCK = 1024  # rows of a block beyond that (or 2 reaches)
+COLUMN_BYTES = 128 << 20  # ... or fewer, so a block's float64 rows stay within this (a wide poster's)
 
 
 def wanted(scene: Scene) -> bool:
@@ -44,17 +50,63 @@ def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     a = np.asarray(image, dtype=np.float64)
     if sigma <= 0:
         return a.copy()
+    _, r = kernel(sigma)
+    rows = blur_rows(a, sigma)
+    out = np.empty_like(rows)
+    n = a.shape[0]
+    for b0, b1 in column_blocks(n, r, a.shape[1]):
+        out[b0:b1] = blur_column_block(rows[reflected_rows(b0 - r, b1 + r, n)], sigma)
+    return out
+
+
+def kernel(sigma: float) -> tuple[np.ndarray, int]:
+    """The normalised Gaussian taps and their reach r (3 sigma, at least 1)."""
     r = max(1, int(math.ceil(3.0 * sigma)))
     x = np.arange(-r, r + 1, dtype=np.float64)
     g = np.exp(-0.5 * (x / sigma) ** 2)
-    g /= g.sum()
-    # each pass along the last, contiguous axis (rows, then columns of the transposed image): 3-4x
-    # faster than strided transforms
-    planes = np.moveaxis(a, (0, 1), (-2, -1)) if a.ndim > 2 else a
-    rows = _convolve_last(np.ascontiguousarray(planes), g, r)
-    cols = _convolve_last(np.ascontiguousarray(np.swapaxes(rows, -1, -2)), g, r)
-    out = np.swapaxes(cols, -1, -2)
-    return np.ascontiguousarray(np.moveaxis(out, (-2, -1), (0, 1)) if a.ndim > 2 else out)
+    return g / g.sum(), r
+
+
+def blur_rows(image: np.ndarray, sigma: float) -> np.ndarray:
+    """The blur along each row of (H, W[, C]): each row's result depends on that row alone (numpy's FFT
+    gives a row the same bits in any batch), so rows may come in strips."""
+    g, r = kernel(sigma)
+    a = np.asarray(image, dtype=np.float64)
+    # along the last, contiguous axis: 3-4x faster than strided transforms
+    planes = np.ascontiguousarray(np.moveaxis(a, 1, -1)) if a.ndim > 2 else a
+    out = _convolve_last(planes, g, r)
+    return np.ascontiguousarray(np.moveaxis(out, -1, 1) if a.ndim > 2 else out)
+
+
+def column_blocks(n: int, reach: int, width: int) -> list[tuple[int, int]]:
+    """The column pass's blocks of rows [b0, b1) for an image of n rows and ``width`` columns: one block
+    up to 2048 rows (or 4 reaches), else blocks of COLUMN_BLOCK rows, fewer where a block's float64 RGB
+    rows would pass COLUMN_BYTES, never fewer than 2 reaches. A function of the image's size and the
+    reach alone, so that a streamed image and a whole one cut the columns alike."""
+    if n <= max(COLUMN_WHOLE, 4 * reach):
+        size = n
+    else:
+        size = max(2 * reach, min(COLUMN_BLOCK, COLUMN_BYTES // max(1, width * 3 * 8)), 1)
+    return [(b0, min(n, b0 + size)) for b0 in range(0, n, size)]
+
+
+def reflected_rows(lo: int, hi: int, n: int) -> np.ndarray:
+    """Row indices lo..hi-1 of an image of n rows reflected beyond its ends as numpy's "symmetric"
+    padding does (the edge row repeated, the reflection repeated where the reach exceeds n)."""
+    p = np.arange(lo, hi) % (2 * n)
+    return np.where(p < n, p, 2 * n - 1 - p)
+
+
+def blur_column_block(window: np.ndarray, sigma: float) -> np.ndarray:
+    """The column blur of a block's rows from its window: the block's rows with ``reach`` rows (reflected
+    at the image's edges) either side, (B + 2r, W[, C]); returns (B, W[, C])."""
+    g, r = kernel(sigma)
+    w = np.asarray(window, dtype=np.float64)
+    cols = np.ascontiguousarray(np.moveaxis(w, 0, -1))  # the columns along the last axis
+    n = cols.shape[-1] - 2 * r
+    size = _fast_length(n + 4 * r)
+    full = np.fft.irfft(np.fft.rfft(cols, size) * np.fft.rfft(g, size), size)  # sum_k g[k] window[i - k]
+    return np.ascontiguousarray(np.moveaxis(full[..., 2 * r:2 * r + n], -1, 0))
 
 
 def _convolve_last(a: np.ndarray, g: np.ndarray, r: int) -> np.ndarray:

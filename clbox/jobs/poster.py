@@ -138,6 +138,8 @@ def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, i
                   bits, renderer, chunk, retries, max_worker_failures, times, metadata, header, bar) -> dict:
     """Render the grid's missing tiles on the executor (kept on disk as they finish), then write the file
     band by band from the kept tiles; returns the still's summary."""
+    from ..engine.finish import wanted as finish_wanted
+    from ..engine.finish_stream import StripFinisher
     from ..farm.tiles import stitch
     from ..output.images import StreamedImage
 
@@ -176,10 +178,19 @@ def render_poster(scene, output: Path, passes, grid: list[tuple[int, int, int, i
     bands: dict[int, list[int]] = {}
     for i, (_, y0, _, _) in enumerate(grid):
         bands.setdefault(y0, []).append(i)
+    # tiles come unfinished (with what denoise and bloom read): finished band by band, with their aprons;
+    # a single tile is the whole frame, finished
+    finisher = StripFinisher(scene, passes) if finish_wanted(scene) and len(grid) > 1 else None
     with StreamedImage(output, W, H, metadata(kernel_hash), bits=bits, header=header) as image:
         for y0, ids in sorted(bands.items()):
             band = stitch(W, grid[ids[0]][3], [((grid[i][0], 0, grid[i][2], grid[i][3]), store.load(i)) for i in ids])
-            image.write(y0, band)
+            if finisher is None:
+                image.write(y0, band)
+            else:
+                for y, rows in finisher.feed(y0, band):
+                    image.write(y, rows)
+        if finisher is not None:
+            finisher.close()
     store.clear()
     return {"path": output, "seconds": seconds, "width": W, "height": H, "kernel_hash": kernel_hash,
             "device": f"{where}, {len(grid)} tiles", "tiles": len(grid), "rendered": len(missing),

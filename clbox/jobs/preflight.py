@@ -90,6 +90,10 @@ class NotEnoughMemory(ClboxError):
     """The render will not fit in the memory this process may use."""
 
 
+class ApronsDoNotFit(NotEnoughMemory):
+    """A streamed still fits, but not with the rows its finishing steps (denoise, bloom) hold."""
+
+
 def human(n: float) -> str:
     """Bytes as 'x.y GiB', 'x.y MiB' (or KiB below one MiB, where MiB would print 0.0)."""
     if n >= GiB:
@@ -196,10 +200,13 @@ class MemoryEstimate:
     writer: int  # the writer's arrays, the encoded file in memory, OIIO's allowance
     file: int  # of which the encoded file (uncompressed bound)
     rows: int | None = None  # streamed: the rows of one strip (the passes and the writer hold one strip)
+    finish: int = 0  # what the finishing steps hold (engine.finish; streamed: their aprons, engine.finish_stream)
+    inputs: tuple[str, ...] = ()  # passes rendered beside ``passes`` for the finishing steps
+    finish_rule: tuple[float, int] = (0.0, 0)  # ``finish`` as bytes a pixel and fixed bytes, for other sizes
 
     @property
     def peak(self) -> int:
-        return self.engine + self.tiles + self.writer
+        return self.engine + self.tiles + self.writer + self.finish
 
     @property
     def required(self) -> int:
@@ -212,7 +219,8 @@ class MemoryEstimate:
         return f"{self.width}x{self.height} {self.fmt.upper()}{how}"
 
     def parts(self) -> str:
-        return f"passes {human(self.engine)}, tile buffers {human(self.tiles)}, writer {human(self.writer)}"
+        apron = f", the finishing's aprons {human(self.finish)}" if self.finish else ""
+        return f"passes {human(self.engine)}, tile buffers {human(self.tiles)}, writer {human(self.writer)}{apron}"
 
     def describe(self) -> str:
         return (f"{self.label} ({', '.join(self.passes)}): {self.parts()} (file up to {human(self.file)}); "
@@ -220,13 +228,16 @@ class MemoryEstimate:
 
 
 def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | None = None, fmt: str = "exr",
-                  bits: int | None = None, tiled: bool = False, *, in_flight: int = 1) -> MemoryEstimate:
+                  bits: int | None = None, tiled: bool = False, *, in_flight: int = 1, inputs: tuple[str, ...] = (),
+                  finish: tuple[float, int] = (0.0, 0)) -> MemoryEstimate:
     """The memory one render and write of a ``width`` x ``height`` frame needs (module docstring).
 
     ``fmt``: exr, png, tif(f), jp(e)g, with or without a dot; ``passes`` None: what a still renders
     for the format (EXR every pass of ``dim``, the others the beauty only); ``tiled``: a ``--tiles``
     still; ``in_flight``: frames whose passes are held at once (a sequence on the serial executor
-    writes one frame while rendering the next: 2)."""
+    writes one frame while rendering the next: 2); ``inputs``: passes the engine renders beside them for
+    the finishing steps (``engine.finish.with_inputs``), ``finish``: what those steps hold, as (bytes a
+    pixel, fixed bytes) (``engine.finish.held_bytes``)."""
     family = _FORMATS.get(fmt.lower().lstrip("."))
     if family is None:
         raise ValueError(f"unknown image format {fmt!r}; one of {', '.join(_FORMATS)}")
@@ -235,8 +246,9 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     passes = tuple(dict.fromkeys(passes if passes is not None else ALL_PASSES[dim] if fmt == "exr" else ("RGBA",)))
     width, height = int(width), int(height)
     px, ch = width * height, sum(PASS_CHANNELS.get(p, 1) for p in passes)  # "samples" (adaptive EXR): 1
-    engine = px * ch * 4 * (in_flight + (1 if tiled else 0))
-    tiles = 2 * min(TILE[0], width) * min(TILE[1], height) * ch * 4
+    rendered = sum(PASS_CHANNELS.get(p, 1) for p in dict.fromkeys(passes + tuple(inputs)))
+    engine = px * rendered * 4 * (in_flight + (1 if tiled else 0))
+    tiles = 2 * min(TILE[0], width) * min(TILE[1], height) * rendered * 4
     if fmt == "exr":  # one float32 array of every channel; the file: RGBA half (or float) + float data
         pixels, file = px * ch * 4, px * (4 * bits // 8 + (ch - 4) * 4)
     elif fmt == "jpeg":
@@ -245,22 +257,25 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
         strip = min(height, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels, file = px * 4 * bits // 8 + strip * STRIP_BYTES, px * 4 * bits // 8
     return MemoryEstimate(width, height, dim, fmt, bits, passes, tiled, in_flight, engine, tiles,
-                          pixels + file + OIIO_ALLOWANCE, file)
+                          pixels + file + OIIO_ALLOWANCE, file, finish=int(finish[0] * px + finish[1]),
+                          inputs=tuple(inputs), finish_rule=finish)
 
 
 STREAM_STRIP_BYTES = 256 * MiB  # a streamed still's passes a strip: launches stay long, memory stays small
 
 
 def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | None = None, fmt: str = "exr",
-                    bits: int | None = None, rows: int | None = None) -> MemoryEstimate:
+                    bits: int | None = None, rows: int | None = None, finish: int = 0,
+                    inputs: tuple[str, ...] = ()) -> MemoryEstimate:
     """The memory of a still rendered and written in strips of ``rows`` rows (default: as many as
-    STREAM_STRIP_BYTES of passes hold): a strip's passes, its tile buffers, and the writer's strip (the file
-    goes to disk as it is encoded). EXR, PNG and TIFF stream; JPEG does not (render_memory)."""
+    STREAM_STRIP_BYTES of passes hold): a strip's passes (and ``inputs``, what its finishing reads), its tile
+    buffers, the writer's strip (the file goes to disk as it is encoded), and ``finish``, the rows its
+    finishing steps hold. EXR, PNG and TIFF stream; JPEG does not (render_memory)."""
     whole = render_memory(width, height, dim, passes, fmt, bits)
     if whole.fmt == "jpeg":
         raise ValueError("a JPEG is not written in strips")
     width, height = int(width), int(height)
-    ch = sum(PASS_CHANNELS.get(p, 1) for p in whole.passes)
+    ch = sum(PASS_CHANNELS.get(p, 1) for p in dict.fromkeys(whole.passes + tuple(inputs)))
     if rows is None:
         rows = STREAM_STRIP_BYTES // max(1, width * ch * 4)
     rows = max(1, min(int(rows), height))
@@ -273,7 +288,7 @@ def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] |
         strip = min(rows, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels = px * 4 * whole.bits // 8 + strip * STRIP_BYTES
     return MemoryEstimate(width, height, dim, whole.fmt, whole.bits, whole.passes, False, 1, engine, tiles,
-                          pixels + OIIO_ALLOWANCE, 0, rows)
+                          pixels + OIIO_ALLOWANCE, 0, rows, int(finish))
 
 
 def _read(path) -> str | None:
@@ -341,7 +356,8 @@ def _largest_fitting(e: MemoryEstimate, available: int) -> tuple[int, int] | Non
         return max(1, int(e.width * s)), max(1, int(e.height * s))
 
     def fits(s):
-        other = render_memory(*at(s), e.dim, e.passes, e.fmt, e.bits, e.tiled, in_flight=e.in_flight)
+        other = render_memory(*at(s), e.dim, e.passes, e.fmt, e.bits, e.tiled, in_flight=e.in_flight,
+                              inputs=e.inputs, finish=e.finish_rule)
         return other.required <= available
 
     lo, hi = 0.0, 1.0

@@ -200,42 +200,102 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
     """None (render the whole frame) or the streamed estimate to render by, checked against the memory
     this process may use before anything renders; a whole frame that does not fit streams where it can
     (tiled: as a poster of tile tasks written band by band, a band the tiles' height), and the refusal
-    says why where it cannot (JPEG, a finishing step that needs the whole frame)."""
+    says why where it cannot (JPEG; finishing steps whose aprons do not fit, named)."""
+    from ..engine.finish import held_bytes, with_inputs
     from ..engine.finish import wanted as finish_wanted
-    from .preflight import NotEnoughMemory, check_memory, human, render_memory, streamed_memory
+    from .preflight import ApronsDoNotFit, NotEnoughMemory, check_memory, render_memory
 
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     if stream_rows is None:
-        whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled)
+        names = render_memory(W, H, dim, passes, fmt, bits).passes
+        inputs = with_inputs(names, scene) if finish_wanted(scene) else ()
+        whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled, inputs=inputs, finish=held_bytes(scene))
         try:
             check_memory(whole, what=what)
             return None
         except NotEnoughMemory as refusal:
             if fmt == "jpeg":
                 raise
-            streamed = streamed_memory(W, H, dim, passes, fmt, bits, -(-H // tiles[1]) if tiles else None)
             try:
-                check_memory(streamed, what=what)
+                return _streamed_plan(scene, fmt, bits, passes, -(-H // tiles[1]) if tiles else None, what, whole)
+            except ApronsDoNotFit:
+                raise
             except NotEnoughMemory:
                 raise refusal from None
-            if finish_wanted(scene):
-                keys = " and ".join(k for k, on in (("render.denoise", scene.render.denoise),
-                                                    ("shading.bloom", scene.shading.bloom > 0)) if on)
-                raise NotEnoughMemory(
-                    f"{what}: the whole {W}x{H} frame does not fit ({human(whole.peak)}), and {keys} needs the "
-                    f"whole frame: a poster streamed in strips ({human(streamed.peak)}) cannot have it yet. Turn "
-                    f"{keys} off to stream it, or render a smaller size") from None
-            return streamed
     if tiles is not None:
         raise ClboxError(f"{what}: --stream-rows and --tiles both say how to split the still: give one (a tiled "
                          f"poster is written a row of tiles at a time)")
     if fmt == "jpeg":
         raise ClboxError(f"{what}: a streamed still is written as EXR, PNG or TIFF, not JPEG")
-    if finish_wanted(scene):
-        raise ClboxError(f"{what}: denoising and bloom need the whole frame: a streamed still cannot have them")
-    streamed = streamed_memory(W, H, dim, passes, fmt, bits, stream_rows)
-    check_memory(streamed, what=what)
-    return streamed
+    return _streamed_plan(scene, fmt, bits, passes, stream_rows, what, None)
+
+
+def _streamed_plan(scene, fmt: str, bits, passes, rows: int | None, what: str, whole):
+    """The streamed estimate (with the finishing steps' aprons), checked; where the aprons are what does
+    not fit, the refusal names the step and what to change."""
+    from ..engine.finish import wanted as finish_wanted
+    from ..engine.finish import with_inputs
+    from .preflight import ApronsDoNotFit, NotEnoughMemory, check_memory, human, render_memory, streamed_memory
+
+    W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
+    names = render_memory(W, H, dim, passes, fmt, bits).passes
+    inputs = with_inputs(names, scene) if finish_wanted(scene) else ()
+
+    strip = streamed_memory(W, H, dim, passes, fmt, bits, rows, 0, inputs).rows
+
+    def estimate(scn):
+        held = _finish_bytes(scn, names, inputs, strip) if inputs else 0
+        return streamed_memory(W, H, dim, passes, fmt, bits, strip, held, inputs)
+
+    plan = estimate(scene)
+    try:
+        check_memory(plan, what=what)
+    except NotEnoughMemory:
+        if not plan.finish:
+            raise
+        bare = streamed_memory(W, H, dim, passes, fmt, bits, rows)
+        check_memory(bare, what=what)  # too big even without the aprons: that refusal
+        keys = " and ".join(k for k, on in (("render.denoise", scene.render.denoise),
+                                            ("shading.bloom", scene.shading.bloom > 0)) if on)
+        start = (f"{what}: the whole {W}x{H} frame does not fit ({human(whole.peak)}), and streamed"
+                 if whole is not None else f"{what}: streamed")
+        raise ApronsDoNotFit(
+            f"{start} in strips it needs {human(plan.peak)}, of which {keys} {'hold' if ' and ' in keys else 'holds'} "
+            f"{human(plan.finish)} of rows for {'their aprons' if ' and ' in keys else 'its apron'} (without "
+            f"{'them' if ' and ' in keys else 'it'} {human(bare.peak)}), more than this process may use: "
+            f"{_apron_advice(scene, estimate)}, or render a smaller size") from None
+    return plan
+
+
+def _finish_bytes(scene, names: tuple[str, ...], inputs: tuple[str, ...], strip: int) -> int:
+    from ..engine.finish_stream import StripFinisher
+    from .preflight import PASS_CHANNELS
+
+    return StripFinisher(scene, names).held_bytes(sum(PASS_CHANNELS.get(p, 1) for p in inputs),
+                                                  sum(PASS_CHANNELS.get(p, 1) for p in names if p != "RGBA"), strip)
+
+
+def _apron_advice(scene, estimate) -> str:
+    """What to change so the aprons fit: the largest bloom_radius that does (by bisection), or the step off."""
+    from .preflight import available_memory
+
+    room = available_memory()
+
+    def fits(scn) -> bool:
+        return estimate(scn).required <= room
+    if scene.shading.bloom > 0:
+        without = scene.replace(**{"shading.bloom": 0.0})
+        if not without.render.denoise or fits(without):
+            lo, hi = 0.0, float(scene.shading.bloom_radius)
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if fits(scene.replace(**{"shading.bloom_radius": mid})) else (lo, mid)
+            rows = 3 * float(scene.shading.bloom_radius) * int(scene.render.height)
+            radius = f"shading.bloom_radius = {lo:.3g} fits" if lo > 0 else "no shading.bloom_radius fits"
+            return (f"{radius} (the bloom reaches 3 x bloom_radius x the height: {rows:.0f} rows at "
+                    f"{scene.shading.bloom_radius:g}), or turn shading.bloom off")
+        return "turn shading.bloom and render.denoise off"
+    return "turn render.denoise off (its windows are a few hundred rows of every pass it reads)"
 
 
 def _check_space(plan, output: Path, tiled: bool = False) -> None:
@@ -283,11 +343,14 @@ def _render_poster(scene, output: Path, plan, passes, tiles, *, bits, settings, 
 
 def _render_streamed(scene, output: Path, plan, passes, *, bits, settings, progress, renderer, times=None) -> dict:
     """The still in strips of rows, each written to the file as it finishes (regions render the whole
-    frame's bits; the display view is per pixel): memory is a strip's, not the frame's."""
+    frame's bits; the display view is per pixel; denoise and bloom finish the strips with their aprons,
+    engine.finish_stream): memory is a strip's and the aprons', not the frame's."""
     import resource
 
     from ..engine import Renderer
     from ..engine.camera_space import exr_header
+    from ..engine.finish import wanted as finish_wanted
+    from ..engine.finish_stream import StripFinisher
     from ..output.images import StreamedImage
     from .preflight import human
 
@@ -296,14 +359,22 @@ def _render_streamed(scene, output: Path, plan, passes, *, bits, settings, progr
     ep, _ = renderer.program(scene)
     bar = _LateProgress(progress)
     regions = [(0, y0, W, min(rows, H - y0)) for y0 in range(0, H, rows)]
+    # a strip comes unfinished (with what its steps read); a single strip is the whole frame, finished
+    finisher = StripFinisher(scene, passes) if finish_wanted(scene) and len(regions) > 1 else None
     t0 = time.perf_counter()
     try:
         with StreamedImage(output, W, H, still_metadata(scene, ep.kernel_hash, times), bits=bits,
                            header=exr_header(scene)) as image:
             for k, region in enumerate(regions):
                 frame = renderer.render(scene, passes=passes, region=region, times=times)
-                image.write(region[1], frame.passes)
+                if finisher is None:
+                    image.write(region[1], frame.passes)
+                else:
+                    for y0, rows_done in finisher.feed(region[1], frame.passes):
+                        image.write(y0, rows_done)
                 bar(k + 1, len(regions))
+            if finisher is not None:
+                finisher.close()
     finally:
         bar.close()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024

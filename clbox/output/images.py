@@ -704,6 +704,16 @@ def file_checksum(path) -> str:
 
 # ------------------------------------------------------------------------------ pictures in memory
 
+def picture_rgba8(rgba: np.ndarray) -> bytes:
+    """Linear straight RGBA (H, W, 4) -> its picture's 8-bit RGBA, row after row, unencoded: the same
+    values a written PNG holds (``quantise_rgba``). The studio's settled picture on a local connection,
+    where 2 MB needs no encoder (a 960x540 PNG took 30-50 ms to encode, and the page's decode more)."""
+    height, width = rgba.shape[:2]
+    pixels = np.empty((height, width, 4), dtype=np.uint8)
+    quantise_rgba(rgba, pixels)
+    return pixels.tobytes()
+
+
 def encode_picture(rgba: np.ndarray, fmt: str = "png", quality: int = 70) -> bytes:
     """Linear straight RGBA (H, W, 4) -> the bytes of a PNG or JPEG of its picture, as a display file of
     that format holds it: the same 8-bit values a written PNG has (``quantise_rgba``; alpha dropped for

@@ -9,7 +9,9 @@ Stages of a picture (shared/reference/studio-anchors.md, targets 1-5):
     full    once input has stopped for SETTLE_SECONDS: the view's size, one sample (skipped where the
             scene's own sampling is one sample)
     final   the view's size with the scene's own sampling (grid or adaptive, motion blur, denoise,
-            bloom): what ``clbox render`` (or ``clbox animate``, at a frame) writes at that size, PNG
+            bloom): what ``clbox render`` (or ``clbox animate``, at a frame) writes at that size, lossless:
+            its 8-bit RGBA unencoded on a local connection (no encode, no decode: 2 MB at 960x540 over
+            loopback against 30-50 ms of PNG encoding), PNG to another host
 
 While the page decodes and draws a coarse picture, the next one is rendered ahead and held until the page
 acknowledges, so a drag's pictures overlap the render with the transfer (one still in flight).
@@ -68,6 +70,7 @@ class Client:
     held: bytes | None = None  # a coarse picture rendered ahead, sent when the page acknowledges the last
     sketched: int = -1  # the session version a sketch was sent for
     base: tuple[int, Any] | None = None  # (version, RGBA) of the last one-sample picture at the view's size
+    lossless: str = "rgba8"  # the settled picture's format: raw 8-bit RGBA on a local connection, else "png"
 
 
 @dataclass
@@ -277,11 +280,12 @@ class LiveView:
             self.throughput.add(w * h, frame.seconds)
         if name != "coarse" and self.studio.version != version:
             return  # superseded while it rendered: dropped (a coarse picture is still the newest there is)
-        from ..output.images import encode_picture
+        from ..output.images import encode_picture, picture_rgba8
 
         t1 = time.perf_counter()
-        fmt = "png" if name == "final" else "jpeg"
-        data = encode_picture(frame.passes["RGBA"], fmt, 40 if name == "coarse" else 70)
+        fmt = client.lossless if name == "final" else "jpeg"
+        data = (picture_rgba8(frame.passes["RGBA"]) if fmt == "rgba8"
+                else encode_picture(frame.passes["RGBA"], fmt, 40 if name == "coarse" else 70))
         encode = time.perf_counter() - t1
         r = scene.render
         samples = (f"adaptive {r.min_samples}-{r.max_samples}, noise {r.noise:g}" if r.noise > 0 and name == "final"

@@ -85,6 +85,8 @@ def make_app(studio, token: str, bound: str, port: int = 0) -> web.Application:
             loop.call_soon_threadsafe(_schedule, ws, data, True)
 
         client = Client(send=send_bytes, paused=True)  # no picture before the page says its size (hello)
+        if not _loopback(request.remote):
+            client.lossless = "png"  # over a network a settled picture is worth encoding
         studio.live.add(client)
         request.app[SOCKETS].add(ws)
         try:
@@ -224,3 +226,15 @@ class StudioServer:
             loop.call_soon_threadsafe(loop.stop)
         if self._thread is not None:
             self._thread.join(timeout=30)
+
+
+def _loopback(address: str | None) -> bool:
+    """Whether a peer's address is this machine's own (127.0.0.0/8, ::1)."""
+    import ipaddress
+
+    try:
+        ip = ipaddress.ip_address(address) if address is not None else None
+    except ValueError:
+        return False
+    mapped = getattr(ip, "ipv4_mapped", None)  # a dual-stack socket's view of 127.0.0.1
+    return ip is not None and (ip.is_loopback or (mapped is not None and mapped.is_loopback))

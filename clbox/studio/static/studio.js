@@ -1,5 +1,5 @@
 // clbox studio: the page. Pictures arrive as binary WebSocket messages (4-byte header length, JSON
-// header, PNG or JPEG); everything else is JSON. The server holds the state: this page sends input and
+// header, JPEG, PNG or unencoded 8-bit RGBA rows); everything else is JSON. The server holds the state: this page sends input and
 // shows what comes back. window.clboxStudio exposes counters for the browser tests and the latency script.
 "use strict";
 
@@ -39,7 +39,9 @@ async function picture(buf) {
   const data = buf.slice(4 + n);
   let bitmap;
   try {
-    bitmap = await createImageBitmap(new Blob([data], { type: header.format === "png" ? "image/png" : "image/jpeg" }));
+    bitmap = header.format === "rgba8"  // the settled picture, unencoded: 8-bit RGBA rows
+      ? await createImageBitmap(new ImageData(new Uint8ClampedArray(data), header.width, header.height))
+      : await createImageBitmap(new Blob([data], { type: header.format === "png" ? "image/png" : "image/jpeg" }));
   } catch (err) {  // never leave the server waiting: it sends the next picture only after this ack
     send({ type: "ack", seq: header.seq });
     message(`a picture could not be decoded: ${err}`, true);
