@@ -372,6 +372,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="use the user's program caches instead of fresh empty ones (measure 5 is then warm)")
     ap.add_argument("--out", default=None, help="the JSON file (default docs/performance/studio-latency-DATE.json)")
     ap.add_argument("--no-write", action="store_true", help="print the table only")
+    ap.add_argument("--lossless", choices=("rgba8", "png"), default="rgba8",
+                    help="the settled picture's format: as the studio sends it to this machine (unencoded "
+                         "8-bit RGBA), or PNG as to another host (the A/B of that choice)")
     args = ap.parse_args(argv)
     repeats = 2 if args.quick and args.repeats == ap.get_default("repeats") else args.repeats
     if repeats < 1:
@@ -404,7 +407,11 @@ def main(argv: list[str] | None = None) -> int:
     from importlib.metadata import version as pkg_version
 
     from clbox.studio import live
+    from clbox.studio import server as studio_server
     from clbox.studio.server import StudioServer
+
+    if args.lossless == "png":  # the page is treated as another host's: PNG finals
+        studio_server._loopback = lambda address: False
     from clbox.studio.studio import Studio
 
     settle_ms = live.SETTLE_SECONDS * 1000
@@ -523,7 +530,8 @@ def main(argv: list[str] | None = None) -> int:
             "scene": str(scene_path.relative_to(REPO)) if scene_path.is_relative_to(REPO) else str(scene_path),
             "view": f"{vw}x{vh}", "repeats": repeats, "settle_ms": settle_ms,
             "drag": {"seconds": drag_seconds, "hz": DRAG_HZ, "dx": DRAG_DX},
-            "caches": "user's" if args.keep_caches else "fresh (cold)", "first_settled_s": round(first_s, 2),
+            "caches": "user's" if args.keep_caches else "fresh (cold)", "lossless": args.lossless,
+            "first_settled_s": round(first_s, 2),
             "wall_s": round(time.perf_counter() - t_start, 1)}
 
     print(f"clbox studio latency: {info['scene']}, view {info['view']}, medians of {repeats} rounds (min-max)")
