@@ -206,6 +206,17 @@ def shape_check(expr, dim, sets):
     click.echo(shape_to_text(checked.shape, dim))
     if missing:
         click.echo(f"# parameters without a value: {', '.join('$' + m for m in missing)}", err=True)
+        return
+    from .shapes.stretch import largest_stretch
+
+    most, where = largest_stretch(checked.shape, dim, params)
+    if most < 1 + 1e-6:
+        click.echo(f"# largest stretch of one inversion: {most:.3f}: a sphere's scalar rule is exact", err=True)
+        return
+    at = ", ".join(f"{x:.3f}" for x in where)
+    click.echo(f"# largest stretch of one inversion: {most:.3f} (sec alpha + tan alpha, at direction ({at})): "
+               f"the scalar dr rule under-counts one fold there by {most:.3f}x (1/{most:.3f} = {1 / most:.3f}; "
+               f"docs/distance-estimate.md)", err=True)
 
 
 @shape.command("compile")

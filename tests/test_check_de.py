@@ -55,3 +55,19 @@ def test_the_cli_exits_1_when_the_scene_does_not_meet_its_target():
     assert r.exit_code == 1 and "does not meet the target" in r.output
     r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--target", "lots"])
     assert r.exit_code == 2 and "a share such as 0.1%" in r.output
+
+
+@pytest.mark.parametrize("sets, jumps, shape_stretch", [
+    ([], False, 1.0),  # Fig. 1a: a sphere in a sphere, the constant H^2/L^2 = 4 is the inversion's value there
+    (["fractal.shape=cube(1)"], True, 3.146),  # the same constant against a cube: it jumps
+    (["fractal.shape=cube(1)", 'fractal.min_scale="ratio"'], False, 3.146),  # ratio mode: continuous
+    (["fractal.shape=cube(1)", 'fractal.min_scale="ratio"', "fractal.min_center=[0.1, 0, 0]"], True, 3.146),
+])
+def test_the_fold_report_names_each_shapes_stretch_and_a_jump_at_the_min_boundary(sets, jumps, shape_stretch):
+    from clbox.jobs.check_de import fold_report
+
+    lines = fold_report(load_scene(FIG1A, sets))
+    assert lines[0].startswith(f"fractal.shape: largest stretch of one inversion {shape_stretch:.3f}")
+    assert lines[1].startswith("fractal.min_shape: largest stretch of one inversion 1.000 (a sphere")
+    assert ("jumps at the min-shape boundary" in lines[2]) is jumps
+    assert ("continuous" in lines[2]) is not jumps

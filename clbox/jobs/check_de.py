@@ -54,6 +54,7 @@ class DeCheck:
     renders: int
     closest: Comparison | None = None  # without a best: the smallest factor tried
     floor: Comparison | None = None  # the careful march against one 25% bolder: its own noise
+    fold: list[str] | None = None  # what the fold's shapes say of the DE (fold_report)
 
     @property
     def ok(self) -> bool:
@@ -74,6 +75,7 @@ class DeCheck:
             out.append(f"  the careful march's own floor: {100 * self.floor.differ:.2f}% of pixels differ at "
                        f"fudge {self.floor.fudge:.4g}"
                        + (" (the target is below it: no factor can be shown to meet it at this size)" if below else ""))
+        out.extend(f"  {line}" for line in self.fold or ())
         verdict = "meets" if self.ok else "does not meet"
         out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
                    + ("" if self.ok or self.best is None else f": set render.fudge = {self.best:.4g}"))
@@ -135,4 +137,41 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         else:
             hi, closest = mid, c
     return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
-                   None if best is not None else closest, floor)
+                   None if best is not None else closest, floor, fold_report(scene))
+
+
+def fold_report(scene, count: int = 4000) -> list[str]:
+    """What the fold's shapes say of the scalar dr rule (docs/distance-estimate.md): each shape's largest
+    stretch of one inversion (the factor the rule under-counts by), and whether the fold jumps at the
+    min-shape boundary, where no dr rule is a bound."""
+    from ..engine.reference import Fold
+    from ..shapes.reference import rho_reference
+    from ..shapes.stretch import largest_stretch, sphere_directions
+
+    fold = Fold(scene)
+    dim = fold.dim
+    out = []
+    for key, checked in (("fractal.shape", fold.max_shape), ("fractal.min_shape", fold.min_shape)):
+        most, _ = largest_stretch(checked.shape, dim, fold.params)
+        out.append(f"{key}: largest stretch of one inversion {most:.3f}"
+                   + (" (a sphere: the scalar rule is exact)" if most < 1 + 1e-6 else
+                      f" (the scalar dr rule under-counts a fold by up to that: 1/{most:.3f} = {1 / most:.3f})"))
+    u = sphere_directions(dim, count)
+    with np.errstate(all="ignore"):
+        K = rho_reference(fold.min_shape.shape, dim, u, fold.params)
+        x = fold.cm + K[:, None] * u  # on the min shape's boundary
+        q = x - fold.c
+        r2 = np.sum(q * q, axis=1)
+        I2 = rho_reference(fold.max_shape.shape, dim, q, fold.params) ** 2
+        outside = np.where(r2 < I2, I2 / r2, 1.0)
+        inside = (I2 / (K * K) if fold.min_scale is None else fold.min_scale) * fold.min_factor
+        jump = np.abs(np.log(inside / outside))
+    worst = float(np.nanmax(jump)) if np.isfinite(jump).any() else 0.0
+    mode = ("min_scale = \"ratio\"" if fold.min_scale is None else f"min_scale = {fold.min_scale:g}") + (
+        f", min_factor = {fold.min_factor:g}" if fold.min_factor != 1 else "")
+    if worst < 1e-9:
+        out.append(f"the fold is continuous at the min-shape boundary ({mode})")
+    else:
+        out.append(f"the fold jumps at the min-shape boundary ({mode}): the scale factor changes by up to "
+                   f"{math.exp(worst):.3g}x across it, where no dr rule bounds the DE")
+    return out
