@@ -53,6 +53,8 @@ def test_the_cli_exits_1_when_the_scene_does_not_meet_its_target():
     r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "0.0001%",
                                  "--set", "fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
     assert r.exit_code == 1 and "does not meet the target" in r.output
+    assert "overstep (the stepped DE at the hit below 0.1 x its threshold" in r.output
+    assert "fractal.shape: largest stretch of one inversion 1.680" in r.output
     r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--target", "lots"])
     assert r.exit_code == 2 and "a share such as 0.1%" in r.output
 
@@ -71,3 +73,14 @@ def test_the_fold_report_names_each_shapes_stretch_and_a_jump_at_the_min_boundar
     assert lines[1].startswith("fractal.min_shape: largest stretch of one inversion 1.000 (a sphere")
     assert ("jumps at the min-shape boundary" in lines[2]) is jumps
     assert ("continuous" in lines[2]) is not jumps
+
+
+def test_the_overstep_share_grows_with_a_reckless_step_factor(renderer):
+    """Mandelbulber2's missed DE: hits whose stepped DE is far below the threshold went into the surface.
+    Fig. 3d's interior at 64x36 (measured 0.1% careful, 0.7% at its 0.373, 16% at 2.0)."""
+    from clbox.jobs.check_de import _small, overstep_share
+
+    scene = load_scene(ROOT / "animations" / "paper" / "fig3d.toml")
+    careful, own, reckless = (overstep_share(renderer, _small(scene, (64, 36), f, int(750 / f)))
+                              for f in (0.05, 0.373, 2.0))
+    assert careful < 0.005 < own < 0.05 < reckless

@@ -21,6 +21,7 @@ from ..scene.overrides import ONE_SAMPLE
 DEEPER = 0.05  # a hit this much deeper (relative) than the careful march's counts as a wrong depth
 REFERENCE_FUDGE = 0.05
 STEP_FACTOR = 8  # the careful march: fudge / 8 at most, with 8x the steps
+OVERSTEP = 0.1  # a hit whose stepped DE is below this share of its threshold went into the surface
 
 
 @dataclass
@@ -55,6 +56,7 @@ class DeCheck:
     closest: Comparison | None = None  # without a best: the smallest factor tried
     floor: Comparison | None = None  # the careful march against one 25% bolder: its own noise
     fold: list[str] | None = None  # what the fold's shapes say of the DE (fold_report)
+    overstep: tuple[float, float] | None = None  # (at the scene's settings, the careful march's): shares of hits
 
     @property
     def ok(self) -> bool:
@@ -75,6 +77,11 @@ class DeCheck:
             out.append(f"  the careful march's own floor: {100 * self.floor.differ:.2f}% of pixels differ at "
                        f"fudge {self.floor.fudge:.4g}"
                        + (" (the target is below it: no factor can be shown to meet it at this size)" if below else ""))
+        if self.overstep is not None:
+            here, careful = self.overstep
+            out.append(f"  overstep (the stepped DE at the hit below {OVERSTEP:g} x its threshold, Mandelbulber2's "
+                       f"missed DE): {100 * here:.2f}% of hits at its settings, {100 * careful:.2f}% in the careful "
+                       f"march")
         out.extend(f"  {line}" for line in self.fold or ())
         verdict = "meets" if self.ok else "does not meet"
         out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
@@ -91,6 +98,20 @@ def _small(scene, size, fudge: float, steps: int):
 
 def _depth(renderer, scene) -> np.ndarray:
     return renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
+
+
+def overstep_share(renderer, scene) -> float:
+    """The share of the frame's hits that went into the surface: the DE at the hit point, times the step
+    factor, below OVERSTEP x the march's threshold there (the distance x render.detail) - what
+    Mandelbulber2 counts as a "missed DE". The device's own DE at the P pass's points."""
+    passes = renderer.render(scene, passes=("P", "distance")).passes
+    distance = passes["distance"].astype(np.float64)
+    hit = np.isfinite(distance)
+    if not hit.any():
+        return 0.0
+    de = renderer.de_points(scene, passes["P"][hit].astype(np.float64))[:, 0]
+    threshold = distance[hit] * float(scene.render.detail)
+    return float(np.mean(de * float(scene.render.fudge) < OVERSTEP * threshold))
 
 
 def compare(z: np.ndarray, ref: np.ndarray, fudge: float) -> Comparison:
@@ -136,8 +157,10 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
             lo = best = mid
         else:
             hi, closest = mid, c
+    overstep = (overstep_share(renderer, _small(scene, size, fudge, steps)),
+                 overstep_share(renderer, _small(scene, size, ref_fudge, ref_steps)))
     return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
-                   None if best is not None else closest, floor, fold_report(scene))
+                   None if best is not None else closest, floor, fold_report(scene), overstep)
 
 
 def fold_report(scene, count: int = 4000) -> list[str]:
