@@ -162,7 +162,7 @@ def fract_for(scene, threshold: str = "surface") -> tuple[str, list[list], list[
     dist = float(np.linalg.norm(np.subtract(cam.target, cam.eye)))
     # Mandelbulber2 stops where its raw DE < 0.95 x distThresh, distThresh = |point - camera| x fov /
     # height / detail_level (fast_engine.cl, calculate_distance.cl CalcDistThresh); clbox where
-    # fudge x DE < detail x t (render3d.cl clbox_trace), i.e. raw DE < detail / fudge x t.
+    # fudge x DE < detail x t (kernels/clbox_march.h, clbox_march_step), i.e. raw DE < detail / fudge x t.
     if threshold == "surface":  # the same stopping surface: 0.95 distThresh = detail / fudge x t
         detail_level = 0.95 * rs.fudge * f_mb / (rs.height * rs.detail)
     else:  # "number": distThresh = render.detail x distance, the number clbox is given

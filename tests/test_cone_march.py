@@ -1,4 +1,4 @@
-"""Cone marching (kernels/render3d.cl, "cone marching"): the rays of one sample of each 8x4 pixel tile of
+"""Cone marching (kernels/clbox_cone.h): the rays of one sample of each 8x4 pixel tile of
 the image are marched as one cone, speculatively (32 axis points a round), until the cone is as wide as
 the distance estimate; then each ray marches on by itself. Packet kernels only: the scalar kernel marches
 every ray by itself (the chain, evaluated point by point for each pixel, cost it 30-50% on interior views).

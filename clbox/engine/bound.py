@@ -62,7 +62,7 @@ from ..ir.evaluate import evaluate
 
 #: Global switches (tests and the benchmark compare renders with and without them): see disabled().
 ENABLED = True  # the bound
-CONE = True  # cone marching of 8x4 pixel tiles (kernels/render3d.cl, the CONE slot)
+CONE = True  # cone marching of 8x4 pixel tiles (kernels/clbox_cone.h, the CONE slot)
 
 # Relative slack against rounding: the kernels compute in float32 what is proved here in float64.
 _SLACK = 1e-4

@@ -145,7 +145,7 @@ DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     # empty space first: the cube and ball outside which nothing can be hit (clbox.engine.bound; 0: none)
     "BOUND_X": (1, lambda s: _bound_slots(s)[0]),
     "BOUND_R": (1, lambda s: _bound_slots(s)[1]),
-    # cone marching of 8x4 pixel tiles (kernels/render3d.cl): 1 on, 0 off
+    # cone marching of 8x4 pixel tiles (kernels/clbox_cone.h): 1 on, 0 off
     "CONE": (1, lambda s: _cone_slot(s)),
     # stereo, one eye ("left"/"right"; a packed frame is rendered eye by eye): the perspective eye's
     # shifted sensor, and the omni-directional (fisheye, equirect) eye's signed offset (0: mono)

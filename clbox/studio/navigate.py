@@ -155,7 +155,7 @@ def _drag_angles(dx: float, dy: float, width: float) -> tuple[float, float]:
 def pixel_ray(scene: Scene, px: float, py: float) -> np.ndarray:
     """The unit world direction of the kernel's eye ray through image point (px, py) in pixels of the
     render.width x render.height image ((0, 0) its top-left corner, pixel i's centre at i + 0.5), as
-    clbox_eye_ray (kernels/render3d.cl) builds it with fx = px / W, fy = py / H, a = W / H, F = tan(fov/2):
+    clbox_eye_ray (kernels/clbox_camera.h) builds it with fx = px / W, fy = py / H, a = W / H, F = tan(fov/2):
     perspective d = f + ((2 fx - 1) a F - shift) r + (1 - 2 fy) F u (shift: a single stereo eye's sensor
     shift; its origin is eye_position(scene)); fisheye and equirect the same maps as the kernel (a point
     outside the fisheye circle has no ray: RenderError). A packed stereo frame is taken as one mono image
