@@ -296,6 +296,61 @@ def shape_list(dim):
         click.echo(f"    {prim.doc}")
 
 
+@cli.group(cls=_Group)
+def formula():
+    """Check formulas: the iteration as a pipeline of transforms (docs/formulas.md)."""
+
+
+@formula.command("check")
+@click.argument("stages", nargs=-1, required=True)
+@_DIM
+@click.option("--final", default="linear", show_default=True, help="The final DE rule (clbox formula list).")
+@click.option("--iterations", "counts", metavar="K,K,...", default=None,
+              help="Iterations each stage runs at a time (one number a stage; default 1 each).")
+@click.option("--repeat-from", type=click.IntRange(1, None), default=1, show_default=True,
+              help="The stage the walk returns to after the last.")
+@click.option("--sequence", "show", type=click.IntRange(0, 10000), default=0,
+              help="Also print the stage each of the first N iterations runs.")
+def formula_check(stages, dim, final, counts, repeat_from, show):
+    """Check STAGES (one text a stage, transforms separated by ';') and print each transform with its dr
+    rule, the final DE, and what is not a bound."""
+    from .formula import compile_formula
+
+    ks = [1] * len(stages)
+    if counts is not None:
+        try:
+            ks = [int(x) for x in counts.split(",")]
+        except ValueError:
+            raise click.BadParameter(f"{counts!r}: whole numbers separated by commas",
+                                     param_hint="--iterations") from None
+        if len(ks) != len(stages):
+            raise click.BadParameter(f"{len(ks)} counts for {len(stages)} stages", param_hint="--iterations")
+    built = compile_formula([(text, {"iterations": k}) for text, k in zip(stages, ks)], dim, final=final,
+                            repeat_from=repeat_from - 1)
+    for line in built.describe():
+        click.echo(line)
+    if show:
+        click.echo("sequence: " + " ".join(str(k + 1) for k in built.sequence(show)))
+
+
+@formula.command("list")
+@_DIM
+def formula_list(dim):
+    """Every transform with its parameters and dr rule, and the final DE rules."""
+    from .formula import FINALS, TRANSFORMS
+
+    for t in TRANSFORMS.values():
+        if dim not in t.dims:
+            continue
+        click.echo(f"{t.signature(dim)}  [{'/'.join(f'{x}D' for x in sorted(t.dims))}]")
+        click.echo(f"    {t.doc}")
+        click.echo(f"    dr: {t.dr}")
+    click.echo("final DE rules (--final):")
+    for f in FINALS.values():
+        args = ", ".join(p.describe() for p in f.params)
+        click.echo(f"  {f.name}{f'({args})' if args else ''}: {f.doc}")
+
+
 # ------------------------------------------------------------------------------------------------
 def _size_overrides(size: str | None, aa: int | None, noise: float | None = None,
                     samples: int | None = None, view: tuple = (None, None, None), denoise: bool = False) -> dict:

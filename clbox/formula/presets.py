@@ -1,0 +1,40 @@
+"""The fractal kinds of today as formulas: ``kind = "mandelbox"`` and ``"juliabox"`` are the pipeline
+turn (the fold rotation, if any) -> boxfold -> shapefold -> scale -> addc with the Rrrola final DE, the
+operations of the paper's kernels in their order (tests/test_formula.py checks the float64 iteration
+against clbox.engine.reference at every paper scene)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene.model import Scene
+from . import Formula, compile_formula
+
+
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def scene_formula(scene: Scene) -> tuple[Formula, np.ndarray | None]:
+    """The scene's fractal (3D or 4D) as a formula, and its Julia constant (None: c is the point)."""
+    f = scene.fractal
+    dim = int(f.dim)
+    if dim == 2:
+        raise ValueError("2D scenes iterate the escape-time fold with the z1, z2 terms; not a formula yet")
+    parts = []
+    if dim == 3 and f.rotation_angle % 360 != 0:
+        ax, ay, az = (float(v) for v in f.rotation_axis)
+        parts.append(f"turn({_num(f.rotation_angle)}, x={_num(ax)}, y={_num(ay)}, z={_num(az)})")
+    parts.append(f"boxfold({_num(f.fold)})")
+    ms = f.min_scale
+    inner = "ratio" if str(ms).strip() == "ratio" else f"({ms})"
+    centres = [f"{a}={_num(v)}" for a, v in zip("xyzw", list(f.shape_center)[:dim])]
+    centres += [f"m{a}={_num(v)}" for a, v in zip("xyzw", list(f.min_center)[:dim])]
+    parts.append(f"shapefold(({f.shape}), ({f.min_shape}), inner={inner}, factor={_num(f.min_factor)}, "
+                 f"{', '.join(centres)})")
+    parts.append(f"scale({_num(f.scale)})")
+    parts.append("addc()")
+    formula = compile_formula(["; ".join(parts)], dim, final="mandelbox", final_values={"S": float(f.scale)})
+    julia = None
+    if f.kind == "juliabox":
+        julia = np.array((list(map(float, f.julia)) + [0.0] * dim)[:dim])
+    return formula, julia
