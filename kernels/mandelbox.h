@@ -210,6 +210,7 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
 #define clbox_norm2_tiny(q) ((((q).x * (q).x + ((q).y * (q).y + (real)REAL_TINY)) + (q).z * (q).z) + (q).w * (q).w)
 #endif
 
+#ifndef CLBOX_FORMULA
 /* Shape fold about the inversion centre (3D/4D): scales p and *dr by the same factor R, chosen per lane
  * by region (inside the min shape / inside the inversion shape / outside: R = 1, exact). One division
  * per lane. `centred` (a constant where it is inlined): both centres are the origin, so q = q_m = p and
@@ -290,6 +291,7 @@ CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_
 #undef CLBOX_MIN_TERMS_
 #undef CLBOX_RATIO_NUM_
 #undef CLBOX_RATIO_DEN_
+#endif
 
 /* Trap lanes: running min of (|x|, |y|, |z|, |P|^2) after the box fold. */
 typedef struct { lane_t x, y, z, w; } clbox_trap_t;
@@ -341,6 +343,48 @@ CLBOX_FN clbox_trap_t clbox_trap_start(void) {
         CLBOX_COMMIT_                                                                       \
     }
 
+#ifdef CLBOX_FORMULA
+/* The distance estimate of a formula (clbox.codegen.formula generates its stages, their walk and its final
+ * DE before this file): each iteration runs the walk's stage on the live lanes, then the bailout test;
+ * the trap as the Mandelbox's (its point after the stage's first transform, the box fold there) over
+ * the first color_iters iterations. */
+CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global const real *restrict P,
+                         clbox_trap_t *trap, lane_t *iters, clbox_work_t *work) {
+    vec_t p = p0;
+    const vec_t c = p0;
+    const real bail2 = F->bail2;
+    const int n = F->iters, ci = min(F->color_iters, F->iters);
+    clbox_trap_t t = *trap;
+    lane_t dr = L(1);
+    lane_t r2 = v_dot(p, p);
+    mask_t it = MASK_FALSE;
+    mask_t act = live;
+#ifdef CLBOX_COUNT
+    work->de += L_SEL(live, L(1), L(0));
+    work->calls += (real)1;
+#endif
+    int k = 0, used = 0;
+    for (int i = 0; i < n; i++) {
+        if (!L_ANY(act)) break;
+        const int s = clbox_formula_next(i, &k, &used);
+        if (s < 0) break;
+        vec_t q = p, tq = p;
+        lane_t ndr = dr;
+        clbox_formula_stage(s, &q, &ndr, c, P, &tq);
+        if (i < ci) {
+            const vec_t qs = q;
+            q = tq;
+            CLBOX_TRAP_
+            q = qs;
+        }
+        CLBOX_COUNT_
+        CLBOX_COMMIT_
+    }
+    *trap = t;
+    *iters = CLBOX_MASK_TO_LANE(it);
+    return clbox_formula_final(p, dr, P);
+}
+#else
 /* The distance estimate at a point of the fractal's space (3D, or the lifted 4D point), raw (no fudge),
  * for the lanes in `live` (the others return garbage and leave *trap alone).
  * trap: running min of (|x|, |y|, |z|, |P|^2) after the box fold over the first color_iters iterations
@@ -394,6 +438,8 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
     *iters = CLBOX_MASK_TO_LANE(it);
     return (L_SQRT(r2) - F->abs_sm1) / L_ABS(dr) - F->de_tail;
 }
+
+#endif
 
 /* A point of the 3D view in the fractal's space: itself in 3D, the rotated, offset slice point in 4D. */
 CLBOX_FN vec_t clbox_lift(lane_t x, lane_t y, lane_t z, const clbox_frac_t *F) {

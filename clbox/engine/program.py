@@ -212,6 +212,8 @@ def _cone_slot(scene: Scene):
 def _bound_slots(scene: Scene):
     from .bound import bound_slots
 
+    if scene.fractal.kind == "formula":  # no bound is proved for a formula: the march starts at the eye
+        return None, None
     return bound_slots(scene_bound(scene))
 
 
@@ -307,6 +309,7 @@ class Structure:
     ratio: bool
     precision: str
     config: KernelConfig = KernelConfig()
+    formula: str = ""  # kind = "formula": its structure (transforms, shapes, stages, final DE)
 
 
 @dataclass
@@ -317,6 +320,7 @@ class EngineProgram:
     layout: SlotLayout
     kernel_name: str
     kernel_hash: str
+    formula: Any = None  # kind = "formula": its slots (clbox.codegen.formula.FormulaSlots)
 
     @property
     def passes(self) -> tuple[str, ...]:
@@ -386,9 +390,34 @@ def min_scale_value(scene: Scene) -> float | None:
 
 def structure_of(scene: Scene, shapes=None, config: KernelConfig | None = None) -> Structure:
     shape, min_shape = shapes or compile_scene_shapes(scene)
+    formula = formula_signature(scene_formula_of(scene)) if scene.fractal.kind == "formula" else ""
     return Structure(scene.fractal.dim, _shape_signature(shape.shape), _shape_signature(min_shape.shape),
                      scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision,
-                     config or KernelConfig())
+                     config or KernelConfig(), formula)
+
+
+def scene_formula_of(scene: Scene):
+    """A ``kind = "formula"`` scene's checked formula (clbox.formula), compiled once per text."""
+    return _formula(scene.fractal.formula, scene.fractal.formula_de, scene.fractal.dim)
+
+
+@functools.lru_cache(maxsize=64)
+def _formula(text: str, de: str, dim: int):
+    from ..formula import compile_formula, parse_final
+
+    name, values = parse_final(Source(de, "fractal.formula_de"))
+    return compile_formula([Source(text, "fractal.formula")], dim, final=name, final_values=values)
+
+
+def formula_signature(formula) -> str:
+    """What a formula's program text depends on: its transforms (names, shapes' structure, which arguments
+    are given: shapefold's inner given or not is ratio or a constant), stages and final DE, not numbers."""
+    parts = []
+    for st in formula.stages:
+        ts = ",".join(f"{t.transform.name}[{';'.join(_shape_signature(x.shape) for x in t.shapes)}|"
+                      f"{sorted(t.names.items())}|{sorted(t.scalars)}]" for t in st.transforms)
+        parts.append(f"({ts})x{st.iterations}@{st.start}:{st.stop}")
+    return f"{'/'.join(parts)}>{formula.repeat_from}:{formula.final.name}"
 
 
 def _lane_offsets(cfg: KernelConfig) -> str:
@@ -407,16 +436,29 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     st = structure_of(scene, shapes, config)
     cfg = st.config
     layout = _engine_layout()
-    prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
-    defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items()}
+    formula_slots = None
+    if st.kind == "formula":
+        from ..codegen.formula import emit_formula
+
+        fprog = emit_formula(scene_formula_of(scene), layout)
+        generated, formula_slots = fprog.source, fprog.slots
+        prog = None
+    else:
+        prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
+        generated = prog.source
+    defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items() if name.isupper()
+               and not name.startswith("FORMULA_")}
     if st.kind == "juliabox":
         defines["CLBOX_JULIA"] = 1
-    if st.ratio:
-        defines["CLBOX_MIN_RATIO"] = 1
-    for name in prog.gauges:  # the shape fold takes these shapes in their squared-gauge form
-        defines[f"CLBOX_GAUGE_{name.upper()}"] = 1
-    for name in prog.constant:  # and these radii out of the loop (the same in every direction)
-        defines[f"CLBOX_CONSTANT_{name.upper()}"] = 1
+    if st.kind == "formula":
+        defines["CLBOX_FORMULA"] = 1
+    elif prog is not None:
+        if st.ratio:
+            defines["CLBOX_MIN_RATIO"] = 1
+        for name in prog.gauges:  # the shape fold takes these shapes in their squared-gauge form
+            defines[f"CLBOX_GAUGE_{name.upper()}"] = 1
+        for name in prog.constant:  # and these radii out of the loop (the same in every direction)
+            defines[f"CLBOX_CONSTANT_{name.upper()}"] = 1
     defines["CLBOX_W"] = cfg.lanes
     defines["CLBOX_PW"] = cfg.pw
     defines["CLBOX_PH"] = cfg.ph
@@ -425,11 +467,11 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     if cfg.count:
         defines["CLBOX_COUNT"] = 1
     kernel_file = "render2d.cl" if st.dim == 2 else "render3d.cl"
-    source = assemble(st.dim, prog.source, kernel_file, defines, extra=_lane_offsets(cfg))
+    source = assemble(st.dim, generated, kernel_file, defines, extra=_lane_offsets(cfg))
     options = ("-DCLBOX_DOUBLE",) if st.precision == "double" else ()
     digest = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
     name = "clbox_render2d" if st.dim == 2 else "clbox_render3d"
-    return EngineProgram(st, source, options, layout, name, digest)
+    return EngineProgram(st, source, options, layout, name, digest, formula_slots)
 
 
 # -- values ------------------------------------------------------------------------------------------
@@ -532,6 +574,8 @@ def fill_values(prog: EngineProgram, scene: Scene, dtype) -> np.ndarray:
         if value is not None:
             put(name, value)
     layout.fill(buf, scene.params, limit)
+    if prog.formula is not None:
+        prog.formula.fill(buf, scene.params, int(scene.fractal.iterations))
     if not np.all(np.isfinite(buf)):
         raise RenderError("a scene value is not finite (check the fractal, camera and shading numbers)")
     return buf.astype(dtype)

@@ -147,6 +147,20 @@ def _eps(i, j, m):
     return ((i - j) * (j - m) * (m - i)) / 2
 
 
+def scene_de(scene):
+    """The raw DE (no fudge) at points of the fractal's space (N, dim), for any kind: the Mandelbox fold
+    here, a formula's own float64 iteration (clbox.formula.reference)."""
+    if scene.fractal.kind == "formula":
+        from ..formula.reference import iterate
+        from .program import scene_formula_of
+
+        formula = scene_formula_of(scene)
+        n, bail, params = int(scene.fractal.iterations), float(scene.fractal.bailout), dict(scene.params)
+        return lambda points: iterate(formula, points, n, bail, params)[0]
+    fold = Fold(scene)
+    return lambda points: fold.de(points)[0]
+
+
 def lift(scene, points3):
     """3D view points -> the fractal's space: identity in 3D; in 4D (x, y, z, w) rotated in the xw, yw
     then zw planes."""

@@ -24,7 +24,8 @@ from ..ir.evaluate import evaluate
 from ..span import Source, Span
 from .transforms import AXES, FINALS, TRANSFORMS, Final, Transform
 
-__all__ = ["AppliedTransform", "Formula", "Stage", "compile_formula", "compile_stage", "FINALS", "TRANSFORMS"]
+__all__ = ["AppliedTransform", "Formula", "Stage", "compile_formula", "compile_stage", "parse_final", "FINALS",
+           "TRANSFORMS"]
 
 
 @dataclass(frozen=True)
@@ -279,3 +280,35 @@ def compile_formula(stages: Sequence[str | Source | tuple[str | Source, Mapping]
     if not all(math.isfinite(v) for v in values.values()):
         raise DslError(f"the final DE {final}'s values must be finite numbers")
     return Formula(tuple(built), spec, values, repeat_from, dim)
+
+
+def parse_final(text: str | Source) -> tuple[str, dict[str, float]]:
+    """A final DE rule as written in a scene, ``name`` or ``name(key=number, ...)`` (numbers only: the
+    rule's values are the formula's structure), e.g. "mandelbox(S=1.9)". Raises DslError located in it."""
+    source = text if isinstance(text, Source) else Source(text, "<final DE>")
+    prog = parse(source)
+    r = Resolver(source, 3)
+    node = prog.body
+    if isinstance(node, dsl_ast.Name):
+        node = dsl_ast.Call(node.name, (), (), node.span, node.span)
+    if prog.lets or not isinstance(node, dsl_ast.Call):
+        raise r.error(f"a final DE is a name such as linear or mandelbox(S=2): one of {', '.join(FINALS)}",
+                      node.span)
+    spec = FINALS.get(node.name)
+    if spec is None:
+        raise r.error(f"unknown final DE '{node.name}'{did_you_mean(node.name, FINALS)}; one of {', '.join(FINALS)}",
+                      node.name_span)
+    names = [p.name for p in spec.params]
+    if node.args:
+        raise r.error(f"{spec.name}'s values are keywords: {', '.join(f'{n}=' for n in names) or 'none'}",
+                      node.span)
+    values: dict[str, float] = {}
+    for kw in node.kwargs:
+        if kw.name not in names:
+            raise r.error(f"{spec.name} has no value '{kw.name}'{did_you_mean(kw.name, names)}; it takes "
+                          f"{', '.join(names) or 'none'}", kw.span)
+        expr = r.scalar(kw.value, spec.name)
+        if not isinstance(expr, ir.Const):
+            raise r.error(f"{spec.name}'s {kw.name} must be a number (no $params)", kw.span)
+        values[kw.name] = expr.value
+    return spec.name, values

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..scene.model import Scene
 from . import Formula, compile_formula
 
 
@@ -14,8 +13,9 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def scene_formula(scene: Scene) -> tuple[Formula, np.ndarray | None]:
-    """The scene's fractal (3D or 4D) as a formula, and its Julia constant (None: c is the point)."""
+def scene_formula(scene) -> tuple[Formula, np.ndarray | None]:
+    """The scene's fractal (3D or 4D; a clbox.scene.model.Scene) as a formula, and its Julia constant
+    (None: c is the point)."""
     f = scene.fractal
     dim = int(f.dim)
     if dim == 2:

@@ -171,6 +171,8 @@ def fold_report(scene, count: int = 4000) -> list[str]:
     from ..shapes.reference import rho_reference
     from ..shapes.stretch import largest_stretch, sphere_directions
 
+    if scene.fractal.kind == "formula":
+        return _formula_report(scene)
     fold = Fold(scene)
     dim = fold.dim
     out = []
@@ -198,3 +200,21 @@ def fold_report(scene, count: int = 4000) -> list[str]:
         out.append(f"the fold jumps at the min-shape boundary ({mode}): the scale factor changes by up to "
                    f"{math.exp(worst):.3g}x across it, where no dr rule bounds the DE")
     return out
+
+
+def _formula_report(scene) -> list[str]:
+    """A formula's shapes of inversion and their largest stretch, and its transforms whose dr rule is not a
+    bound (clbox formula check)."""
+    from ..engine.program import scene_formula_of
+    from ..shapes.stretch import largest_stretch
+
+    formula = scene_formula_of(scene)
+    out = []
+    for st in formula.stages:
+        for t in st.transforms:
+            for s in t.shapes:
+                most, _ = largest_stretch(s.shape, formula.dim, scene.params)
+                out.append(f"{t.transform.name}: largest stretch of one inversion {most:.3f}"
+                           + (" (a sphere: the scalar rule is exact)" if most < 1 + 1e-6 else
+                              f" (the scalar dr rule under-counts by up to that: 1/{most:.3f} = {1 / most:.3f})"))
+    return out + [line for line in formula.describe() if line.startswith("warning")]

@@ -93,9 +93,49 @@ def _as_scene_error(err: SourceError, key: str) -> SceneError:
     return SceneError(f"{key}: {err.message}", err.source, err.span)
 
 
+def _check_formula(scene, dim: int, layer: Layer) -> None:
+    """kind = "formula": the formula and its final DE compile (located errors in the file), 3D/4D only."""
+    from .. import ir
+    from ..formula import compile_formula, parse_final
+
+    f = scene.fractal
+    e = layer.entries.get(("fractal", "kind"))
+    loc = e.loc if e is not None else Loc()
+    if dim == 2:
+        raise loc.error('fractal.kind = "formula" is for 3D and 4D scenes (a 2D frame is the escape-time fold)')
+    if not f.formula.strip():
+        raise loc.error('fractal.kind = "formula" needs fractal.formula, its transforms, e.g. formula = '
+                        '"boxfold(1); shapefold(cube(2), sphere(0.5)); scale(2); addc()"')
+    try:
+        name, values = parse_final(_expr_source(("fractal", "formula_de"), f.formula_de, layer))
+    except DslError as err:
+        raise _as_scene_error(err, "fractal.formula_de") from None
+    try:
+        formula = compile_formula([_expr_source(("fractal", "formula"), f.formula, layer)], dim, final=name,
+                                  final_values=values)
+    except DslError as err:
+        raise _as_scene_error(err, "fractal.formula") from None
+    params = getattr(scene, "params", {}) or {}
+    for st in formula.stages:
+        for t in st.transforms:
+            for shape in t.shapes:
+                _check_bound(shape.shape, shape.source, params)
+            for expr in t.scalars.values():
+                for name_ in sorted(ir.scalar_params(expr)):
+                    if name_ not in params:
+                        raise SceneError(f"unbound ${name_}: add it under [params] or pass --set {name_}=VALUE",
+                                         t.source, t.span)
+            try:
+                t.values(params)
+            except DslError as err:
+                raise _as_scene_error(err, "fractal.formula") from None
+
+
 def _check_expressions(scene, dim: int, layer: Layer) -> None:
     from ..dsl import compile_shape
 
+    if scene.fractal.kind == "formula":
+        _check_formula(scene, dim, layer)
     params = getattr(scene, "params", {}) or {}
     checked = {}
     for path in SHAPE_KEYS:

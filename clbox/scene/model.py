@@ -49,7 +49,7 @@ _RGBW = {"len": 4}
 @dataclass(frozen=True)
 class Fractal:
     dim: int = _f(3, choices=(2, 3, 4), required=True)
-    kind: str = _f("mandelbox", choices=("mandelbox", "juliabox"))
+    kind: str = _f("mandelbox", choices=("mandelbox", "juliabox", "formula"))
     julia: tuple[float, ...] = _f((0.0, 0.0, 0.0), len="dim", slot="JULIA")
     iterations: int = _f(17, min=1, max=100000, slot="ITERS")
     bailout: float = _f(31.6227766, min=_POS, slot="BAILOUT")
@@ -65,6 +65,8 @@ class Fractal:
     rotation_angle: float = _f(0.0)
     z1: float = _f(0.0)
     z2: float = _f(0.0)
+    formula: str = _f("")  # kind = "formula": the iteration's transforms (docs/formulas.md)
+    formula_de: str = _f("linear")  # kind = "formula": its final DE rule, e.g. "mandelbox(S=1.9)"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ..engine.program import camera_frame
-from ..engine.reference import Fold, iterations_2d, lift
+from ..engine.reference import iterations_2d, lift, scene_de
 from ..scene.model import Scene
 
 SKETCH_PIXELS = 2600  # ~68x38 at 16:9: the march's NumPy arrays stay small enough for ~0.3-0.6 s
@@ -38,13 +38,13 @@ def rays(scene: Scene, width: int, height: int) -> tuple[np.ndarray, np.ndarray]
     return eye, d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def _de(fold: Fold, scene: Scene, points: np.ndarray) -> np.ndarray:
-    return fold.de(lift(scene, points))[0]
+def _de(fold, scene: Scene, points: np.ndarray) -> np.ndarray:
+    return fold(lift(scene, points))
 
 
 def sketch_3d(scene: Scene, width: int, height: int, max_steps: int = SKETCH_STEPS) -> np.ndarray:
     """Linear RGBA (height, width, 4) of a 3D or 4D scene, sphere-traced on the host."""
-    fold = Fold(scene)
+    fold = scene_de(scene)
     eye, d = rays(scene, width, height)
     n = len(d)
     r = scene.render

@@ -1,0 +1,123 @@
+"""kind = "formula" on the device: the OpenCL generated from a formula (clbox.codegen.formula, the
+CLBOX_FORMULA fold loop of kernels/mandelbox.h) against the formula's float64 reference
+(clbox.formula.reference) at points, for formulas of every transform in 3D and 4D; the Mandelbox written
+as a formula renders the Mandelbox kernel's frame; packet = scalar; and a scene's formula mistakes are
+located in its file."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from clbox.cli import cli
+from clbox.engine import Renderer
+from clbox.engine import reference as ref
+from clbox.errors import SceneError
+from clbox.scene import Fractal, RenderSettings, Scene, Slice
+from clbox.scene.loader import load_scene, scene_from_text
+
+FIG3D = "animations/paper/fig3d.toml"
+MANDELBOX = ("boxfold(1); shapefold(cube(2.528), sphere(1.502137), inner=2.528^2/1.502137^2); scale(1.913828); "
+             "addc()")
+
+
+def _formula(text, de="linear", dim=3, iterations=12, bailout=31.6227766, params=None, **extra):
+    return Scene(fractal=Fractal(dim=dim, kind="formula", formula=text, formula_de=de, iterations=iterations,
+                                 bailout=bailout), render=RenderSettings(precision="double"),
+                 params=dict(params or {}), **extra)
+
+
+FORMULAS = {
+    "mandelbox": _formula(MANDELBOX, "mandelbox(S=1.913828)", iterations=17),
+    "kifs": _formula("absfold; sortfold; planefold(x=1, y=-1, d=0.2); rotate(x=20, y=-35); scale(2, x=1, y=1, z=1); "
+                     "translate(z=0.1)", "linear(C=1)", iterations=10, bailout=1000),
+    "apollonian": _formula("wrap(2); shapeinvert(sphere(1.0488088))", "apollonian", iterations=8, bailout=1e6),
+    "pseudo-kleinian": _formula("boxfold(1, x=0.97478, y=1.04202, z=0.97478); shapeinvert(sphere(1), inside=1); "
+                                "addc(0, dr=0); translate(x=-0.05972, y=0.1492, z=-0.29852)", "plane(offset=-0.14546)",
+                                iterations=5, bailout=1e6),
+    "surf": _formula("boxfold(1, z=100); spherefold(0.5, 1); turn(30, x=1, y=0, z=1); scale($s); addc()",
+                     "linear(C=1)", params={"s": 2.1}),
+    "octa-cube": _formula("boxfold(1); shapefold(rotate(octahedron(1.6), y=20), cube(0.6), inner=ratio); "
+                          "scale(-1.8); addc()", "linear(C=2.8)"),
+    "4d": _formula("boxfold(1); shapefold(hypercube(1.6), hypersphere(0.7)); rotate(xw=15, yz=5); scale(2); addc()",
+                   "mandelbox(S=2)", dim=4, slice=Slice(w=0.3, xw=10.0)),
+}
+
+
+@pytest.mark.parametrize("name", list(FORMULAS))
+def test_the_generated_kernel_is_the_formulas_reference_at_points(renderer, name):
+    if not renderer.runtime.has_fp64:
+        pytest.skip("the OpenCL device has no fp64")
+    scene = FORMULAS[name]
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform(-3, 3, size=(1500, 3)), rng.normal(scale=0.6, size=(500, 3))])
+    got = renderer.de_points(scene, pts)
+    want = ref.scene_de(scene)(ref.lift(scene, pts))
+    ok = np.isfinite(want) & np.isfinite(got[:, 0])
+    assert ok.mean() > 0.95
+    rel = np.abs(got[ok, 0] - want[ok]) / (1e-9 + np.abs(want[ok]))
+    assert np.quantile(rel, 0.99) < 1e-6, (name, np.quantile(rel, [0.5, 0.99, 1.0]))
+    assert np.median(rel) < 1e-9
+
+
+def test_the_mandelbox_as_a_formula_renders_the_mandelbox_kernels_frame(renderer):
+    if not renderer.runtime.has_fp64:
+        pytest.skip("the OpenCL device has no fp64")
+    size = ["render.width=48", "render.height=27", "render.precision=double"]
+    base = load_scene(FIG3D, size)
+    as_formula = load_scene(FIG3D, size + ['fractal.kind="formula"', f'fractal.formula="{MANDELBOX}"',
+                                           'fractal.formula_de="mandelbox(S=1.913828)"'])
+    a, b = renderer.render(base), renderer.render(as_formula)
+    assert np.array_equal(np.isfinite(a.passes["Z"]), np.isfinite(b.passes["Z"]))
+    hit = np.isfinite(a.passes["Z"])
+    assert hit.mean() > 0.5
+    assert np.abs(a.passes["Z"][hit] - b.passes["Z"][hit]).max() < 1e-6
+    assert np.abs(a.passes["RGBA"] - b.passes["RGBA"]).max() < 1e-5
+
+
+def test_packet_and_scalar_kernels_give_a_formulas_frame_bit_for_bit():
+    scene = FORMULAS["octa-cube"].replace(**{"render.width": 40, "render.height": 24, "render.precision": "float",
+                                             "camera.eye": (0.0, 0.0, -6.0)})
+    a = Renderer(kernel="packet").render(scene)
+    b = Renderer(kernel="scalar").render(scene)
+    assert np.isfinite(a.passes["Z"]).any()
+    for p in a.passes:
+        assert np.array_equal(a.passes[p], b.passes[p], equal_nan=True), p
+
+
+SCENE = """[fractal]
+dim = 3
+kind = "formula"
+formula = "boxfold(1); shapefold(cube(2.5), sphere(1)); scale(2); addc()"
+formula_de = "linear(C=1)"
+"""
+
+
+@pytest.mark.parametrize("edit, message, where", [
+    (('scale(2)', 'scael(2)'), "fractal.formula: unknown transform 'scael' (did you mean scale?)", "x.toml:4:"),
+    (('linear(C=1)', 'linaer'), "fractal.formula_de: unknown final DE 'linaer' (did you mean linear?)", "x.toml:5:"),
+    (('scale(2)', 'scale($s)'), "unbound $s", "x.toml:4:"),
+    (('dim = 3', 'dim = 2'), 'fractal.kind = "formula" is for 3D and 4D scenes', "x.toml:3:"),
+])
+def test_a_scenes_formula_mistakes_are_located_in_its_file(edit, message, where):
+    with pytest.raises(SceneError) as info:
+        scene_from_text(SCENE.replace(*edit), "x.toml")
+    assert message in str(info.value) and where in str(info.value), str(info.value)
+
+
+def test_a_formula_scene_renders_from_the_command_line(tmp_path):
+    scene = tmp_path / "f.toml"
+    scene.write_text(SCENE + "[camera]\neye = [0, 0, -6]\n")
+    r = CliRunner().invoke(cli, ["render", str(scene), "-o", str(tmp_path / "f.png"), "--size", "32x18", "-q"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "f.png").is_file()
+
+
+def test_a_formulas_structure_changes_with_its_code_not_its_numbers():
+    from clbox.engine.program import structure_of
+
+    a = structure_of(_formula("boxfold(1); shapefold(cube(2), sphere(1), inner=3); scale(2)"))
+    b = structure_of(_formula("boxfold(1.5); shapefold(cube(2.2), sphere(0.9), inner=4); scale(-2)"))
+    ratio = structure_of(_formula("boxfold(1); shapefold(cube(2), sphere(1)); scale(2)"))
+    other = structure_of(_formula("boxfold(1); shapefold(octahedron(2), sphere(1), inner=3); scale(2)"))
+    assert a == b and a != ratio and a != other
