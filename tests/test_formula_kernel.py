@@ -121,3 +121,27 @@ def test_a_formulas_structure_changes_with_its_code_not_its_numbers():
     ratio = structure_of(_formula("boxfold(1); shapefold(cube(2), sphere(1)); scale(2)"))
     other = structure_of(_formula("boxfold(1); shapefold(octahedron(2), sphere(1), inner=3); scale(2)"))
     assert a == b and a != ratio and a != other
+
+
+SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_the_shipped_formula_scenes_render_their_structure(renderer, name):
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "animations" / "formulas" / f"{name}.toml"
+    scene = load_scene(path, ["render.width=48", "render.height=27"])
+    assert scene.fractal.kind == "formula"
+    f = renderer.render(scene, passes=("RGBA", "Z"))
+    hit = np.isfinite(f.passes["Z"])
+    assert 0.3 < hit.mean() and f.passes["RGBA"][..., :3].std() > 0.02  # a structure, not a blank frame
+
+
+def test_the_shipped_morph_animation_lists_its_frames():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "animations" / "formulas" / "pseudo_kleinian_morph.toml"
+    r = CliRunner().invoke(cli, ["animate", str(path), "--dry-run"])
+    assert r.exit_code == 0, r.output
+    assert "48 frames" in r.output and "64" in r.output
