@@ -312,9 +312,10 @@ def formula():
 @click.option("--sequence", "show", type=click.IntRange(0, 10000), default=0,
               help="Also print the stage each of the first N iterations runs.")
 def formula_check(stages, dim, final, counts, repeat_from, show):
-    """Check STAGES (one text a stage, transforms separated by ';') and print each transform with its dr
-    rule, the final DE, and what is not a bound."""
-    from .formula import compile_formula
+    """Check STAGES (one text a stage, transforms separated by ';'; or one text whose stage(k) items start
+    each stage after the first, as a scene's fractal.formula) and print each transform with its dr rule,
+    the final DE, and what is not a bound."""
+    from .formula import compile_formula, compile_pipeline
 
     ks = [1] * len(stages)
     if counts is not None:
@@ -325,8 +326,11 @@ def formula_check(stages, dim, final, counts, repeat_from, show):
                                      param_hint="--iterations") from None
         if len(ks) != len(stages):
             raise click.BadParameter(f"{len(ks)} counts for {len(stages)} stages", param_hint="--iterations")
-    built = compile_formula([(text, {"iterations": k}) for text, k in zip(stages, ks)], dim, final=final,
-                            repeat_from=repeat_from - 1)
+    if len(stages) == 1 and counts is None and repeat_from == 1:  # one text: stage(...) markers lay it out
+        built = compile_pipeline(stages[0], dim, final=final)
+    else:
+        built = compile_formula([(text, {"iterations": k}) for text, k in zip(stages, ks)], dim, final=final,
+                                repeat_from=repeat_from - 1)
     for line in built.describe():
         click.echo(line)
     if show:

@@ -180,3 +180,25 @@ def test_docs_list_every_transform_as_the_registry_does():
     doc = (ROOT / "docs" / "formulas.md").read_text()
     listed = CliRunner().invoke(cli, ["formula", "list", "--dim", "3"]).output
     assert listed.strip() in doc  # regenerate with: clbox formula list --dim 3
+
+
+
+def test_one_text_lays_out_its_stages_with_stage_and_repeat():
+    from clbox.formula import compile_pipeline
+
+    f = compile_pipeline("boxfold(1); scale(2); addc(); stage(2, start=1); absfold; sortfold; scale(2); repeat(1)", 3)
+    assert [len(st.transforms) for st in f.stages] == [3, 3] and f.stages[1].iterations == 2
+    assert f.sequence(8) == [0, 1, 1, 0, 1, 1, 0, 1]
+    lead = compile_pipeline("stage(3); boxfold(1); stage(1); scale(2)", 3)
+    assert lead.sequence(5) == [0, 0, 0, 1, 0]
+    for text, message, col in [("boxfold(1); stage(2); repeat(3)", "an empty stage at the end", 23),
+                               ("boxfold(1); stage(2, top=1); scale(2)", "stage has no keyword 'top' (did you mean stop?)", 22),
+                               ("boxfold(1); stage(0); scale(2)", "stage 2: iterations must be at least 1", 13),
+                               ("boxfold(1); stage($k); scale(2)", "stage's iterations must be a whole number", 19),
+                               ("boxfold(1); scale(2); repeat(2)", "repeat(2): the formula has 1 stage", 23),
+                               ("boxfold(1); stage(2); stage(3); scale(2)", "an empty stage", 23)]:
+        with pytest.raises(DslError) as info:
+            compile_pipeline(text, 3)
+        assert message in info.value.message and info.value.span.col == col, (text, str(info.value))
+    with pytest.raises(DslError, match="lays out a formula's stages"):
+        compile_stage("boxfold(1); stage(2); scale(2)", 3)

@@ -39,6 +39,9 @@ FORMULAS = {
                      "linear(C=1)", params={"s": 2.1}),
     "octa-cube": _formula("boxfold(1); shapefold(rotate(octahedron(1.6), y=20), cube(0.6), inner=ratio); "
                           "scale(-1.8); addc()", "linear(C=2.8)"),
+    "hybrid": _formula("boxfold(1); shapefold(cube(2), sphere(0.5), inner=4); scale(2); addc(); stage(2, start=1); "
+                       "absfold; sortfold; planefold(x=1, y=-1); scale(1.5); addc(); repeat(1)", "linear(C=1)",
+                       iterations=14),
     "4d": _formula("boxfold(1); shapefold(hypercube(1.6), hypersphere(0.7)); rotate(xw=15, yz=5); scale(2); addc()",
                    "mandelbox(S=2)", dim=4, slice=Slice(w=0.3, xw=10.0)),
 }

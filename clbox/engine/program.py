@@ -403,10 +403,10 @@ def scene_formula_of(scene: Scene):
 
 @functools.lru_cache(maxsize=64)
 def _formula(text: str, de: str, dim: int):
-    from ..formula import compile_formula, parse_final
+    from ..formula import compile_pipeline, parse_final
 
     name, values = parse_final(Source(de, "fractal.formula_de"))
-    return compile_formula([Source(text, "fractal.formula")], dim, final=name, final_values=values)
+    return compile_pipeline(Source(text, "fractal.formula"), dim, final=name, final_values=values)
 
 
 def formula_signature(formula) -> str:

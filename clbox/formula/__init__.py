@@ -168,14 +168,71 @@ def _masked(text: str, a: int, b: int) -> str:
     return "".join(ch if a <= i < b or ch == "\n" else " " for i, ch in enumerate(text))
 
 
+MARKERS = {"stage": ("iterations", "start", "stop"), "repeat": ("stage",)}  # not transforms: a pipeline's layout
+
+
 def compile_stage(text: str | Source, dim: int) -> tuple[AppliedTransform, ...]:
     """One stage's transforms, checked for ``dim``. Raises DslError located in ``text``."""
+    items = _compile_items(text, dim)
+    for item in items:
+        if not isinstance(item, AppliedTransform):
+            raise DslError(f"{item[0]}(...) lays out a formula's stages: give the whole formula "
+                           f"(compile_pipeline, a scene's fractal.formula)", item[3], item[2])
+    return tuple(item for item in items if isinstance(item, AppliedTransform))
+
+
+def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
+                     final_values: Mapping[str, float] | None = None) -> Formula:
+    """A whole formula in one text (a scene's ``fractal.formula``): transforms separated by ';', with
+    ``stage(iterations, start=, stop=)`` starting each stage after the first and ``repeat(k)`` naming the
+    stage the walk returns to (default 1), e.g.
+    ``boxfold(1); scale(2); addc(); stage(2); absfold; sortfold; scale(2); repeat(1)``."""
+    items = _compile_items(text, dim)
+    stages: list[tuple[list[AppliedTransform], dict]] = [([], {})]
+    repeat, repeat_at = 0, None
+    for item in items:
+        if isinstance(item, AppliedTransform):
+            stages[-1][0].append(item)
+            continue
+        name, opts, span, source = item
+        if name == "stage":
+            if stages[-1][0]:  # the stage so far has transforms: the next one starts here
+                stages.append(([], opts))
+            elif len(stages) == 1:  # a leading stage(...): the first stage's options
+                stages[0] = ([], opts)
+            else:
+                raise DslError("an empty stage: stage(...) must be followed by transforms", source, span)
+        else:
+            repeat, repeat_at = int(opts.get("stage", 1)) - 1, (span, source)
+    if not stages[-1][0]:
+        raise DslError("an empty stage at the end of the formula: stage(...) must be followed by transforms",
+                       items[-1][3] if not isinstance(items[-1], AppliedTransform) else None,
+                       items[-1][2] if not isinstance(items[-1], AppliedTransform) else None)
+    if repeat_at is not None and not 0 <= repeat < len(stages):
+        raise DslError(f"repeat({repeat + 1}): the formula has {len(stages)} stage{'s' if len(stages) > 1 else ''}",
+                       repeat_at[1], repeat_at[0])
+    built = []
+    for i, (transforms, opts) in enumerate(stages):
+        it, start, stop = int(opts.get("iterations", 1)), int(opts.get("start", 0)), opts.get("stop")
+        if it < 1 or start < 0 or (stop is not None and int(stop) <= start):
+            where = next((x for x in items if not isinstance(x, AppliedTransform) and x[0] == "stage"
+                          and x[1] is opts), None)
+            raise DslError(f"stage {i + 1}: " + ("iterations must be at least 1" if it < 1 else
+                                                 f"the iteration range [{start}, {stop}) is empty or out of order"),
+                           where[3] if where else None, where[2] if where else None)
+        built.append(Stage(tuple(transforms), it, start, None if stop is None else int(stop)))
+    return _finish(built, dim, final, final_values, repeat)
+
+
+def _compile_items(text: str | Source, dim: int) -> list:
+    """The ';'-separated items of a formula's text: AppliedTransforms, and (name, options, span, source) for
+    the stage markers."""
     source = text if isinstance(text, Source) else Source(text, "<formula>")
     pieces = _pieces(source.text)
     if not pieces:
         raise DslError("an empty formula: write transforms such as boxfold(1); scale(2); addc()", source,
                        Span(1, 1, 1, 1))
-    out = []
+    out: list = []
     for a, b in pieces:
         lead = a + len(source.text[a:b]) - len(source.text[a:b].lstrip())
         if source.text[lead:lead + 4] in ("let ", "let\t", "let\n"):
@@ -186,12 +243,40 @@ def compile_stage(text: str | Source, dim: int) -> tuple[AppliedTransform, ...]:
                        source.file_text)
         try:
             prog = parse(piece)
+            marker = _marker(prog, piece)
+            if marker is not None:
+                out.append((*marker, source))
+                continue
             applied = _resolve(prog, piece, dim)
         except DslError as err:
             raise DslError(err.message, source, err.span) from None
         out.append(AppliedTransform(applied.transform, applied.scalars, applied.shapes, applied.names, applied.span,
                                     source))
-    return tuple(out)
+    return out
+
+
+def _marker(prog: dsl_ast.Program, source: Source):
+    """(name, options, span) of a stage(...) or repeat(...) item, or None for a transform."""
+    node = prog.body
+    if not isinstance(node, dsl_ast.Call) or node.name not in MARKERS or prog.lets:
+        return None
+    names = MARKERS[node.name]
+    r = Resolver(source, 3)
+    if len(node.args) > len(names):
+        raise r.error(f"{node.name} takes at most {len(names)} value{'s' if len(names) > 1 else ''}: "
+                      f"{node.name}({', '.join(names)})", node.span)
+    opts: dict[str, int] = {}
+    given = [(n, a, a.span) for n, a in zip(names, node.args)] + [(kw.name, kw.value, kw.span) for kw in node.kwargs]
+    for name, arg, span in given:
+        if name not in names:
+            raise r.error(f"{node.name} has no keyword '{name}'{did_you_mean(name, names)}; it takes "
+                          f"{', '.join(names)}", span)
+        expr = r.scalar(arg, node.name)
+        if not isinstance(expr, ir.Const) or expr.value != int(expr.value):
+            raise r.error(f"{node.name}'s {name} must be a whole number (no $params: it is the formula's "
+                          f"structure)", arg.span)
+        opts[name] = int(expr.value)
+    return node.name, opts, node.span
 
 
 def _resolve(prog: dsl_ast.Program, source: Source, dim: int) -> AppliedTransform:
@@ -267,6 +352,10 @@ def compile_formula(stages: Sequence[str | Source | tuple[str | Source, Mapping]
         if start < 0 or (stop is not None and int(stop) <= start):
             raise DslError(f"stage {i + 1}: the iteration range [{start}, {stop}) is empty or out of order")
         built.append(Stage(compile_stage(text, dim), iterations, start, None if stop is None else int(stop)))
+    return _finish(built, dim, final, final_values, repeat_from)
+
+
+def _finish(built: list, dim: int, final: str, final_values, repeat_from: int) -> Formula:
     if final not in FINALS:
         raise DslError(f"unknown final DE '{final}'{did_you_mean(final, FINALS)}; one of {', '.join(FINALS)}")
     if not 0 <= repeat_from < len(built):

@@ -96,7 +96,7 @@ def _as_scene_error(err: SourceError, key: str) -> SceneError:
 def _check_formula(scene, dim: int, layer: Layer) -> None:
     """kind = "formula": the formula and its final DE compile (located errors in the file), 3D/4D only."""
     from .. import ir
-    from ..formula import compile_formula, parse_final
+    from ..formula import compile_pipeline, parse_final
 
     f = scene.fractal
     e = layer.entries.get(("fractal", "kind"))
@@ -111,8 +111,8 @@ def _check_formula(scene, dim: int, layer: Layer) -> None:
     except DslError as err:
         raise _as_scene_error(err, "fractal.formula_de") from None
     try:
-        formula = compile_formula([_expr_source(("fractal", "formula"), f.formula, layer)], dim, final=name,
-                                  final_values=values)
+        formula = compile_pipeline(_expr_source(("fractal", "formula"), f.formula, layer), dim, final=name,
+                                   final_values=values)
     except DslError as err:
         raise _as_scene_error(err, "fractal.formula") from None
     params = getattr(scene, "params", {}) or {}
