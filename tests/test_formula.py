@@ -65,6 +65,8 @@ def test_each_transform_does_what_its_doc_says():
     s = _one("addc(2)", 3, z, c=np.full_like(z, 0.5))
     np.testing.assert_allclose(s.z, z + 1.0)
     assert np.all(s.dr == 2)
+    c = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    np.testing.assert_allclose(_one("addc(swap=1)", 3, z, c=c).z, z + c[:, [1, 0, 2]])
     np.testing.assert_allclose(_one("wrap(2)", 3, z).z, [[-0.5, -0.5, -0.5], [0.2, 0.9, -0.1]])
     s = _one("spherefold(0.5, 1)", 3, np.array([[0.1, 0, 0], [0.8, 0, 0], [2.0, 0, 0]]))
     np.testing.assert_allclose(s.z[:, 0], [0.4, 1 / 0.8, 2.0])
@@ -131,6 +133,7 @@ def test_stages_follow_the_hybrid_walk():
     ("turn(10)", 4, "turn is not a transform of 4D formulas", 1),
     ("spherefold(min=-1)", 3, "spherefold: min must be > 0, got -1", 1),
     ("planefold(d=1)", 3, "planefold needs the plane's normal", 1),
+    ("addc(swap=$s)", 3, "addc's swap must be a number, not an expression of $params", 1),
     ("let a = 1; scale(a)", 3, "a formula's transforms take no let bindings", 1),
     ("1 + 2", 3, "a formula is a list of transforms", 1),
     (" ; ", 3, "an empty formula", 1),

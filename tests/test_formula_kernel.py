@@ -35,7 +35,7 @@ FORMULAS = {
     "pseudo-kleinian": _formula("boxfold(1, x=0.97478, y=1.04202, z=0.97478); shapeinvert(sphere(1), inside=1); "
                                 "addc(0, dr=0); translate(x=-0.05972, y=0.1492, z=-0.29852)", "plane(offset=-0.14546)",
                                 iterations=5, bailout=1e6),
-    "surf": _formula("boxfold(1, z=100); spherefold(0.5, 1); turn(30, x=1, y=0, z=1); scale($s); addc()",
+    "surf": _formula("boxfold(1, z=100); spherefold(0.5, 1); turn(30, x=1, y=0, z=1); scale($s); addc(swap=1)",
                      "linear(C=1)", params={"s": 2.1}),
     "octa-cube": _formula("boxfold(1); shapefold(rotate(octahedron(1.6), y=20), cube(0.6), inner=ratio); "
                           "scale(-1.8); addc()", "linear(C=2.8)"),
@@ -126,7 +126,7 @@ def test_a_formulas_structure_changes_with_its_code_not_its_numbers():
     assert a == b and a != ratio and a != other
 
 
-SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian"]
+SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian", "amazing_surf", "amazing_surf_cube"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)

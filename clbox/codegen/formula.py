@@ -47,7 +47,7 @@ def pack(t: AppliedTransform, values, dim: int, iterations: int) -> list[float]:
     if name == "scale":
         return [float(values["S"]), abs(float(values["S"])), *_vec(values, dim, 0.0)]
     if name == "addc":
-        return [float(values["k"]), float(values["dr"])]
+        return [float(values["k"]), float(values["dr"])]  # swap is structure: in the emitted code
     if name == "spherefold":
         m2, f2 = float(values["min"]) ** 2, float(values["fixed"]) ** 2
         return [m2, f2, f2 / m2]
@@ -136,7 +136,9 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
         return ("".join(f"z.{a} = {p(0)} * (z.{a} - {p(2 + i)}) + {p(2 + i)}; " for i, a in enumerate(c))
                 + f"dr = dr * {p(1)}; ")
     if name == "addc":
-        return "".join(f"z.{a} = z.{a} + {p(0)} * c.{a}; " for a in c) + f"dr = dr + {p(1)}; "
+        swap = "swap" in t.scalars and float(getattr(t.scalars["swap"], "value", 0.0)) > 0.5
+        src = {"x": "y", "y": "x"} if swap else {}
+        return "".join(f"z.{a} = z.{a} + {p(0)} * c.{src.get(a, a)}; " for a in c) + f"dr = dr + {p(1)}; "
     if name == "spherefold":
         return (f"{{ const lane_t r2 = v_dot(z, z); const lane_t k = L_SEL(r2 < {p(0)}, L({p(2)}), "
                 f"L_SEL(r2 < {p(1)}, {p(1)} / L_FMAX(r2, L(REAL_TINY)), L(1))); z = v_muls(z, k); dr = dr * k; }} ")

@@ -415,7 +415,9 @@ def formula_signature(formula) -> str:
     parts = []
     for st in formula.stages:
         ts = ",".join(f"{t.transform.name}[{';'.join(_shape_signature(x.shape) for x in t.shapes)}|"
-                      f"{sorted(t.names.items())}|{sorted(t.scalars)}]" for t in st.transforms)
+                      f"{sorted(t.names.items())}|{sorted(t.scalars)}|"
+                      f"{[t.scalars[k].value for k in t.transform.structural if k in t.scalars]}]"
+                      for t in st.transforms)
         parts.append(f"({ts})x{st.iterations}@{st.start}:{st.stop}")
     return f"{'/'.join(parts)}>{formula.repeat_from}:{formula.final.name}"
 

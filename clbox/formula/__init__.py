@@ -326,6 +326,10 @@ def _resolve(prog: dsl_ast.Program, source: Source, dim: int) -> AppliedTransfor
     for p in t.params:
         if p.default is None and p.name not in scalars and p.name not in names and p.name not in t.choices:
             raise r.error(f"{t.name} needs {p.name}: {t.signature(dim)}", node.span)
+    for name in t.structural:
+        if name in scalars and not isinstance(scalars[name], ir.Const):
+            raise r.error(f"{t.name}'s {name} must be a number, not an expression of $params: it changes the "
+                          f"kernel's code", node.span)
     for name, expr in scalars.items():  # literal values are checked now, $params when a frame binds them
         spec = next((p for p in t.params if p.name == name), None)
         if spec is not None and isinstance(expr, ir.Const):

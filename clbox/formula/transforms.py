@@ -46,6 +46,7 @@ class Transform:
     axis_params: bool = False  # takes per-axis keywords x, y, z, w (a vector; the first number fills them)
     choices: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # keyword -> allowed names
     planes: bool = False  # takes an angle keyword per rotation plane of the dimension (shapes.combinators.PLANES)
+    structural: tuple[str, ...] = ()  # parameters that change the code, not a value: literals only
 
     def keywords(self, dim: int) -> set[str]:
         """The keywords a call may give: its parameters', and the axes' or the planes' where it takes them."""
@@ -184,16 +185,20 @@ register(Transform("scale", "z <- S (z - C) + C (C the axis keywords, default th
 
 
 def _addc(s: State, v, shapes, dim):
-    s.z = s.z + v["k"] * s.c
+    c = s.c[:, [1, 0, *range(2, dim)]] if v["swap"] else s.c
+    s.z = s.z + v["k"] * c
     s.dr = s.dr + v["dr"]
 
 
 register(Transform(
-    "addc", "z <- z + k c: c the point (Mandelbrot type) or the scene's Julia constant",
+    "addc", "z <- z + k c: c the point (Mandelbrot type) or the scene's Julia constant (swap=1: with c_x and c_y "
+            "swapped, as Amazing Surf adds it)",
     "dr <- dr + dr= (1 for c the point: d(kc)/dp = k, so |k| is the bound; the paper's kernels add 1 "
     "for a Julia constant too)", "bound", _addc,
     params=(ParamSpec("k", default=1.0, doc="the factor of c"),
-            ParamSpec("dr", default=1.0, lo=0.0, doc="added to dr (1: c the point)"))))
+            ParamSpec("dr", default=1.0, lo=0.0, doc="added to dr (1: c the point)"),
+            ParamSpec("swap", default=0.0, lo=0.0, hi=1.0, integer=True, doc="1: c_x and c_y swapped")),
+    structural=("swap",)))
 
 
 def _spherefold(s: State, v, shapes, dim):
