@@ -1,4 +1,5 @@
-"""Render every paper figure scene (animations/paper/) and a contact sheet of them.
+"""Render every paper figure scene (animations/paper/), then the formula scenes (animations/formulas/: a
+row of their own), and a contact sheet of them.
 
     python scripts/gallery.py                 # docs/gallery/*.jpg and docs/gallery/sheet.png
     python scripts/gallery.py --size 320x180 --noise 0 --aa 1 --out /tmp/gallery   # a quick look
@@ -45,7 +46,9 @@ def main() -> int:
     renderer = Renderer()
     frames = []
     print(f"{'figure':28s} {'size':>9s} {'seconds':>8s}")
-    for path in sorted((ROOT / "animations" / "paper").glob("*.toml")):
+    formulas = [p for p in sorted((ROOT / "animations" / "formulas").glob("*.toml"))
+                if "\nframes" not in "\n" + p.read_text()]  # scenes, not the animations beside them
+    for path in sorted((ROOT / "animations" / "paper").glob("*.toml")) + formulas:
         overrides = [f"render.aa={args.aa}"]
         scene = load_scene(path, overrides)
         if scene.fractal.dim != 2:
