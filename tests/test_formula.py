@@ -68,6 +68,10 @@ def test_each_transform_does_what_its_doc_says():
     c = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
     np.testing.assert_allclose(_one("addc(swap=1)", 3, z, c=c).z, z + c[:, [1, 0, 2]])
     np.testing.assert_allclose(_one("wrap(2)", 3, z).z, [[-0.5, -0.5, -0.5], [0.2, 0.9, -0.1]])
+    np.testing.assert_allclose(_one("tile(x=2, y=1.9, oy=0)", 3, z).z, [[-0.5, 1.4, -2.5], [0.2, 0.9, -0.1]])
+    above = np.array([[0.0, 1.8, 0.3], [0.0, 0.1, 0.3]])  # the line is near y = a / 2 = 0.95 at x = 0
+    np.testing.assert_allclose(_one("kleinturn(1.9, 0.073043)", 3, above).z, [[-0.073043, 0.1, -0.3],
+                                                                                  [0.0, 0.1, 0.3]], atol=1e-12)
     s = _one("spherefold(0.5, 1)", 3, np.array([[0.1, 0, 0], [0.8, 0, 0], [2.0, 0, 0]]))
     np.testing.assert_allclose(s.z[:, 0], [0.4, 1 / 0.8, 2.0])
     np.testing.assert_allclose(s.dr, [4.0, 1 / 0.64, 1.0])
@@ -82,7 +86,7 @@ CASES = [("boxfold(1)", 3), ("absfold", 3), ("sortfold", 3), ("planefold(x=1, y=
          ("wrap(2)", 3), ("spherefold(0.5, 1)", 3), ("shapefold(sphere(1.2), sphere(0.4))", 3),
          ("shapefold(cube(1), sphere(0.4), inner=4)", 3), ("shapeinvert(sphere(1.1))", 3),
          ("shapeinvert(cube(1))", 3), ("boxfold(1)", 4), ("rotate(xw=30)", 4), ("shapefold(hypercube(1), hypersphere(0.3))", 4),
-         ("turn(30)", 2), ("boxfold(0.7)", 2)]
+         ("turn(30)", 2), ("boxfold(0.7)", 2), ("tile(x=2, y=1.9, z=2, oy=0)", 3), ("kleinturn(1.9, 0.073043)", 3)]
 
 
 @pytest.mark.parametrize("text, dim", CASES)
@@ -133,6 +137,8 @@ def test_stages_follow_the_hybrid_walk():
     ("turn(10)", 4, "turn is not a transform of 4D formulas", 1),
     ("spherefold(min=-1)", 3, "spherefold: min must be > 0, got -1", 1),
     ("planefold(d=1)", 3, "planefold needs the plane's normal", 1),
+    ("tile(ox=1)", 3, "tile needs a period on at least one axis", 1),
+    ("tile(x=0)", 3, "tile: the x period must be > 0", 1),
     ("addc(swap=$s)", 3, "addc's swap must be a number, not an expression of $params", 1),
     ("let a = 1; scale(a)", 3, "a formula's transforms take no let bindings", 1),
     ("1 + 2", 3, "a formula is a list of transforms", 1),

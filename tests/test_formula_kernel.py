@@ -42,6 +42,9 @@ FORMULAS = {
     "hybrid": _formula("boxfold(1); shapefold(cube(2), sphere(0.5), inner=4); scale(2); addc(); stage(2, start=1); "
                        "absfold; sortfold; planefold(x=1, y=-1); scale(1.5); addc(); repeat(1)", "linear(C=1)",
                        iterations=14),
+    "kleinian": _formula("tile(x=2, y=1.9, z=2, oy=0); kleinturn(1.9, 0.073043); shapeinvert(sphere(1)); "
+                         "rotate(x=180); translate(x=-0.073043, y=1.9)", "kleinian(a=1.9, cap=0.281385)",
+                         iterations=20, bailout=645.654),
     "4d": _formula("boxfold(1); shapefold(hypercube(1.6), hypersphere(0.7)); rotate(xw=15, yz=5); scale(2); addc()",
                    "mandelbox(S=2)", dim=4, slice=Slice(w=0.3, xw=10.0)),
 }
@@ -126,7 +129,7 @@ def test_a_formulas_structure_changes_with_its_code_not_its_numbers():
     assert a == b and a != ratio and a != other
 
 
-SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian", "amazing_surf", "amazing_surf_cube"]
+SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian", "amazing_surf", "amazing_surf_cube", "kleinian"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)

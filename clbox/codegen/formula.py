@@ -7,6 +7,7 @@ host precomputes (a rotation's matrix, a plane's unit normal) the kernel applies
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,14 @@ def pack(t: AppliedTransform, values, dim: int, iterations: int) -> list[float]:
         return [float(values["inside"])]
     if name == "wrap":
         return [float(values["period"])]
+    if name == "tile":
+        out = []
+        for a in AXES[:dim]:
+            period = float(values.get(a, 1.0))
+            out += [period, float(values.get(f"o{a}", -0.5 * period))]
+        return out
+    if name == "kleinturn":
+        return [float(values["a"]), float(values["b"]), float(values["s"]), math.copysign(math.pi, values["b"])]
     raise ValueError(f"no packing for transform {name!r}")
 
 
@@ -99,7 +108,7 @@ def final_values(formula: Formula, iterations: int) -> list[float]:
 def _size(t: AppliedTransform, dim: int) -> int:
     sizes = {"boxfold": dim, "absfold": 0, "sortfold": 0, "planefold": dim + 1, "rotate": dim * dim,
              "turn": dim * dim, "translate": dim, "scale": 2 + dim, "addc": 2, "spherefold": 3,
-             "shapefold": 2 * dim + 2, "shapeinvert": 1, "wrap": 1}
+             "shapefold": 2 * dim + 2, "shapeinvert": 1, "wrap": 1, "tile": 2 * dim, "kleinturn": 4}
     return sizes[t.transform.name]
 
 
@@ -161,6 +170,15 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
                 f"k = L_SEL({p(0)} > (real)0.5, L_FMAX(k, L(1)), k); z = v_muls(z, k); dr = dr * k; }} ")
     if name == "wrap":
         return "".join(f"z.{a} = z.{a} - {p(0)} * L_FLOOR(z.{a} / {p(0)} + (real)0.5); " for a in c)
+    if name == "tile":  # the axes given a period (structure); the periods and starts in P
+        return "".join(f"{{ const lane_t d = z.{a} - {p(2 * i + 1)}; "
+                       f"z.{a} = {p(2 * i + 1)} + (d - {p(2 * i)} * L_FLOOR(d / {p(2 * i)})); }} "
+                       for i, a in enumerate(c) if a in t.scalars)
+    if name == "kleinturn":
+        return (f"{{ const lane_t line = {p(0)} * ((real)0.5 + (real)0.2 * L_SIN({p(3)} * ((real)0.5 * {p(1)} + z.x) "
+                f"/ {p(2)})); const mask_t m = z.y >= line; "
+                f"const lane_t nx = -{p(1)} - z.x, ny = {p(0)} - z.y, nz = -z.z; "
+                f"z.x = L_SEL(m, nx, z.x); z.y = L_SEL(m, ny, z.y); z.z = L_SEL(m, nz, z.z); }} ")
     raise ValueError(f"no emitter for transform {name!r}")
 
 

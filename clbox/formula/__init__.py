@@ -336,6 +336,12 @@ def _resolve(prog: dsl_ast.Program, source: Source, dim: int) -> AppliedTransfor
             problem = spec.problem(expr.value)
             if problem:
                 raise r.error(f"{t.name}: {problem}", node.span)
+    if t.name == "tile":
+        if not any(a in scalars for a in AXES[:dim]):
+            raise r.error("tile needs a period on at least one axis: x=, y=, ... (e.g. tile(x=2, z=2))", node.span)
+        bad = [a for a in AXES[:dim] if isinstance(e := scalars.get(a), ir.Const) and e.value <= 0]
+        if bad:
+            raise r.error(f"tile: the {bad[0]} period must be > 0", node.span)
     if t.name == "planefold" and not any(a in scalars for a in AXES[:dim]):
         raise r.error("planefold needs the plane's normal: x=, y=, ... (e.g. planefold(x=1, y=-1))", node.span)
     return AppliedTransform(t, scalars, tuple(shapes), names, node.span, source)

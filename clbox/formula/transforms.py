@@ -47,6 +47,7 @@ class Transform:
     choices: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # keyword -> allowed names
     planes: bool = False  # takes an angle keyword per rotation plane of the dimension (shapes.combinators.PLANES)
     structural: tuple[str, ...] = ()  # parameters that change the code, not a value: literals only
+    optional: tuple[str, ...] = ()  # keywords without a default (read where given), e.g. tile's ox=
 
     def keywords(self, dim: int) -> set[str]:
         """The keywords a call may give: its parameters', and the axes' or the planes' where it takes them."""
@@ -55,7 +56,7 @@ class Transform:
             out |= set(AXES[:dim]) | ({f"m{a}" for a in AXES[:dim]} if self.shapes else set())
         if self.planes:
             out |= {name for name, _ in PLANES[dim]}
-        return out
+        return out | {k for k in self.optional if k[-1] in AXES[:dim]}
 
     def signature(self, dim: int) -> str:
         parts = list(self.shapes) + [p.describe() if p.default is not None or p.name not in self.choices
@@ -66,6 +67,8 @@ class Transform:
                 ", " + ", ".join(f"m{a}=" for a in AXES[:dim]) if self.shapes else ""))
         if self.planes:
             parts.append(", ".join(f"{name}=" for name, _ in PLANES[dim]))
+        if self.optional:
+            parts.append(", ".join(f"{k}=" for k in self.optional if k[-1] in AXES[:dim]))
         return f"{self.name}({', '.join(parts)})"
 
 
@@ -267,6 +270,39 @@ def _wrap(s: State, v, shapes, dim):
 register(Transform("wrap", "z_i wrapped into [-period/2, period/2) (a tiling: Apollonian, Kleinian)",
                    "dr unchanged (1)", "exact", _wrap,
                    params=(ParamSpec("period", default=2.0, lo=0.0, lo_open=True, doc="the tile's size"),)))
+
+
+def _tile(s: State, v, shapes, dim):
+    z = s.z.copy()
+    for i, a in enumerate(AXES[:dim]):
+        if a in v:  # the axes given a period
+            period = v[a]
+            o = v.get(f"o{a}", -0.5 * period)
+            z[:, i] = o + ((z[:, i] - o) - period * np.floor((z[:, i] - o) / period))
+    s.z = z
+
+
+register(Transform(
+    "tile", "each axis given a period (x=, y=, ...; the others not tiled) wrapped into [o, o + period) (ox=, oy=, "
+            "...; default -period/2): a box tiling with its own sizes and origin (the Kleinian's)",
+    "dr unchanged (1)", "exact", _tile, axis_params=True, optional=tuple(f"o{a}" for a in AXES)))
+
+
+def _kleinturn(s: State, v, shapes, dim):
+    a, b, sx = v["a"], v["b"], v["s"]
+    x, y = s.z[:, 0], s.z[:, 1]
+    line = a * (0.5 + 0.2 * np.sin(math.copysign(math.pi, b) * (0.5 * b + x) / sx))
+    turned = np.column_stack([-b - x, a - y, -s.z[:, 2]])
+    s.z = np.where((y >= line)[:, None], turned, s.z)
+
+
+register(Transform(
+    "kleinturn", "Jos Leys' Kleinian step: above the line y = a (0.5 + 0.2 sin(pi sign(b) (b/2 + x) / s)) the half "
+                 "turn about (-b/2, a/2) (x, y, z) <- (-b - x, a - y, -z)",
+    "dr unchanged (an isometry: 1)", "exact", _kleinturn, dims=frozenset({3}),
+    params=(ParamSpec("a", default=1.9, doc="the Kleinian's a (folding value)"),
+            ParamSpec("b", default=0.073043, doc="its b (offset)"),
+            ParamSpec("s", default=1.0, lo=0.0, lo_open=True, doc="the x box size"))))
 
 
 # -- the final distance estimates ---------------------------------------------------------------------
