@@ -41,14 +41,21 @@ def main() -> int:
     ap.add_argument("--noise", type=float, default=0.01, help="adaptive sampling level of the 3D/4D figures")
     ap.add_argument("--samples", type=int, default=64, help="the most samples a 3D/4D pixel takes")
     ap.add_argument("--sheet-width", type=int, default=1000, help="contact sheet width in pixels")
+    ap.add_argument("--only", default=None, metavar="NAMES",
+                    help="render only these scenes (comma-separated stems); the sheet reuses the others' images")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     renderer = Renderer()
     frames = []
     print(f"{'figure':28s} {'size':>9s} {'seconds':>8s}")
-    formulas = [p for p in sorted((ROOT / "animations" / "formulas").glob("*.toml"))
-                if "\nframes" not in "\n" + p.read_text()]  # scenes, not the animations beside them
+    formulas = [p for p in sorted((ROOT / "animations" / "formulas").glob("*.toml"))  # scenes, not animations,
+                if "\nframes" not in "\n" + p.read_text() and "# not in the gallery" not in p.read_text()]
+    only = set(args.only.split(",")) if args.only else None
     for path in sorted((ROOT / "animations" / "paper").glob("*.toml")) + formulas:
+        if only is not None and path.stem not in only:
+            if (args.out / f"{path.stem}.jpg").is_file():
+                frames.append(args.out / f"{path.stem}.jpg")
+            continue
         overrides = [f"render.aa={args.aa}"]
         scene = load_scene(path, overrides)
         if scene.fractal.dim != 2:
