@@ -70,6 +70,10 @@ def test_each_transform_does_what_its_doc_says():
     np.testing.assert_allclose(_one("wrap(2)", 3, z).z, [[-0.5, -0.5, -0.5], [0.2, 0.9, -0.1]])
     np.testing.assert_allclose(_one("tile(x=2, y=1.9, oy=0)", 3, z).z, [[-0.5, 1.4, -2.5], [0.2, 0.9, -0.1]])
     above = np.array([[0.0, 1.8, 0.3], [0.0, 0.1, 0.3]])  # the line is near y = a / 2 = 0.95 at x = 0
+    fold = _one("mandalayfold(1, 0.3, -0.2)", 3, np.array([[0.5, 0.2, 0.1], [3.5, 0.2, 0.1], [2.4, 0.3, 0.1]]))
+    np.testing.assert_allclose(fold.z, [[0.5, 0.2, -0.1],  # inside: fo - |x - fo| = x, z + zT
+                                        [1.0 - 2.5 + 0.3, 1.0 - abs(0.2 + 0.3 - 1.0), -0.1],  # the top
+                                        [-0.3, 1.0 - abs(2.4 - 3.0), -0.1]])  # the edge
     np.testing.assert_allclose(_one("kleinturn(1.9, 0.073043)", 3, above).z, [[-0.073043, 0.1, -0.3],
                                                                                   [0.0, 0.1, 0.3]], atol=1e-12)
     s = _one("spherefold(0.5, 1)", 3, np.array([[0.1, 0, 0], [0.8, 0, 0], [2.0, 0, 0]]))
@@ -86,7 +90,8 @@ CASES = [("boxfold(1)", 3), ("absfold", 3), ("sortfold", 3), ("planefold(x=1, y=
          ("wrap(2)", 3), ("spherefold(0.5, 1)", 3), ("shapefold(sphere(1.2), sphere(0.4))", 3),
          ("shapefold(cube(1), sphere(0.4), inner=4)", 3), ("shapeinvert(sphere(1.1))", 3),
          ("shapeinvert(cube(1))", 3), ("boxfold(1)", 4), ("rotate(xw=30)", 4), ("shapefold(hypercube(1), hypersphere(0.3))", 4),
-         ("turn(30)", 2), ("boxfold(0.7)", 2), ("tile(x=2, y=1.9, z=2, oy=0)", 3), ("kleinturn(1.9, 0.073043)", 3)]
+         ("turn(30)", 2), ("boxfold(0.7)", 2), ("tile(x=2, y=1.9, z=2, oy=0)", 3), ("kleinturn(1.9, 0.073043)", 3),
+         ("mandalayfold(1, 0.3, -0.2)", 3)]
 
 
 @pytest.mark.parametrize("text, dim", CASES)

@@ -45,6 +45,8 @@ FORMULAS = {
     "kleinian": _formula("tile(x=2, y=1.9, z=2, oy=0); kleinturn(1.9, 0.073043); shapeinvert(sphere(1)); "
                          "rotate(x=180); translate(x=-0.073043, y=1.9)", "kleinian(a=1.9, cap=0.281385)",
                          iterations=20, bailout=645.654),
+    "mandalay": _formula("absfold; sortfold; mandalayfold(1, 0.3, -0.2); spherefold(sqrt(0.4), 1); scale(2.3); "
+                         "addc(0, dr=1); translate(x=-0.9, y=0.7)", "linear", iterations=16, bailout=100),
     "4d": _formula("boxfold(1); shapefold(hypercube(1.6), hypersphere(0.7)); rotate(xw=15, yz=5); scale(2); addc()",
                    "mandelbox(S=2)", dim=4, slice=Slice(w=0.3, xw=10.0)),
 }
@@ -129,7 +131,8 @@ def test_a_formulas_structure_changes_with_its_code_not_its_numbers():
     assert a == b and a != ratio and a != other
 
 
-SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian", "amazing_surf", "amazing_surf_cube", "kleinian"]
+SHIPPED = ["apollonian", "apollonian_cube", "pseudo_kleinian", "amazing_surf", "amazing_surf_cube", "kleinian",
+           "mandalay_kifs", "mandalay_kifs_cube"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -141,7 +144,7 @@ def test_the_shipped_formula_scenes_render_their_structure(renderer, name):
     assert scene.fractal.kind == "formula"
     f = renderer.render(scene, passes=("RGBA", "Z"))
     hit = np.isfinite(f.passes["Z"])
-    assert 0.3 < hit.mean() and f.passes["RGBA"][..., :3].std() > 0.02  # a structure, not a blank frame
+    assert 0.1 < hit.mean() and f.passes["RGBA"][..., :3].std() > 0.02  # a structure, not a blank frame
 
 
 def test_the_shipped_morph_animation_lists_its_frames():

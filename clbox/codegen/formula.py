@@ -68,6 +68,8 @@ def pack(t: AppliedTransform, values, dim: int, iterations: int) -> list[float]:
         return out
     if name == "kleinturn":
         return [float(values["a"]), float(values["b"]), float(values["s"]), math.copysign(math.pi, values["b"])]
+    if name == "mandalayfold":
+        return [float(values["fo"]), float(values["g"]), float(values["zT"])]
     raise ValueError(f"no packing for transform {name!r}")
 
 
@@ -108,7 +110,7 @@ def final_values(formula: Formula, iterations: int) -> list[float]:
 def _size(t: AppliedTransform, dim: int) -> int:
     sizes = {"boxfold": dim, "absfold": 0, "sortfold": 0, "planefold": dim + 1, "rotate": dim * dim,
              "turn": dim * dim, "translate": dim, "scale": 2 + dim, "addc": 2, "spherefold": 3,
-             "shapefold": 2 * dim + 2, "shapeinvert": 1, "wrap": 1, "tile": 2 * dim, "kleinturn": 4}
+             "shapefold": 2 * dim + 2, "shapeinvert": 1, "wrap": 1, "tile": 2 * dim, "kleinturn": 4, "mandalayfold": 3}
     return sizes[t.transform.name]
 
 
@@ -179,6 +181,15 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
                 f"/ {p(2)})); const mask_t m = z.y >= line; "
                 f"const lane_t nx = -{p(1)} - z.x, ny = {p(0)} - z.y, nz = -z.z; "
                 f"z.x = L_SEL(m, nx, z.x); z.y = L_SEL(m, ny, z.y); z.z = L_SEL(m, nz, z.z); }} ")
+    if name == "mandalayfold":
+        fo, g, zt = p(0), p(1), p(2)
+        return (f"{{ const lane_t fx = z.x - (real)2 * {fo}; "
+                f"lane_t px = {fo} - L_ABS(z.x - {fo}), py = {fo} - L_ABS(z.y - {fo}); const lane_t pz = {zt} + z.z; "
+                f"const mask_t corner = (fx > (real)0) & (fx > z.y); const mask_t top = corner & (fx > {g} + z.y); "
+                f"const mask_t edge = corner & !top; "
+                f"const lane_t ty = {fo} - L_ABS(z.y + {g} - {fo}), ey = {fo} - L_ABS(z.x - (real)3 * {fo}); "
+                f"px = L_SEL(top, px + {g}, L_SEL(edge, -z.y, px)); py = L_SEL(top, ty, L_SEL(edge, ey, py)); "
+                f"z = v_make(px, py, pz); }} ")
     raise ValueError(f"no emitter for transform {name!r}")
 
 

@@ -305,6 +305,28 @@ register(Transform(
             ParamSpec("s", default=1.0, lo=0.0, lo_open=True, doc="the x box size"))))
 
 
+def _mandalayfold(s: State, v, shapes, dim):
+    fo, g, zt = v["fo"], v["g"], v["zT"]
+    x, y, z = s.z[:, 0], s.z[:, 1], s.z[:, 2]
+    fx = x - 2 * fo
+    px, py, pz = fo - np.abs(x - fo), fo - np.abs(y - fo), zt + z
+    corner = (fx > 0) & (fx > y)
+    top = corner & (fx > g + y)
+    edge = corner & ~top
+    px = np.where(top, px + g, np.where(edge, -y, px))
+    py = np.where(top, fo - np.abs(y + g - fo), np.where(edge, fo - np.abs(x - 3 * fo), py))
+    s.z = np.column_stack([px, py, pz])
+
+
+register(Transform(
+    "mandalayfold", "DarkBeam's Mandalay fold in its KIFS form (after absfold and sortfold): x, y <- fo - |x, y - fo|, "
+                    "z <- zT + z; where x - 2 fo > max(0, y), the top (x + g, fo - |y + g - fo|) or, nearer the "
+                    "diagonal, the edge (-y, fo - |x - 3 fo|)",
+    "dr unchanged (piecewise an isometry: 1)", "exact", _mandalayfold, dims=frozenset({3}),
+    params=(ParamSpec("fo", default=1.0, doc="the fold's offset"), ParamSpec("g", default=1.0, doc="the top's offset"),
+            ParamSpec("zT", default=0.0, doc="added to z"))))
+
+
 # -- the final distance estimates ---------------------------------------------------------------------
 @dataclass(frozen=True)
 class Final:
