@@ -214,5 +214,12 @@ def test_one_text_lays_out_its_stages_with_stage_and_repeat():
         with pytest.raises(DslError) as info:
             compile_pipeline(text, 3)
         assert message in info.value.message and info.value.span.col == col, (text, str(info.value))
+    weighted = compile_pipeline("boxfold(1); stage(1, weight=0.25); scale(2)", 3)
+    assert weighted.stages[1].weight == 0.25 and any("weight 0.25 < 1" in x for x in weighted.describe())
+    z = np.array([[0.3, 0.2, 0.1]])
+    _, _, zz, dr = iterate(weighted, z, 2, 1e9)  # stage 1 leaves z alone, stage 2: z + (2z - z) / 4
+    np.testing.assert_allclose(zz, 1.25 * z) and np.testing.assert_allclose(dr, [0.25 * 2 + 0.75])
+    with pytest.raises(DslError, match=r"stage's weight must be a number in \(0, 1\]"):
+        compile_pipeline("boxfold(1); stage(1, weight=1.5); scale(2)", 3)
     with pytest.raises(DslError, match="lays out a formula's stages"):
         compile_stage("boxfold(1); stage(2); scale(2)", 3)

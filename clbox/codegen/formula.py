@@ -237,6 +237,10 @@ def emit_formula(formula: Formula, layout: SlotLayout) -> FormulaProgram:
             if m == 0:
                 body.append("*tp = z; /* the orbit trap's point: after the first transform (a box fold's) */")
             k += 1
+        if st.weight != 1:  # Mandelbulber2's blend with the stage's input (the weight is structure)
+            w = repr(float(st.weight))
+            body.append(f"z = v_add(*zp, v_muls(v_sub(z, *zp), L((real){w}))); "
+                        f"dr = (real){w} * dr + (real){repr(1 - float(st.weight))} * *drp;")
         out.append(f"CLBOX_FN void clbox_formula_stage{i}(vec_t *zp, lane_t *drp, const vec_t c, "
                    f"__global const real *restrict P, vec_t *tp) {{\n"
                    f"    vec_t z = *zp; lane_t dr = *drp; (void)c;\n    "

@@ -418,7 +418,7 @@ def formula_signature(formula) -> str:
                       f"{sorted(t.names.items())}|{sorted(t.scalars)}|"
                       f"{[t.scalars[k].value for k in t.transform.structural if k in t.scalars]}]"
                       for t in st.transforms)
-        parts.append(f"({ts})x{st.iterations}@{st.start}:{st.stop}")
+        parts.append(f"({ts})x{st.iterations}@{st.start}:{st.stop}w{st.weight!r}")
     return f"{'/'.join(parts)}>{formula.repeat_from}:{formula.final.name}"
 
 

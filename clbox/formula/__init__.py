@@ -77,6 +77,7 @@ class Stage:
     iterations: int = 1
     start: int = 0
     stop: int | None = None
+    weight: float = 1.0  # < 1: z and dr blended with the stage's input (Mandelbulber2's formula weight)
 
 
 @dataclass(frozen=True)
@@ -126,8 +127,9 @@ class Formula:
         for i, st in enumerate(self.stages):
             rng = f", iterations {st.start} to {'the last' if st.stop is None else st.stop - 1}" if (
                 st.start or st.stop is not None) else ""
+            weight = f", weight {st.weight:g}" if st.weight != 1 else ""
             lines.append(f"stage {i + 1}: {st.iterations} iteration{'s' if st.iterations != 1 else ''} at a "
-                         f"time{rng}")
+                         f"time{rng}{weight}")
             for t in st.transforms:
                 lines.append(f"  {t.text()}")
                 lines.append(f"      dr: {t.transform.dr}")
@@ -136,6 +138,10 @@ class Formula:
         lines.append(f"final DE: {self.final.name}: {self.final.doc}")
         unbounded = [t.transform.name for st in self.stages for t in st.transforms if t.transform.bound == "scalar"
                      and not all(_is_sphere(s) for s in t.shapes)]
+        for i, st in enumerate(self.stages):
+            if st.weight < 1:
+                lines.append(f"warning: stage {i + 1}'s weight {st.weight:g} < 1 blends its map with its input: a "
+                             f"blend of maps is not bounded by the blend of their dr rules (the DE is not guaranteed)")
         if unbounded:
             lines.append(f"warning: {', '.join(dict.fromkeys(unbounded))} with a shape other than a sphere: the "
                          f"scalar dr rule is not a bound (docs/distance-estimate.md): set render.fudge by "
@@ -168,7 +174,7 @@ def _masked(text: str, a: int, b: int) -> str:
     return "".join(ch if a <= i < b or ch == "\n" else " " for i, ch in enumerate(text))
 
 
-MARKERS = {"stage": ("iterations", "start", "stop"), "repeat": ("stage",)}  # not transforms: a pipeline's layout
+MARKERS = {"stage": ("iterations", "start", "stop", "weight"), "repeat": ("stage",)}  # a pipeline's layout
 
 
 def compile_stage(text: str | Source, dim: int) -> tuple[AppliedTransform, ...]:
@@ -220,7 +226,8 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
             raise DslError(f"stage {i + 1}: " + ("iterations must be at least 1" if it < 1 else
                                                  f"the iteration range [{start}, {stop}) is empty or out of order"),
                            where[3] if where else None, where[2] if where else None)
-        built.append(Stage(tuple(transforms), it, start, None if stop is None else int(stop)))
+        built.append(Stage(tuple(transforms), it, start, None if stop is None else int(stop),
+                           float(opts.get("weight", 1.0))))
     return _finish(built, dim, final, final_values, repeat)
 
 
@@ -265,13 +272,19 @@ def _marker(prog: dsl_ast.Program, source: Source):
     if len(node.args) > len(names):
         raise r.error(f"{node.name} takes at most {len(names)} value{'s' if len(names) > 1 else ''}: "
                       f"{node.name}({', '.join(names)})", node.span)
-    opts: dict[str, int] = {}
+    opts: dict[str, float] = {}
     given = [(n, a, a.span) for n, a in zip(names, node.args)] + [(kw.name, kw.value, kw.span) for kw in node.kwargs]
     for name, arg, span in given:
         if name not in names:
             raise r.error(f"{node.name} has no keyword '{name}'{did_you_mean(name, names)}; it takes "
                           f"{', '.join(names)}", span)
         expr = r.scalar(arg, node.name)
+        if name == "weight":
+            if not isinstance(expr, ir.Const) or not 0 < expr.value <= 1:
+                raise r.error("stage's weight must be a number in (0, 1] (no $params: it is the formula's "
+                              "structure)", arg.span)
+            opts[name] = expr.value
+            continue
         if not isinstance(expr, ir.Const) or expr.value != int(expr.value):
             raise r.error(f"{node.name}'s {name} must be a whole number (no $params: it is the formula's "
                           f"structure)", arg.span)

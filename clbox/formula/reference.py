@@ -42,6 +42,10 @@ def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: floa
             s = State(z[idx], dr[idx], c[idx])
             for t, values, shapes in prepared[k]:
                 t.transform.apply(s, values, shapes, formula.dim)
+            w = formula.stages[k].weight
+            if w != 1:  # Mandelbulber2's blend: z and dr lerped from the stage's input
+                s.z = z[idx] + (s.z - z[idx]) * w
+                s.dr = w * s.dr + (1 - w) * dr[idx]
             z[idx], dr[idx] = s.z, s.dr
             out = np.sum(s.z * s.z, axis=1) > bailout ** 2
             iters[idx[out]] = i
