@@ -364,6 +364,9 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
     work->calls += (real)1;
 #endif
     int k = 0, used = 0;
+#ifdef CLBOX_FORMULA_CYCLE
+    vec_t p1 = p, p2 = p; /* z one and two iterations before */
+#endif
     for (int i = 0; i < n; i++) {
         if (!L_ANY(act)) break;
         const int s = clbox_formula_next(i, &k, &used);
@@ -378,7 +381,24 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
             q = qs;
         }
         CLBOX_COUNT_
+#ifdef CLBOX_FORMULA_CYCLE
+        /* the 2-cycle test (Jos Leys'): z back within sqrt(eps) of z two iterations before: the lane stops */
+        const vec_t back = v_sub(q, p2);
+        const mask_t cyc = v_dot(back, back) < (real)CLBOX_FORMULA_CYCLE;
+        p2 = p1;
+        p1 = v_sel(act, q, p);
+#if CLBOX_W == 1
+        p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2) && !cyc; it += act;
+#else
+        p = v_sel(act, q, p);
+        dr = L_SEL(act, ndr, dr);
+        r2 = v_dot(p, p);
+        act = act & !(r2 > bail2) & !cyc;
+        it -= act;
+#endif
+#else
         CLBOX_COMMIT_
+#endif
     }
     *trap = t;
     *iters = CLBOX_MASK_TO_LANE(it);

@@ -219,6 +219,12 @@ def test_one_text_lays_out_its_stages_with_stage_and_repeat():
     z = np.array([[0.3, 0.2, 0.1]])
     _, _, zz, dr = iterate(weighted, z, 2, 1e9)  # stage 1 leaves z alone, stage 2: z + (2z - z) / 4
     np.testing.assert_allclose(zz, 1.25 * z) and np.testing.assert_allclose(dr, [0.25 * 2 + 0.75])
+    cyc = compile_pipeline("wrap(2); shapeinvert(sphere(1)); cycle(1e-5)", 3)
+    assert cyc.cycle == 1e-5 and any("2-cycle" in x for x in cyc.describe())
+    _, it, _, _ = iterate(cyc, np.array([[0.5, 0.0, 0.0]]), 10, 1e9)  # inverted to 2, wrapped to 0, ... a cycle
+    assert it[0] < 10
+    with pytest.raises(DslError, match=r"cycle's eps must be a number in \(0, 1\)"):
+        compile_pipeline("boxfold(1); cycle(2)", 3)
     with pytest.raises(DslError, match=r"stage's weight must be a number in \(0, 1\]"):
         compile_pipeline("boxfold(1); stage(1, weight=1.5); scale(2)", 3)
     with pytest.raises(DslError, match="lays out a formula's stages"):

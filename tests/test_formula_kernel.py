@@ -45,6 +45,9 @@ FORMULAS = {
     "kleinian": _formula("tile(x=2, y=1.9, z=2, oy=0); kleinturn(1.9, 0.073043); shapeinvert(sphere(1)); "
                          "rotate(x=180); translate(x=-0.073043, y=1.9)", "kleinian(a=1.9, cap=0.281385)",
                          iterations=20, bailout=645.654),
+    "kleinian-cycle": _formula("tile(x=2, y=1.9, z=2, oy=0); kleinturn(1.9, 0.073043); shapeinvert(sphere(1)); "
+                               "rotate(x=180); translate(x=-0.073043, y=1.9); cycle(1e-5)",
+                               "kleinian(a=1.9, cap=0.281385)", iterations=40, bailout=645.654),
     "weighted": _formula("boxfold(1); shapefold(sphere(1), sphere(0.5), inner=4); scale(2); addc(); "
                          "stage(1, weight=0.6); absfold; sortfold; scale(1.7); addc()", "linear(C=1)"),
     "mandalay": _formula("absfold; sortfold; mandalayfold(1, 0.3, -0.2); spherefold(sqrt(0.4), 1); scale(2.3); "

@@ -270,4 +270,6 @@ CLBOX_FN lane_t clbox_formula_final(vec_t z, lane_t dr, __global const real *res
     return {_final_c(formula, slots.final_offset)};
 }}
 """)
+    if formula.cycle:
+        out.insert(0, f"#define CLBOX_FORMULA_CYCLE {float(formula.cycle)!r}\n")
     return FormulaProgram("".join(out) + "#line 1 \"clbox-kernel\"\n", slots)

@@ -419,7 +419,7 @@ def formula_signature(formula) -> str:
                       f"{[t.scalars[k].value for k in t.transform.structural if k in t.scalars]}]"
                       for t in st.transforms)
         parts.append(f"({ts})x{st.iterations}@{st.start}:{st.stop}w{st.weight!r}")
-    return f"{'/'.join(parts)}>{formula.repeat_from}:{formula.final.name}"
+    return f"{'/'.join(parts)}>{formula.repeat_from}:{formula.final.name}:{formula.cycle!r}"
 
 
 def _lane_offsets(cfg: KernelConfig) -> str:

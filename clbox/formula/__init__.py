@@ -87,6 +87,7 @@ class Formula:
     final_values: Mapping[str, float] = field(default_factory=dict)
     repeat_from: int = 0  # the stage the walk returns to after the last (0-based)
     dim: int = 3
+    cycle: float = 0.0  # > 0: a point stops once |z - z two iterations before|^2 < cycle (Jos Leys' 2-cycle test)
 
     def sequence(self, n: int) -> list[int]:
         """The stage each of n iterations runs (Mandelbulber2's hybrid walk); shorter where no stage is
@@ -135,6 +136,9 @@ class Formula:
                 lines.append(f"      dr: {t.transform.dr}")
         if len(self.stages) > 1:
             lines.append(f"after the last stage: stage {self.repeat_from + 1} again")
+        if self.cycle:
+            lines.append(f"a point stops where z comes back within sqrt({self.cycle:g}) of itself two iterations "
+                         f"before (a 2-cycle)")
         lines.append(f"final DE: {self.final.name}: {self.final.doc}")
         unbounded = [t.transform.name for st in self.stages for t in st.transforms if t.transform.bound == "scalar"
                      and not all(_is_sphere(s) for s in t.shapes)]
@@ -174,7 +178,8 @@ def _masked(text: str, a: int, b: int) -> str:
     return "".join(ch if a <= i < b or ch == "\n" else " " for i, ch in enumerate(text))
 
 
-MARKERS = {"stage": ("iterations", "start", "stop", "weight"), "repeat": ("stage",)}  # a pipeline's layout
+MARKERS = {"stage": ("iterations", "start", "stop", "weight"), "repeat": ("stage",),
+           "cycle": ("eps",)}  # a pipeline's layout, not transforms
 
 
 def compile_stage(text: str | Source, dim: int) -> tuple[AppliedTransform, ...]:
@@ -195,7 +200,7 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
     ``boxfold(1); scale(2); addc(); stage(2); absfold; sortfold; scale(2); repeat(1)``."""
     items = _compile_items(text, dim)
     stages: list[tuple[list[AppliedTransform], dict]] = [([], {})]
-    repeat, repeat_at = 0, None
+    repeat, repeat_at, cycle = 0, None, 0.0
     for item in items:
         if isinstance(item, AppliedTransform):
             stages[-1][0].append(item)
@@ -208,6 +213,8 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
                 stages[0] = ([], opts)
             else:
                 raise DslError("an empty stage: stage(...) must be followed by transforms", source, span)
+        elif name == "cycle":
+            cycle = float(opts.get("eps", 1e-5))
         else:
             repeat, repeat_at = int(opts.get("stage", 1)) - 1, (span, source)
     if not stages[-1][0]:
@@ -228,7 +235,7 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
                            where[3] if where else None, where[2] if where else None)
         built.append(Stage(tuple(transforms), it, start, None if stop is None else int(stop),
                            float(opts.get("weight", 1.0))))
-    return _finish(built, dim, final, final_values, repeat)
+    return _finish(built, dim, final, final_values, repeat, cycle)
 
 
 def _compile_items(text: str | Source, dim: int) -> list:
@@ -279,6 +286,11 @@ def _marker(prog: dsl_ast.Program, source: Source):
             raise r.error(f"{node.name} has no keyword '{name}'{did_you_mean(name, names)}; it takes "
                           f"{', '.join(names)}", span)
         expr = r.scalar(arg, node.name)
+        if name == "eps":
+            if not isinstance(expr, ir.Const) or not 0 < expr.value < 1:
+                raise r.error("cycle's eps must be a number in (0, 1), e.g. cycle(1e-5)", arg.span)
+            opts[name] = expr.value
+            continue
         if name == "weight":
             if not isinstance(expr, ir.Const) or not 0 < expr.value <= 1:
                 raise r.error("stage's weight must be a number in (0, 1] (no $params: it is the formula's "
@@ -378,7 +390,7 @@ def compile_formula(stages: Sequence[str | Source | tuple[str | Source, Mapping]
     return _finish(built, dim, final, final_values, repeat_from)
 
 
-def _finish(built: list, dim: int, final: str, final_values, repeat_from: int) -> Formula:
+def _finish(built: list, dim: int, final: str, final_values, repeat_from: int, cycle: float = 0.0) -> Formula:
     if final not in FINALS:
         raise DslError(f"unknown final DE '{final}'{did_you_mean(final, FINALS)}; one of {', '.join(FINALS)}")
     if not 0 <= repeat_from < len(built):
@@ -391,7 +403,7 @@ def _finish(built: list, dim: int, final: str, final_values, repeat_from: int) -
         values[k] = float(v)
     if not all(math.isfinite(v) for v in values.values()):
         raise DslError(f"the final DE {final}'s values must be finite numbers")
-    return Formula(tuple(built), spec, values, repeat_from, dim)
+    return Formula(tuple(built), spec, values, repeat_from, dim, cycle)
 
 
 def parse_final(text: str | Source) -> tuple[str, dict[str, float]]:

@@ -34,6 +34,7 @@ def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: floa
     alive = np.ones(n, dtype=bool)
     prepared = [[(t, t.values(params), tuple(_Bound(s.shape, params) for s in t.shapes)) for t in st.transforms]
                 for st in formula.stages]
+    before = [z.copy(), z.copy()]  # z one and two iterations ago (the 2-cycle test)
     with np.errstate(all="ignore"):
         for i, k in enumerate(formula.sequence(iterations)):
             idx = np.nonzero(alive)[0]
@@ -48,6 +49,10 @@ def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: floa
                 s.dr = w * s.dr + (1 - w) * dr[idx]
             z[idx], dr[idx] = s.z, s.dr
             out = np.sum(s.z * s.z, axis=1) > bailout ** 2
+            if formula.cycle:
+                back = s.z - before[1][idx]
+                out |= np.sum(back * back, axis=1) < formula.cycle
+                before = [z.copy(), before[0]]
             iters[idx[out]] = i
             alive[idx[out]] = False
         de = formula.final.de(z, dr, formula.final_values, iterations)
