@@ -309,26 +309,32 @@ CLBOX_FN clbox_trap_t clbox_trap_start(void) {
 #else
 #define CLBOX_ROTATE_
 #endif
-#define CLBOX_TRAP_                                                                         \
+#define CLBOX_TRAP_AT_(q)                                                                   \
     t.x = L_SEL(act, L_FMIN(L_ABS(q.x), t.x), t.x);                                         \
     t.y = L_SEL(act, L_FMIN(L_ABS(q.y), t.y), t.y);                                         \
     t.z = L_SEL(act, L_FMIN(L_ABS(q.z), t.z), t.z);                                         \
     t.w = L_SEL(act, L_FMIN(q.x * q.x + q.y * q.y + q.z * q.z, t.w), t.w);
+#define CLBOX_TRAP_ CLBOX_TRAP_AT_(q)
 #ifdef CLBOX_COUNT
 #define CLBOX_COUNT_ work->fold += L_SEL(act, L(1), L(0)); work->trips += (real)1;
 #else
 #define CLBOX_COUNT_
 #endif
+/* The iteration's result committed to the live lanes and the bailout test; STOP: more lanes to stop
+ * (CLBOX_AND_NOT_(m), a formula's 2-cycle test), empty for none. */
 #if CLBOX_W == 1
-#define CLBOX_COMMIT_ p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2); it += act;
+#define CLBOX_COMMIT_STOP_(STOP) p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2) STOP; it += act;
+#define CLBOX_AND_NOT_(m) && !(m)
 #else
-#define CLBOX_COMMIT_                                                                       \
+#define CLBOX_COMMIT_STOP_(STOP)                                                            \
     p = v_sel(act, q, p);                                                                   \
     dr = L_SEL(act, ndr, dr);                                                               \
     r2 = v_dot(p, p);                                                                       \
-    act = act & !(r2 > bail2);                                                              \
+    act = act & !(r2 > bail2) STOP;                                                         \
     it -= act; /* an integer counter: a live lane's mask is -1 */
+#define CLBOX_AND_NOT_(m) & !(m)
 #endif
+#define CLBOX_COMMIT_ CLBOX_COMMIT_STOP_()
 #define CLBOX_FOLD_STEP_(TRAP, ROTATE, CENTRED)                                             \
     {                                                                                       \
         vec_t q = p;                                                                        \
@@ -374,12 +380,7 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
         vec_t q = p, tq = p;
         lane_t ndr = dr;
         clbox_formula_stage(s, &q, &ndr, c, P, &tq);
-        if (i < ci) {
-            const vec_t qs = q;
-            q = tq;
-            CLBOX_TRAP_
-            q = qs;
-        }
+        if (i < ci) { CLBOX_TRAP_AT_(tq) }
         CLBOX_COUNT_
 #ifdef CLBOX_FORMULA_CYCLE
         /* the 2-cycle test (Jos Leys'): z back within sqrt(eps) of z two iterations before: the lane stops */
@@ -387,15 +388,7 @@ CLBOX_FN lane_t clbox_de(vec_t p0, mask_t live, const clbox_frac_t *F, __global 
         const mask_t cyc = v_dot(back, back) < (real)CLBOX_FORMULA_CYCLE;
         p2 = p1;
         p1 = v_sel(act, q, p);
-#if CLBOX_W == 1
-        p = q; dr = ndr; r2 = v_dot(p, p); act = !(r2 > bail2) && !cyc; it += act;
-#else
-        p = v_sel(act, q, p);
-        dr = L_SEL(act, ndr, dr);
-        r2 = v_dot(p, p);
-        act = act & !(r2 > bail2) & !cyc;
-        it -= act;
-#endif
+        CLBOX_COMMIT_STOP_(CLBOX_AND_NOT_(cyc))
 #else
         CLBOX_COMMIT_
 #endif

@@ -30,7 +30,7 @@ VIEWS = {"fig1a (exterior)": ("fig1a.toml", 1.0), "fig3d (interior)": ("fig3d.to
 def main() -> int:
     from clbox.dsl import compile_shape
     from clbox.engine import Renderer
-    from clbox.jobs.check_de import REFERENCE_FUDGE, STEP_FACTOR, _depth, _small, compare, overstep_share
+    from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_FUDGE, STEP_FACTOR, _depth, _small, compare, overstep_share
     from clbox.scene.loader import load_scene
     from clbox.shapes.stretch import largest_stretch
 
@@ -51,8 +51,10 @@ def main() -> int:
             ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
             ref_steps = int(math.ceil(steps * fudge / ref_fudge))
             ref = _depth(renderer, _small(scene, size, ref_fudge, ref_steps))
-            c = compare(_depth(renderer, _small(scene, size, fudge, steps)), ref, fudge)
-            over = overstep_share(renderer, _small(scene, size, fudge, steps))
+            own = _small(scene, size, fudge, steps)
+            passes = renderer.render(own, passes=MARCH_PASSES).passes
+            c = compare(passes["Z"].astype(float), ref, fudge)
+            over = overstep_share(renderer, own, passes)
             stretch = largest_stretch(compile_shape(shape, 3).shape, 3)[0]
             row = {"view": view, "shape": shape, "fudge": fudge, "largest_stretch": round(stretch, 4),
                    "pixels": c.pixels, "differ": round(c.differ, 5), "holes": round(c.holes / c.pixels, 5),

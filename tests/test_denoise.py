@@ -66,10 +66,11 @@ def test_a_window_of_rows_on_the_alignment_with_the_apron_denoises_to_the_whole_
         lo, hi = max(0, b0 - apron), min(h, b1 + apron)
         part = denoise.denoise_rgb(colour[lo:hi], albedo[lo:hi], normal[lo:hi])
         assert np.array_equal(part[b0 - lo:b1 - lo], whole[b0:b1]), (b0, b1)
-    off = 4 * align - apron - align // 2 if align > 1 else None
-    if off is not None and off > 0:
-        part = denoise.denoise_rgb(colour[off:], albedo[off:], normal[off:])
-        assert not np.array_equal(part[4 * align - off:5 * align - off], whole[4 * align:5 * align])
+    assert align > 1  # OIDN's CPU device tiles on 16 rows: the negative case below needs an alignment
+    b0 = apron + 2 * align  # a block with its whole apron above it, and a window off the alignment
+    off = b0 - apron - align // 2
+    part = denoise.denoise_rgb(colour[off:], albedo[off:], normal[off:])
+    assert not np.array_equal(part[b0 - off:b0 + align - off], whole[b0:b0 + align])
 
 
 def test_tiles_denoise_the_stitched_frame(tmp_path, dof):

@@ -5,7 +5,6 @@ Mandelbulber2's hybrid walk; every mistake is a located error."""
 from __future__ import annotations
 
 import glob
-import math
 from pathlib import Path
 
 import numpy as np
@@ -187,7 +186,6 @@ def test_formula_check_and_list_on_the_command_line():
     listed = CliRunner().invoke(cli, ["formula", "list"])
     assert listed.exit_code == 0 and all(name + "(" in listed.output for name in TRANSFORMS if name != "turn")
     assert "final DE rules" in listed.output and "apollonian" in listed.output
-    assert math.isfinite(1.0)
 
 
 def test_docs_list_every_transform_as_the_registry_does():
@@ -218,7 +216,8 @@ def test_one_text_lays_out_its_stages_with_stage_and_repeat():
     assert weighted.stages[1].weight == 0.25 and any("weight 0.25 < 1" in x for x in weighted.describe())
     z = np.array([[0.3, 0.2, 0.1]])
     _, _, zz, dr = iterate(weighted, z, 2, 1e9)  # stage 1 leaves z alone, stage 2: z + (2z - z) / 4
-    np.testing.assert_allclose(zz, 1.25 * z) and np.testing.assert_allclose(dr, [0.25 * 2 + 0.75])
+    np.testing.assert_allclose(zz, 1.25 * z)
+    np.testing.assert_allclose(dr, [0.25 * 2 + 0.75])
     cyc = compile_pipeline("wrap(2); shapeinvert(sphere(1)); cycle(1e-5)", 3)
     assert cyc.cycle == 1e-5 and any("2-cycle" in x for x in cyc.describe())
     _, it, _, _ = iterate(cyc, np.array([[0.5, 0.0, 0.0]]), 10, 1e9)  # inverted to 2, wrapped to 0, ... a cycle

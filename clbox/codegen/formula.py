@@ -31,7 +31,7 @@ def _matrix(t: AppliedTransform, values, dim: int) -> list[float]:
     return [float(x) for x in s.z.T.reshape(-1)]  # row i: the images' i-th coordinates
 
 
-def pack(t: AppliedTransform, values, dim: int, iterations: int) -> list[float]:
+def pack(t: AppliedTransform, values, dim: int) -> list[float]:
     """The slot values of one transform for a frame."""
     name = t.transform.name
     if name == "boxfold":
@@ -79,6 +79,7 @@ class FormulaSlots:
 
     formula: Formula
     offsets: list[int] = field(default_factory=list)
+    sizes: list[int] = field(default_factory=list)
     final_offset: int = 0
 
     def fill(self, buffer: np.ndarray, params, iterations: int) -> None:
@@ -86,7 +87,8 @@ class FormulaSlots:
         k = 0
         for st in self.formula.stages:
             for t in st.transforms:
-                v = pack(t, t.values(params), dim, iterations)
+                v = pack(t, t.values(params), dim)
+                assert len(v) == self.sizes[k], (t.transform.name, len(v), self.sizes[k])  # _size and pack agree
                 buffer[self.offsets[k]:self.offsets[k] + len(v)] = v
                 k += 1
         final = final_values(self.formula, iterations)
@@ -221,7 +223,8 @@ def emit_formula(formula: Formula, layout: SlotLayout) -> FormulaProgram:
     k = 0
     for st in formula.stages:
         for t in st.transforms:
-            slots.offsets.append(layout.reserve(f"FORMULA_T{k}", max(1, _size(t, dim))))
+            slots.sizes.append(_size(t, dim))
+            slots.offsets.append(layout.reserve(f"FORMULA_T{k}", max(1, slots.sizes[-1])))
             for letter, s in zip("ab", t.shapes):
                 shapes[f"f{k}{letter}"] = s
             k += 1

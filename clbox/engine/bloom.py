@@ -103,17 +103,19 @@ def blur_column_block(window: np.ndarray, sigma: float) -> np.ndarray:
     g, r = kernel(sigma)
     w = np.asarray(window, dtype=np.float64)
     cols = np.ascontiguousarray(np.moveaxis(w, 0, -1))  # the columns along the last axis
-    n = cols.shape[-1] - 2 * r
-    size = _fast_length(n + 4 * r)
-    full = np.fft.irfft(np.fft.rfft(cols, size) * np.fft.rfft(g, size), size)  # sum_k g[k] window[i - k]
-    return np.ascontiguousarray(np.moveaxis(full[..., 2 * r:2 * r + n], -1, 0))
+    return np.ascontiguousarray(np.moveaxis(_convolve_padded(cols, g, r), -1, 0))
 
 
 def _convolve_last(a: np.ndarray, g: np.ndarray, r: int) -> np.ndarray:
     """out[..., j] = sum_k g[k] a[..., j + r - k], a reflected beyond its ends (numpy's "symmetric"
     padding repeats the reflection where r exceeds the length)."""
-    n = a.shape[-1]
-    padded = np.pad(a, [(0, 0)] * (a.ndim - 1) + [(r, r)], mode="symmetric")  # padded[p] = a[p - r]
+    return _convolve_padded(np.pad(a, [(0, 0)] * (a.ndim - 1) + [(r, r)], mode="symmetric"), g, r)
+
+
+def _convolve_padded(padded: np.ndarray, g: np.ndarray, r: int) -> np.ndarray:
+    """The convolution along the last axis of lines padded with r values either side (padded[p] =
+    line[p - r]), by FFT: the n = len - 2r values out[j] = sum_k g[k] line[j + r - k]."""
+    n = padded.shape[-1] - 2 * r
     size = _fast_length(n + 4 * r)  # room for the whole linear convolution, no wrap-around
     full = np.fft.irfft(np.fft.rfft(padded, size) * np.fft.rfft(g, size), size)  # sum_k g[k] padded[i - k]
     return full[..., 2 * r:2 * r + n]

@@ -28,6 +28,13 @@ DENOISE_BLOCK_APRONS = 4  # a denoiser block's rows, in aprons (rounded to the a
 DENOISED = ("beauty", "albedo", "N")  # what the denoiser's window reads
 
 
+def _pieces(rows: np.ndarray):
+    """Slices of a few rows at a time, PICTURE_PIXELS a piece: per-row (or per-pixel) float64 work in
+    pieces keeps its temporaries small."""
+    step = max(1, PICTURE_PIXELS // max(1, rows.shape[1]))
+    return (slice(a, a + step) for a in range(0, len(rows), step))
+
+
 class _Rows:
     """Rows [start, end) of some passes, appended at the end and dropped from the start."""
 
@@ -168,9 +175,8 @@ class _EyeFinisher:
             return
         self._light.append({"light": light, **rows})
         q = np.empty(light.shape, np.float64)
-        step = max(1, PICTURE_PIXELS // max(1, light.shape[1]))
-        for a in range(0, len(light), step):  # a row's blur is its own: in pieces, the transforms stay small
-            q[a:a + step] = bloomer.blur_rows(bloomer.bright_part(light[a:a + step], self._threshold), self._sigma)
+        for piece in _pieces(light):  # a row's blur is its own
+            q[piece] = bloomer.blur_rows(bloomer.bright_part(light[piece], self._threshold), self._sigma)
         self._q.append({"q": q})
         while self._bblocks and self._q.end >= min(self.h, self._bblocks[0][1] + self._reach):
             b0, b1 = self._bblocks.pop(0)
@@ -190,9 +196,8 @@ class _EyeFinisher:
     def _finished(self, y0: int, rows: Chunk, light: np.ndarray) -> tuple[int, Chunk]:
         done = dict(rows)
         rgba = np.empty(light.shape[:2] + (4,), np.float32)
-        step = max(1, PICTURE_PIXELS // max(1, light.shape[1]))
-        for a in range(0, len(light), step):  # per pixel: in pieces, the view's float64 work stays small
-            rgba[a:a + step] = picture(light[a:a + step], self.scene, self.view)
+        for piece in _pieces(light):  # the view is per pixel
+            rgba[piece] = picture(light[piece], self.scene, self.view)
         done["RGBA"] = rgba
         self.done = y0 + len(light)
         if self.keep is None:
@@ -246,9 +251,9 @@ class StripFinisher:
         self._out.write(y, x0, rows)
 
     def _ready(self) -> Iterator[tuple[int, Chunk]]:
-        if all(eye.done >= eye.h for _, eye in self._eyes) and self._out.end < self.height:
+        if all(eye.done >= eye.h for _, eye in self._eyes) and self._out.end < self.height and self._out._parts:
             # rows no eye covers (an odd height or width halved): black, as in the whole frame
-            like = self._out.take(self._out.start, self._out.end)
+            like = self._out._parts[-1]
             self._out.append({p: np.zeros((self.height - self._out.end,) + v.shape[1:], v.dtype)
                               for p, v in like.items()})
         until = min(ey + eye.done if eye.done < h else self.height for (_, ey, _, h), eye in self._eyes)

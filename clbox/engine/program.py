@@ -448,8 +448,8 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     else:
         prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
         generated = prog.source
-    defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items() if name.isupper()
-               and not name.startswith("FORMULA_")}
+    defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items()
+               if not name.startswith("FORMULA_")}  # a formula's slots are read by its generated code
     if st.kind == "juliabox":
         defines["CLBOX_JULIA"] = 1
     if st.kind == "formula":

@@ -11,6 +11,7 @@ follow one another as Mandelbulber2's hybrid slots do (``Formula.sequence``): ea
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from ..dsl.resolve import Resolver
 from ..errors import DslError, did_you_mean
 from ..ir.evaluate import evaluate
 from ..span import Source, Span
-from .transforms import AXES, FINALS, TRANSFORMS, Final, Transform
+from .transforms import FINALS, TRANSFORMS, Final, Transform
 
 __all__ = ["AppliedTransform", "Formula", "Stage", "compile_formula", "compile_stage", "parse_final", "FINALS",
            "TRANSFORMS"]
@@ -38,7 +39,7 @@ class AppliedTransform:
     shapes: tuple[CheckedShape, ...]
     names: Mapping[str, str]
     span: Span
-    source: Source | None = None
+    source: Source  # the formula's whole text, where its errors are located
 
     def values(self, params: Mapping[str, float]) -> dict[str, float | None]:
         """The scalar arguments' values for a frame's $params (checked against their ranges), defaults
@@ -199,7 +200,7 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
     stage the walk returns to (default 1), e.g.
     ``boxfold(1); scale(2); addc(); stage(2); absfold; sortfold; scale(2); repeat(1)``."""
     items = _compile_items(text, dim)
-    stages: list[tuple[list[AppliedTransform], dict]] = [([], {})]
+    stages: list[tuple[list[AppliedTransform], dict, tuple | None]] = [([], {}, None)]
     repeat, repeat_at, cycle = 0, None, 0.0
     for item in items:
         if isinstance(item, AppliedTransform):
@@ -208,9 +209,9 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
         name, opts, span, source = item
         if name == "stage":
             if stages[-1][0]:  # the stage so far has transforms: the next one starts here
-                stages.append(([], opts))
+                stages.append(([], opts, (source, span)))
             elif len(stages) == 1:  # a leading stage(...): the first stage's options
-                stages[0] = ([], opts)
+                stages[0] = ([], opts, (source, span))
             else:
                 raise DslError("an empty stage: stage(...) must be followed by transforms", source, span)
         elif name == "cycle":
@@ -224,18 +225,21 @@ def compile_pipeline(text: str | Source, dim: int, final: str = "linear",
     if repeat_at is not None and not 0 <= repeat < len(stages):
         raise DslError(f"repeat({repeat + 1}): the formula has {len(stages)} stage{'s' if len(stages) > 1 else ''}",
                        repeat_at[1], repeat_at[0])
-    built = []
-    for i, (transforms, opts) in enumerate(stages):
-        it, start, stop = int(opts.get("iterations", 1)), int(opts.get("start", 0)), opts.get("stop")
-        if it < 1 or start < 0 or (stop is not None and int(stop) <= start):
-            where = next((x for x in items if not isinstance(x, AppliedTransform) and x[0] == "stage"
-                          and x[1] is opts), None)
-            raise DslError(f"stage {i + 1}: " + ("iterations must be at least 1" if it < 1 else
-                                                 f"the iteration range [{start}, {stop}) is empty or out of order"),
-                           where[3] if where else None, where[2] if where else None)
-        built.append(Stage(tuple(transforms), it, start, None if stop is None else int(stop),
-                           float(opts.get("weight", 1.0))))
+    built = [_stage(i, tuple(transforms), opts, *(where or (None, None)))
+             for i, (transforms, opts, where) in enumerate(stages)]
     return _finish(built, dim, final, final_values, repeat, cycle)
+
+
+def _stage(i: int, transforms: tuple[AppliedTransform, ...], opts: Mapping, source: Source | None = None,
+           span: Span | None = None) -> Stage:
+    """Stage i (0-based) from its options (iterations, start, stop, weight), checked; errors located at
+    the stage(...) that gave them, where one did."""
+    it, start, stop = int(opts.get("iterations", 1)), int(opts.get("start", 0)), opts.get("stop")
+    if it < 1:
+        raise DslError(f"stage {i + 1}: iterations must be at least 1, got {it}", source, span)
+    if start < 0 or (stop is not None and int(stop) <= start):
+        raise DslError(f"stage {i + 1}: the iteration range [{start}, {stop}) is empty or out of order", source, span)
+    return Stage(transforms, it, start, None if stop is None else int(stop), float(opts.get("weight", 1.0)))
 
 
 def _compile_items(text: str | Source, dim: int) -> list:
@@ -264,8 +268,7 @@ def _compile_items(text: str | Source, dim: int) -> list:
             applied = _resolve(prog, piece, dim)
         except DslError as err:
             raise DslError(err.message, source, err.span) from None
-        out.append(AppliedTransform(applied.transform, applied.scalars, applied.shapes, applied.names, applied.span,
-                                    source))
+        out.append(dataclasses.replace(applied, source=source))  # located in the whole text, not the piece
     return out
 
 
@@ -361,14 +364,9 @@ def _resolve(prog: dsl_ast.Program, source: Source, dim: int) -> AppliedTransfor
             problem = spec.problem(expr.value)
             if problem:
                 raise r.error(f"{t.name}: {problem}", node.span)
-    if t.name == "tile":
-        if not any(a in scalars for a in AXES[:dim]):
-            raise r.error("tile needs a period on at least one axis: x=, y=, ... (e.g. tile(x=2, z=2))", node.span)
-        bad = [a for a in AXES[:dim] if isinstance(e := scalars.get(a), ir.Const) and e.value <= 0]
-        if bad:
-            raise r.error(f"tile: the {bad[0]} period must be > 0", node.span)
-    if t.name == "planefold" and not any(a in scalars for a in AXES[:dim]):
-        raise r.error("planefold needs the plane's normal: x=, y=, ... (e.g. planefold(x=1, y=-1))", node.span)
+    problem = t.check(scalars, dim) if t.check is not None else None
+    if problem:
+        raise r.error(problem, node.span)
     return AppliedTransform(t, scalars, tuple(shapes), names, node.span, source)
 
 
@@ -381,12 +379,7 @@ def compile_formula(stages: Sequence[str | Source | tuple[str | Source, Mapping]
     built = []
     for i, item in enumerate(stages):
         text, opts = (item if isinstance(item, tuple) else (item, {}))
-        iterations, start, stop = int(opts.get("iterations", 1)), int(opts.get("start", 0)), opts.get("stop")
-        if iterations < 1:
-            raise DslError(f"stage {i + 1}: iterations must be at least 1, got {iterations}")
-        if start < 0 or (stop is not None and int(stop) <= start):
-            raise DslError(f"stage {i + 1}: the iteration range [{start}, {stop}) is empty or out of order")
-        built.append(Stage(compile_stage(text, dim), iterations, start, None if stop is None else int(stop)))
+        built.append(_stage(i, compile_stage(text, dim), opts))
     return _finish(built, dim, final, final_values, repeat_from)
 
 

@@ -34,7 +34,7 @@ def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: floa
     alive = np.ones(n, dtype=bool)
     prepared = [[(t, t.values(params), tuple(_Bound(s.shape, params) for s in t.shapes)) for t in st.transforms]
                 for st in formula.stages]
-    before = [z.copy(), z.copy()]  # z one and two iterations ago (the 2-cycle test)
+    before = [z.copy(), z.copy()] if formula.cycle else []  # z one and two iterations ago (the 2-cycle test)
     with np.errstate(all="ignore"):
         for i, k in enumerate(formula.sequence(iterations)):
             idx = np.nonzero(alive)[0]

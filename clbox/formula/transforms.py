@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import ir
 from ..shapes.combinators import PLANES
 from ..shapes.reference import rho_reference
 from ..shapes.registry import ALL_DIMS, ParamSpec
@@ -48,6 +49,7 @@ class Transform:
     planes: bool = False  # takes an angle keyword per rotation plane of the dimension (shapes.combinators.PLANES)
     structural: tuple[str, ...] = ()  # parameters that change the code, not a value: literals only
     optional: tuple[str, ...] = ()  # keywords without a default (read where given), e.g. tile's ox=
+    check: Callable[[Mapping, int], str | None] | None = None  # (its scalar IR by name, dim) -> what is wrong
 
     def keywords(self, dim: int) -> set[str]:
         """The keywords a call may give: its parameters', and the axes' or the planes' where it takes them."""
@@ -128,10 +130,18 @@ def _planefold(s: State, v, shapes, dim):
     s.z = np.where((t < 0)[:, None], s.z - 2 * t[:, None] * n, s.z)
 
 
+def _needs_axes(what: str, example: str):
+    def check(scalars, dim):
+        if not any(a in scalars for a in AXES[:dim]):
+            return f"{what}: x=, y=, ... (e.g. {example})"
+        return None
+    return check
+
+
 register(Transform(
     "planefold", "if z . n < d, z reflected in the plane z . n = d (n the axis keywords, normalised)",
     "dr unchanged (1)", "exact", _planefold, params=(ParamSpec("d", default=0.0, doc="the plane's offset"),),
-    axis_params=True))
+    axis_params=True, check=_needs_axes("planefold needs the plane's normal", "planefold(x=1, y=-1)")))
 
 
 def _rotate(s: State, v, shapes, dim):
@@ -282,10 +292,16 @@ def _tile(s: State, v, shapes, dim):
     s.z = z
 
 
+def _tile_check(scalars, dim):
+    missing = _needs_axes("tile needs a period on at least one axis", "tile(x=2, z=2)")(scalars, dim)
+    bad = [a for a in AXES[:dim] if isinstance(e := scalars.get(a), ir.Const) and e.value <= 0]
+    return missing or (f"tile: the {bad[0]} period must be > 0" if bad else None)
+
+
 register(Transform(
     "tile", "each axis given a period (x=, y=, ...; the others not tiled) wrapped into [o, o + period) (ox=, oy=, "
             "...; default -period/2): a box tiling with its own sizes and origin (the Kleinian's)",
-    "dr unchanged (1)", "exact", _tile, axis_params=True, optional=tuple(f"o{a}" for a in AXES)))
+    "dr unchanged (1)", "exact", _tile, axis_params=True, optional=tuple(f"o{a}" for a in AXES), check=_tile_check))
 
 
 def _kleinturn(s: State, v, shapes, dim):

@@ -100,11 +100,15 @@ def _depth(renderer, scene) -> np.ndarray:
     return renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
 
 
-def overstep_share(renderer, scene) -> float:
+MARCH_PASSES = ("Z", "P", "distance")  # what a comparison (Z) and the overstep share (P, distance) read
+
+
+def overstep_share(renderer, scene, passes=None) -> float:
     """The share of the frame's hits that went into the surface: the DE at the hit point, times the step
     factor, below OVERSTEP x the march's threshold there (the distance x render.detail) - what
-    Mandelbulber2 counts as a "missed DE". The device's own DE at the P pass's points."""
-    passes = renderer.render(scene, passes=("P", "distance")).passes
+    Mandelbulber2 counts as a "missed DE". The device's own DE at the P pass's points; ``passes``: the
+    frame's P and distance where they are rendered already."""
+    passes = passes or renderer.render(scene, passes=("P", "distance")).passes
     distance = passes["distance"].astype(np.float64)
     hit = np.isfinite(distance)
     if not hit.any():
@@ -135,8 +139,12 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
     fudge, steps = float(r.fudge), int(r.max_steps)
     ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
     ref_steps = int(math.ceil(steps * fudge / ref_fudge))
-    ref = _depth(renderer, _small(scene, size, ref_fudge, ref_steps))
-    renders = 1
+    careful = _small(scene, size, ref_fudge, ref_steps)
+    ref_passes = renderer.render(careful, passes=MARCH_PASSES).passes
+    ref = ref_passes["Z"].astype(np.float64)
+    own = _small(scene, size, fudge, steps)
+    own_passes = renderer.render(own, passes=MARCH_PASSES).passes
+    renders = 2
 
     def at(f: float) -> Comparison:
         nonlocal renders
@@ -144,7 +152,7 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         return compare(_depth(renderer, _small(scene, size, f, math.ceil(steps * fudge / f))), ref, f)
 
     floor = at(ref_fudge * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
-    here = at(fudge)
+    here = compare(own_passes["Z"].astype(np.float64), ref, fudge)
     lo, hi = ref_fudge, max(fudge, 1.0) if here.differ <= target else fudge
     best = fudge if here.differ <= target else None
     if best is not None and hi > fudge:  # the scene is fine: how much further could it go?
@@ -157,8 +165,7 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
             lo = best = mid
         else:
             hi, closest = mid, c
-    overstep = (overstep_share(renderer, _small(scene, size, fudge, steps)),
-                 overstep_share(renderer, _small(scene, size, ref_fudge, ref_steps)))
+    overstep = (overstep_share(renderer, own, own_passes), overstep_share(renderer, careful, ref_passes))
     return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
                    None if best is not None else closest, floor, fold_report(scene), overstep)
 

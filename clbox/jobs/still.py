@@ -201,14 +201,12 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
     this process may use before anything renders; a whole frame that does not fit streams where it can
     (tiled: as a poster of tile tasks written band by band, a band the tiles' height), and the refusal
     says why where it cannot (JPEG; finishing steps whose aprons do not fit, named)."""
-    from ..engine.finish import held_bytes, with_inputs
-    from ..engine.finish import wanted as finish_wanted
+    from ..engine.finish import held_bytes
     from .preflight import ApronsDoNotFit, NotEnoughMemory, check_memory, render_memory
 
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     if stream_rows is None:
-        names = render_memory(W, H, dim, passes, fmt, bits).passes
-        inputs = with_inputs(names, scene) if finish_wanted(scene) else ()
+        _, inputs = _finish_inputs(scene, fmt, bits, passes)
         whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled, inputs=inputs, finish=held_bytes(scene))
         try:
             check_memory(whole, what=what)
@@ -233,14 +231,10 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
 def _streamed_plan(scene, fmt: str, bits, passes, rows: int | None, what: str, whole):
     """The streamed estimate (with the finishing steps' aprons), checked; where the aprons are what does
     not fit, the refusal names the step and what to change."""
-    from ..engine.finish import wanted as finish_wanted
-    from ..engine.finish import with_inputs
-    from .preflight import ApronsDoNotFit, NotEnoughMemory, check_memory, human, render_memory, streamed_memory
+    from .preflight import ApronsDoNotFit, NotEnoughMemory, check_memory, human, streamed_memory
 
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
-    names = render_memory(W, H, dim, passes, fmt, bits).passes
-    inputs = with_inputs(names, scene) if finish_wanted(scene) else ()
-
+    names, inputs = _finish_inputs(scene, fmt, bits, passes)
     strip = streamed_memory(W, H, dim, passes, fmt, bits, rows, 0, inputs).rows
 
     def estimate(scn):
@@ -255,16 +249,27 @@ def _streamed_plan(scene, fmt: str, bits, passes, rows: int | None, what: str, w
             raise
         bare = streamed_memory(W, H, dim, passes, fmt, bits, rows)
         check_memory(bare, what=what)  # too big even without the aprons: that refusal
-        keys = " and ".join(k for k, on in (("render.denoise", scene.render.denoise),
-                                            ("shading.bloom", scene.shading.bloom > 0)) if on)
+        steps = [k for k, on in (("render.denoise", scene.render.denoise), ("shading.bloom", scene.shading.bloom > 0))
+                 if on]
+        hold, aprons, them = ("hold", "their aprons", "them") if len(steps) > 1 else ("holds", "its apron", "it")
         start = (f"{what}: the whole {W}x{H} frame does not fit ({human(whole.peak)}), and streamed"
                  if whole is not None else f"{what}: streamed")
         raise ApronsDoNotFit(
-            f"{start} in strips it needs {human(plan.peak)}, of which {keys} {'hold' if ' and ' in keys else 'holds'} "
-            f"{human(plan.finish)} of rows for {'their aprons' if ' and ' in keys else 'its apron'} (without "
-            f"{'them' if ' and ' in keys else 'it'} {human(bare.peak)}), more than this process may use: "
-            f"{_apron_advice(scene, estimate)}, or render a smaller size") from None
+            f"{start} in strips it needs {human(plan.peak)}, of which {' and '.join(steps)} {hold} "
+            f"{human(plan.finish)} of rows for {aprons} (without {them} {human(bare.peak)}), more than this "
+            f"process may use: {_apron_advice(scene, estimate)}, or render a smaller size") from None
     return plan
+
+
+def _finish_inputs(scene, fmt: str, bits, passes) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the passes the file takes, those and what the finishing steps read; () without finishing)."""
+    from ..engine.finish import wanted as finish_wanted
+    from ..engine.finish import with_inputs
+    from .preflight import render_memory
+
+    names = render_memory(int(scene.render.width), int(scene.render.height), int(scene.fractal.dim), passes, fmt,
+                          bits).passes
+    return names, (with_inputs(names, scene) if finish_wanted(scene) else ())
 
 
 def _finish_bytes(scene, names: tuple[str, ...], inputs: tuple[str, ...], strip: int) -> int:

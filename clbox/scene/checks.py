@@ -95,7 +95,6 @@ def _as_scene_error(err: SourceError, key: str) -> SceneError:
 
 def _check_formula(scene, dim: int, layer: Layer) -> None:
     """kind = "formula": the formula and its final DE compile (located errors in the file), 3D/4D only."""
-    from .. import ir
     from ..formula import compile_pipeline, parse_final
 
     f = scene.fractal
@@ -118,13 +117,8 @@ def _check_formula(scene, dim: int, layer: Layer) -> None:
     params = getattr(scene, "params", {}) or {}
     for st in formula.stages:
         for t in st.transforms:
-            for shape in t.shapes:
-                _check_bound(shape.shape, shape.source, params)
-            for expr in t.scalars.values():
-                for name_ in sorted(ir.scalar_params(expr)):
-                    if name_ not in params:
-                        raise SceneError(f"unbound ${name_}: add it under [params] or pass --set {name_}=VALUE",
-                                         t.source, t.span)
+            for node in [s.shape for s in t.shapes] + list(t.scalars.values()):
+                _check_bound(node, t.source, params)
             try:
                 t.values(params)
             except DslError as err:

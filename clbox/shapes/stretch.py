@@ -36,12 +36,10 @@ def stretch(k: np.ndarray | float) -> np.ndarray:
 def _tangent_basis(u: np.ndarray) -> np.ndarray:
     """(N, dim - 1, dim): an orthonormal basis of each direction's tangent space."""
     n, dim = u.shape
-    out = np.empty((n, dim - 1, dim))
-    for i in range(n):
-        # QR of [u, e_1 .. e_dim]: the first column spans u, the next dim - 1 the tangent space
-        q, _ = np.linalg.qr(np.column_stack([u[i], np.eye(dim)]))
-        out[i] = q[:, 1:dim].T
-    return out
+    # QR of [u, e_1 .. e_dim], every direction at once: the first column spans u, the next dim - 1 the
+    # tangent space
+    q, _ = np.linalg.qr(np.concatenate([u[:, :, None], np.broadcast_to(np.eye(dim), (n, dim, dim))], axis=2))
+    return np.ascontiguousarray(np.swapaxes(q[:, :, 1:dim], 1, 2))
 
 
 def log_gradient(shape: ir.Shape, dim: int, directions: np.ndarray, params: Mapping[str, float] | None = None,
