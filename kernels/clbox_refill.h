@@ -39,9 +39,9 @@ typedef struct {
 /* Sample q's eye ray at image point (fx, fy), lens point (uk, vk), and the start of its march from
  * `start` (the tile's cone reach, or 0). */
 CLBOX_FN void clbox_begin_sample(clbox_begun_t *b, int q, const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy,
-                                 real uk, real vk, lane_t ru, lane_t rv, mask_t valid, lane_t start,
+                                 lane_t uk, lane_t vk, lane_t ru, lane_t rv, mask_t valid, lane_t start,
                                  const clbox_frac_t *F, __global const real *restrict Pt) {
-    b->inside[q] = clbox_eye_ray(cam, aspect, fx, fy, L(uk), L(vk), ru, rv, valid, &b->from[q], &b->dir[q][0],
+    b->inside[q] = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, ru, rv, valid, &b->from[q], &b->dir[q][0],
                                  &b->dir[q][1], &b->dir[q][2], &b->cx[q], &b->cy[q]);
     clbox_march_begin(b->from[q], b->dir[q][0], b->dir[q][1], b->dir[q][2], b->inside[q], start, F, Pt, &b->ray[q]);
 }
@@ -124,8 +124,8 @@ static void clbox_march_grid(const clbox_cam_t *cam, real aspect, const clbox_pi
         clbox_grid_sample(k0 + q, n, &ox, &oy, &uk, &vk);
         const clbox_pixel_t p = {pix->px, pix->py, ox, oy, pix->W, pix->H, 1};
         const lane_t start = clbox_cone_start(cam, aspect, &p, uk, vk, valid, F, Pt, work);
-        clbox_begin_sample(b, q, cam, aspect, (pix->px + ox) / (real)pix->W, (pix->py + oy) / (real)pix->H, uk, vk,
-                           ru, rv, valid, start, F, Pt);
+        clbox_begin_sample(b, q, cam, aspect, (pix->px + ox) / (real)pix->W, (pix->py + oy) / (real)pix->H, L(uk),
+                           L(vk), ru, rv, valid, start, F, Pt);
     }
     clbox_march_refill(b, k1 - k0, F, Pt, work);
 }
@@ -141,6 +141,20 @@ static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_
     const lane_t start = clbox_cone_start(cam, aspect, pix, uk, vk, valid, F, Pt, work);
     clbox_march_t m;
     clbox_march(from, dx, dy, dz, inside, start, F, Pt, &m, work);
+    clbox_shade_sample(cam, from, dx, dy, dz, cx, cy, inside, &m, F, Pt, s, work);
+}
+
+/* The trace of one sample per lane, each lane with its own lens point and no cone (the nested samples
+ * of adaptive rounds: a packet's lanes are not one tile's pixels at one offset). */
+static void clbox_sample3d_lanes(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, lane_t uk, lane_t vk,
+                                 mask_t valid, const clbox_frac_t *F, __global const real *restrict Pt,
+                                 clbox_sample3d_t *s, clbox_work_t *work) {
+    clbox_lanes3_t from;
+    lane_t dx, dy, dz, cx, cy;
+    const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, L(0), L(0), valid, &from, &dx, &dy, &dz, &cx,
+                                        &cy);
+    clbox_march_t m;
+    clbox_march(from, dx, dy, dz, inside, L(0), F, Pt, &m, work);
     clbox_shade_sample(cam, from, dx, dy, dz, cx, cy, inside, &m, F, Pt, s, work);
 }
 

@@ -35,6 +35,7 @@
 #include "clbox_march.h"   /* the DE call site, the bound span, sphere tracing */
 #include "clbox_shade.h"   /* a marched ray's colour and passes */
 #include "clbox_camera.h"  /* sample sequences, the lens, cameras and eye rays */
+#include "clbox_nested.h"  /* the nested stratified samples of adaptive renders */
 #include "clbox_cone.h"    /* a tile's rays marched as one cone */
 #include "clbox_refill.h"  /* lanes marching their own samples; one sample's trace */
 
@@ -122,49 +123,43 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     CLBOX_PACKET_END
 }
 
-/* Sample j's image point (fx, fy) of the pixels (px, py): the sub-pixel position is R2 (steps 1/phi_2,
- * 1/phi_2^2, phi_2 = 1.3247179572447460, the real root of x^3 = x + 1), whose 2D points spread best,
- * rotated by the pixel's (su, sv); the lens point (the callers): dimensions 3-4 of R4 (phi_4 =
- * 1.1673039782614187, x^5 = x + 1), not a shifted copy of the same lattice. */
-CLBOX_FN void clbox_seq_point(int j, lane_t su, lane_t sv, lane_t px, lane_t py, int W, int H, lane_t *fx, lane_t *fy) {
-    lane_t ox = su + clbox_rseq(j, (real)0.7548776662466927), oy = sv + clbox_rseq(j, (real)0.5698402909980532);
-    ox = ox - L_FLOOR(ox);
-    oy = oy - L_FLOOR(oy);
-    *fx = (px + ox) / (real)W;
-    *fy = (py + oy) / (real)H;
-}
+#define CLBOX_SAMPLE_VALUES 6  /* per sample: pre-tone-map colour (3), display luminance, hit (0 or 1), march steps */
 
-#define CLBOX_SUMS 9  /* per pixel: colour sum (3), display luminance sum and sum of squares, hit colour sum (3), hits */
-
-/* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of each ACTIVE pixel's own sequence,
- * for the host to add to what earlier rounds gave and to decide which pixels go on. Sample j of a pixel
- * is the j-th point of Roberts' R2 sequence (the sub-pixel position) and of dimensions 3-4 of R4 (the
- * lens point), each rotated by a hash of the pixel's image coordinates; time stratum j mod nt. So a pixel's samples
- * and the decisions made from them depend on nothing but the pixel: tiles, regions and farm tasks give
- * the same bits. Written per pixel: sums = (sum of pre-tone-map colour x, y, z, sum of the samples'
- * display luminance, sum of its squares, sum of the hit samples' colour x, y, z, hit samples); the
- * other passes from the launch's nearest hit. */
-__kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, const int stride,
-                                 const int x0, const int y0, const int tw, const int W, const int H,
-                                 const int passmask, const int j0, const int count,
-                                 __global const int *restrict pixels, const int npix,
-                                 __global float *restrict sums, __global float *restrict zbuf,
-                                 __global float *restrict nbuf, __global float *restrict stepbuf,
-                                 __global float *restrict trapbuf, __global float *restrict distbuf,
-                                 __global float *restrict pbuf, __global float *restrict albedobuf) {
-    /* a packet of the next CLBOX_W still-active pixels (tile offsets, in packet order), so lanes stay
-     * full as pixels drop out; lanes past the end repeat the last pixel and are not written */
-    const int base = get_global_id(0) * CLBOX_W;
+/* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of the nested pattern
+ * (clbox_nested.h) of each listed pixel, for the host to add up in sample order and to decide which
+ * pixels go on. A work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots consecutive
+ * listed pixels (neighbours, in packet order), so a round's rays are near each other however few pixels
+ * it has left; lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens, CLBOX_REFILL of
+ * them at a time with refill). Every sample is traced by itself (no cone) and written on its own (index
+ * i * count + q: colour, display luminance, hit; the passes of `passmask` but colour), so the values
+ * depend on nothing but the pixel and the sample: any packet shape, lane count, tile, region or farm
+ * task gives the same bits. With motion blur (nt > 1) the host gives one slot (a work-item's lanes take
+ * the same sample, so they share its time stratum's parameter set). */
+__kernel void clbox_render3d_nested(__global const real *restrict P, const int nt, const int stride,
+                                    const int x0, const int y0, const int tw, const int W, const int H,
+                                    const int passmask, const int j0, const int count, const int slots,
+                                    __global const int *restrict pixels, const int npix,
+                                    __global float *restrict samples, __global float *restrict zbuf,
+                                    __global float *restrict nbuf, __global float *restrict stepbuf,
+                                    __global float *restrict trapbuf, __global float *restrict distbuf,
+                                    __global float *restrict pbuf, __global float *restrict albedobuf) {
+    const int S = min(slots, CLBOX_W), G = CLBOX_W / S;
+    const int base = get_global_id(0) * G;
     if (base >= npix) return;
-    lane_t lx = L(0), ly = L(0), index = L(0);
+    int item[CLBOX_W], slot[CLBOX_W];
+    lane_t px = L(0), py = L(0), slots_l = L(0);
     for (int k = 0; k < CLBOX_W; k++) {
-        const int o = pixels[min(base + k, npix - 1)];
-        L_SETLANE(lx, k, (real)(o % tw));
-        L_SETLANE(ly, k, (real)(o / tw));
-        L_SETLANE(index, k, (real)(base + k));
+        item[k] = base + k / S;
+        slot[k] = k % S;
+        const int o = pixels[min(item[k], npix - 1)];
+        L_SETLANE(px, k, (real)(o % tw + x0));
+        L_SETLANE(py, k, (real)(o / tw + y0));
+        L_SETLANE(slots_l, k, (real)slot[k]);
     }
-    const mask_t live = index < (real)npix;
-    const lane_t px = lx + (real)x0, py = ly + (real)y0;
+    const clbox_nested_seeds_t seeds = clbox_nested_seeds(CLBOX_TO_U(px), CLBOX_TO_U(py));
+    const ulane_t slot_u = CLBOX_TO_U(slots_l);
+    int bits = 0;  /* the bits a sample index of this launch may have */
+    while (bits < 32 && ((uint)(j0 + count - 1) >> bits)) bits++;
     clbox_frac_t F;
     clbox_load_frac(&F, P);
     clbox_work_t work;
@@ -173,71 +168,139 @@ __kernel void clbox_render3d_seq(__global const real *restrict P, const int nt, 
     const real aspect = (real)W / (real)H;
     clbox_cam_t cam;
     clbox_load_cam(&cam, P);
-    const lane_t su = clbox_lane_hash(px, py, 3u), sv = clbox_lane_hash(px, py, 4u);
-    const lane_t ru = clbox_lane_hash(px, py, 1u), rv = clbox_lane_hash(px, py, 2u);
     const int tone = (int)P[CLBOX_SL_TONE];
     const real exposure = P[CLBOX_SL_EXPOSURE], brightness = P[CLBOX_SL_BRIGHTNESS];
     const real saturation = P[CLBOX_SL_SATURATION], contrast = P[CLBOX_SL_CONTRAST], gamma = P[CLBOX_SL_GAMMA];
-    col_t acc = c_make(L(0), L(0), L(0)), hits = c_make(L(0), L(0), L(0));
-    lane_t lum1 = L(0), lum2 = L(0), cover = L(0);
-    clbox_sample3d_t best, s;
-    clbox_no_sample(&best);
-    /* with a lens, the lanes march their pixels' samples with refill, CLBOX_REFILL at a time, where the
-     * samples share their time (one stratum); measured at 320x180, noise 0.04: Fig. 3c with a lens 1.27x,
-     * without one Fig. 1a 0.83x and Fig. 3d 0.94x (as in the grid kernel) */
     const int refill = CLBOX_W > 1 && nt == 1 && cam.aperture > (real)0;
+    const int per = refill ? CLBOX_REFILL : 1;  /* a lane's samples begun together */
     clbox_begun_t begun;
-    for (int c0 = j0; c0 < j0 + count; c0 += CLBOX_REFILL) {
-        const int c1 = min(c0 + CLBOX_REFILL, j0 + count);
-        if (refill) {
-            for (int j = c0; j < c1; j++) {
-                lane_t fx, fy;
-                clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
-                clbox_begin_sample(&begun, j - c0, &cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
-                                   clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, L(0), &F, P);
-            }
-            clbox_march_refill(&begun, c1 - c0, &F, P, &work);
+    clbox_sample3d_t s;
+    for (int q0 = 0; q0 < count; q0 += per * S) {
+        const int n = min(per, (count - q0 + S - 1) / S);
+        lane_t fx[CLBOX_REFILL], fy[CLBOX_REFILL], uk[CLBOX_REFILL], vk[CLBOX_REFILL];
+        mask_t live[CLBOX_REFILL];
+        for (int r = 0; r < n; r++) {
+            /* lane (g, q): sample j0 + q0 + r S + q of its pixel (the last one repeated past the count) */
+            const ulane_t j = (ulane_t)((uint)(j0 + q0 + r * S)) + slot_u;
+            clbox_nested_point(CLBOX_UMIN(j, (uint)(j0 + count - 1)), bits, &seeds, &fx[r], &fy[r], &uk[r], &vk[r]);
+            fx[r] = (px + fx[r]) / (real)W;
+            fy[r] = (py + fy[r]) / (real)H;
+            lane_t q = L(0);
+            for (int k = 0; k < CLBOX_W; k++)
+                L_SETLANE(q, k, (real)(item[k] < npix && q0 + r * S + slot[k] < count ? 1 : 0));
+            live[r] = q > (real)0;
         }
-        for (int j = c0; j < c1; j++) {
-            __global const real *restrict Pt = P + (j % nt) * stride;
+        if (refill) {
+            for (int r = 0; r < n; r++)
+                clbox_begin_sample(&begun, r, &cam, aspect, fx[r], fy[r], uk[r], vk[r], L(0), L(0), live[r], L(0), &F,
+                                   P);
+            clbox_march_refill(&begun, n, &F, P, &work);
+        }
+        for (int r = 0; r < n; r++) {
+            /* one slot with motion blur: every lane takes sample j0 + q0 + r, of one time stratum */
+            __global const real *restrict Pt = P + clbox_nested_time((uint)(j0 + q0 + r), nt) * stride;
             if (nt > 1) {
                 clbox_load_frac(&F, Pt);
                 clbox_load_cam(&cam, Pt);
             }
-            if (refill) {
-                clbox_shade_begun(&begun, j - c0, &cam, &F, Pt, &s, &work);
-            } else {
-                lane_t fx, fy;
-                clbox_seq_point(j, su, sv, px, py, W, H, &fx, &fy);
-                const clbox_pixel_t pix = {px, py, 0, 0, W, H, 0};  /* no cone: these packets are not tiles */
-                clbox_sample3d(&cam, aspect, fx, fy, clbox_rseq(j, (real)0.6287067210378086),
-                               clbox_rseq(j, (real)0.5385972572236101), ru, rv, live, &pix, &F, Pt, &s, &work);
-            }
-            acc = c_make(acc.x + s.colour.x, acc.y + s.colour.y, acc.z + s.colour.z);
+            if (refill)
+                clbox_shade_begun(&begun, r, &cam, &F, Pt, &s, &work);
+            else
+                clbox_sample3d_lanes(&cam, aspect, fx[r], fy[r], uk[r], vk[r], live[r], &F, Pt, &s, &work);
             const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
             const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
-            lum1 += lum;
-            lum2 += lum * lum;
-            const mask_t hit = s.z < L(INFINITY);
-            hits = c_make(hits.x + L_SEL(hit, s.colour.x, L(0)), hits.y + L_SEL(hit, s.colour.y, L(0)),
-                          hits.z + L_SEL(hit, s.colour.z, L(0)));
-            cover += L_SEL(hit, L(1), L(0));
-            clbox_keep_nearest(&best, &s);
+            for (int k = 0; k < CLBOX_W; k++) {
+                const int qk = q0 + r * S + slot[k];
+                if (item[k] >= npix || qk >= count) continue;
+                const int o = item[k] * count + qk;
+                samples[CLBOX_SAMPLE_VALUES * o] = (float)L_LANE(s.colour.x, k);
+                samples[CLBOX_SAMPLE_VALUES * o + 1] = (float)L_LANE(s.colour.y, k);
+                samples[CLBOX_SAMPLE_VALUES * o + 2] = (float)L_LANE(s.colour.z, k);
+                samples[CLBOX_SAMPLE_VALUES * o + 3] = (float)L_LANE(lum, k);
+                samples[CLBOX_SAMPLE_VALUES * o + 4] = L_LANE(s.z, k) < INFINITY ? 1.0f : 0.0f;
+                samples[CLBOX_SAMPLE_VALUES * o + 5] = (float)L_LANE(s.steps, k);
+                clbox_store_passes(&s, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
+            }
         }
     }
-    for (int k = 0; k < CLBOX_W; k++) {
-        if (base + k >= npix) break;
-        const int o = pixels[base + k];
-        sums[CLBOX_SUMS * o] = (float)L_LANE(acc.x, k);
-        sums[CLBOX_SUMS * o + 1] = (float)L_LANE(acc.y, k);
-        sums[CLBOX_SUMS * o + 2] = (float)L_LANE(acc.z, k);
-        sums[CLBOX_SUMS * o + 3] = (float)L_LANE(lum1, k);
-        sums[CLBOX_SUMS * o + 4] = (float)L_LANE(lum2, k);
-        sums[CLBOX_SUMS * o + 5] = (float)L_LANE(hits.x, k);
-        sums[CLBOX_SUMS * o + 6] = (float)L_LANE(hits.y, k);
-        sums[CLBOX_SUMS * o + 7] = (float)L_LANE(hits.z, k);
-        sums[CLBOX_SUMS * o + 8] = (float)L_LANE(cover, k);
-        clbox_store_passes(&best, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
+}
+
+/* A round's samples added to each listed pixel's running sums `acc` (CLBOX_SUMS a pixel of the region,
+ * zero before the first round: colour, display luminance and its square, hit colour, hits, march
+ * steps), in sample order, so a pixel's sums are the same bits however its samples were split into
+ * rounds: plain arithmetic, one work-item a pixel, the same in every build; double where the device has
+ * it. out, per listed pixel, what the stop rule reads (CLBOX_ROUND_VALUES): its running luminance sum,
+ * sum of squares and steps, the index of the first of this round's nearest samples by ray distance
+ * (`dist`, if given; 0 if every sample missed), and the luminance sums of this round's blocks of
+ * `block` samples (at most 8; none if block is 0). */
+#ifdef cl_khr_fp64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double clbox_acc_t;
+#else
+typedef float clbox_acc_t;
+#endif
+#define CLBOX_SUMS 10
+#define CLBOX_ROUND_VALUES 12
+__kernel void clbox_nested_sums(__global const float *restrict samples, __global const int *restrict pixels,
+                                const int npix, const int count, const int block,
+                                __global const float *restrict dist, const int use_dist,
+                                __global clbox_acc_t *restrict acc, __global clbox_acc_t *restrict out) {
+#pragma OPENCL FP_CONTRACT OFF
+    const int i = get_global_id(0);
+    if (i >= npix) return;
+    __global clbox_acc_t *a = acc + CLBOX_SUMS * pixels[i];
+    clbox_acc_t sum[CLBOX_SUMS], blocks[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int c = 0; c < CLBOX_SUMS; c++) sum[c] = a[c];
+    float nearest = INFINITY;
+    int first = 0;
+    for (int q = 0; q < count; q++) {
+        __global const float *v = samples + CLBOX_SAMPLE_VALUES * (i * count + q);
+        const clbox_acc_t r = v[0], g = v[1], b = v[2], lum = v[3], hit = v[4];
+        sum[0] += r;
+        sum[1] += g;
+        sum[2] += b;
+        sum[3] += lum;
+        sum[4] += lum * lum;
+        sum[5] += hit * r;
+        sum[6] += hit * g;
+        sum[7] += hit * b;
+        sum[8] += hit;
+        sum[9] += v[5];
+        if (block > 0) blocks[min(q / block, 7)] += lum;
+        if (use_dist && dist[i * count + q] < nearest) {
+            nearest = dist[i * count + q];
+            first = q;
+        }
+    }
+    for (int c = 0; c < CLBOX_SUMS; c++) a[c] = sum[c];
+    __global clbox_acc_t *o = out + CLBOX_ROUND_VALUES * i;
+    o[0] = sum[3];
+    o[1] = sum[4];
+    o[2] = sum[9];
+    o[3] = (clbox_acc_t)first;
+    for (int c = 0; c < 8; c++) o[4 + c] = blocks[c];
+}
+
+/* Test entry: samples [0, count) of the nested pattern of `n` pixels (x, y pairs): (ox, oy, uk, vk,
+ * time stratum of nt) each, as the adaptive kernel takes them. */
+__kernel void clbox_nested_points(__global const int *restrict xy, const int n, const int count, const int nt,
+                                  __global real *restrict out) {
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const clbox_nested_seeds_t seeds = clbox_nested_seeds((ulane_t)((uint)xy[2 * i]), (ulane_t)((uint)xy[2 * i + 1]));
+    for (int j0 = 0; j0 < count; j0 += CLBOX_W) {
+        lane_t jl = L(0);
+        for (int k = 0; k < CLBOX_W; k++) L_SETLANE(jl, k, (real)min(j0 + k, count - 1));
+        lane_t ox, oy, uk, vk;
+        clbox_nested_point(CLBOX_TO_U(jl), 32, &seeds, &ox, &oy, &uk, &vk);
+        for (int k = 0; k < CLBOX_W && j0 + k < count; k++) {
+            __global real *o = out + 5 * (i * count + j0 + k);
+            o[0] = L_LANE(ox, k);
+            o[1] = L_LANE(oy, k);
+            o[2] = L_LANE(uk, k);
+            o[3] = L_LANE(vk, k);
+            o[4] = (real)clbox_nested_time((uint)(j0 + k), nt);
+        }
     }
 }
 

@@ -1,18 +1,22 @@
 """Image quality against render time: fixed aa x aa grids and adaptive sampling side by side.
 
 For Fig. 1a (exterior, much background), Fig. 3d (interior, detail everywhere) and Fig. 5a (4D), with
-the scenes' own shading, every row is rendered in this one process (kernels built first) and
-compared with a reference of ``--ref-aa`` squared samples per pixel (cached in --cache by the scene's
-hash). Columns: seconds (median of --repeats), mean samples per pixel, RMSE and PSNR of the display
-image (sRGB values in [0, 1]) against the reference. Then the issue's targets: the time adaptive
-sampling needs to reach the RMSE of fixed 3x3 (interpolated on log noise between the levels
-measured) as a fraction of 3x3's time; the cost of motion blur and depth of field at the same
-samples; denoising (Open Image Denoise) on depth-of-field frames at equal time; and temporal flicker
-on cube_rotation.
+the scenes' own shading, at each of --sizes (640x360 and 1280x720 by default), every row is rendered
+in this one process (kernels built first, rows interleaved repeat by repeat, so a load that comes and
+goes falls on all rows alike) and compared with a reference of ``--ref-aa`` squared samples per pixel
+(cached in --cache by the scene's hash; its own convergence is stated: the RMSE of a reference with a
+quarter of its samples against it). Columns: seconds (median of --repeats, wall clock of
+``Renderer.render``), mean samples per pixel, RMSE and PSNR of the display image (sRGB values in
+[0, 1]) against the reference. Then issue 24's targets: the time adaptive sampling needs to reach the
+RMSE of fixed 3x3 and of fixed 4x4 (interpolated on log RMSE / log time between the noise levels that
+bracket it) as a fraction of that grid's time: <= 0.7 on Fig. 3d and Fig. 5a, <= 1.0 on Fig. 1a.
+Optionally (--flicker) temporal flicker on cube_rotation at equal RMSE, (--effects) the cost of motion
+blur and depth of field at the same samples, (--denoise-scenes) denoising on depth-of-field frames.
+The result goes to --json (default docs/performance/quality-DATE.json).
 
-    python scripts/quality.py                      # 320x180, reference 12x12 (minutes)
-    python scripts/quality.py --size 640x360 --ref-aa 16 --json out.json
-    python scripts/quality.py --scenes "" --denoise-scenes "" --no-flicker --repeats 7   # the effects only
+    python scripts/quality.py                                   # 640x360 and 1280x720 (tens of minutes)
+    python scripts/quality.py --sizes 640x360 --scenes fig1a,fig3d --repeats 5
+    python scripts/quality.py --sizes 320x180 --scenes "" --flicker   # flicker only
 """
 from __future__ import annotations
 
@@ -35,7 +39,8 @@ from clbox.scene.loader import load_scene  # noqa: E402
 from clbox.scene.model import scene_hash  # noqa: E402
 
 SCENES = ("fig1a", "fig3d", "fig5a")
-NOISE = (0.16, 0.08, 0.04, 0.02, 0.01)
+NOISE = (0.12, 0.08, 0.06, 0.04, 0.03, 0.02, 0.014)
+TARGETS = {"fig1a": 1.0, "fig3d": 0.7, "fig5a": 0.7}  # issue 24: adaptive time at the grid's RMSE / the grid's
 
 
 def display(frame) -> np.ndarray:
@@ -71,19 +76,21 @@ def reference(r: Renderer, scene, ref_aa: int, cache: Path) -> np.ndarray:
 
 
 def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache: Path,
-                 min_samples: tuple[int, ...] = (4,)) -> dict:
+                 min_samples: tuple[int, ...] = (4,), noise_levels=NOISE) -> dict:
     base = load_scene(REPO / "animations" / "paper" / f"{name}.toml").replace(
         **{"render.width": size[0], "render.height": size[1]})
     ref = reference(r, base, ref_aa, cache)
+    # the reference's own convergence: a reference of half the samples per axis against it
+    half = reference(r, base, ref_aa // 2, cache)
     cases = [({"mode": f"aa {aa}", "spp": aa * aa}, base.replace(**{"render.aa": aa})) for aa in (1, 2, 3, 4)]
     for lo in min_samples:
-        for noise in NOISE:
+        for noise in noise_levels:
             s = base.replace(**{"render.noise": noise, "render.min_samples": lo, "render.max_samples": 64})
             cases.append(({"mode": f"noise {noise:g}" + ("" if lo == 4 else f" min {lo}"), "min_samples": lo}, s))
     for _, s in cases:  # build outside the timing
         r.render(s.replace(**{"render.width": 8, "render.height": 8}))
     # every repeat renders every row once, in turn: a load that comes and goes on a shared machine then
-    # falls on all rows alike, and the ratios between rows (adaptive against 3x3) survive it
+    # falls on all rows alike, and the ratios between rows (adaptive against the grid) survive it
     times: list[list[float]] = [[] for _ in cases]
     frames: list = [None] * len(cases)
     for _ in range(repeats):
@@ -96,28 +103,33 @@ def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache:
         e = rmse(display(f), ref)
         rows.append(row | {"seconds": statistics.median(ts), "spp": row.get("spp", f.meta.get("mean_samples")),
                            "rmse": e, "psnr": psnr(e)})
-    matches = {lo: _match([row for row in rows if row.get("min_samples") in (None, lo)]) for lo in min_samples}
-    best = min(matches, key=lambda lo: matches[lo]["fraction_of_aa3"] or math.inf)
-    return {"scene": name, "rows": rows, "adaptive_vs_aa3": matches[best] | {"min_samples": best},
-            "adaptive_vs_aa3_by_min_samples": {str(lo): m for lo, m in matches.items()}}
+    out = {"scene": name, "size": f"{size[0]}x{size[1]}", "rows": rows,
+           "reference": {"samples": ref_aa ** 2, "rmse_of_quarter_samples": rmse(half, ref)}}
+    for grid in ("aa 3", "aa 4"):
+        matches = {lo: match([row for row in rows if row.get("min_samples") in (None, lo)], grid)
+                   for lo in min_samples}
+        best = min(matches, key=lambda lo: matches[lo]["fraction"] or math.inf)
+        out[f"adaptive_vs_{grid.replace(' ', '')}"] = matches[best] | {"min_samples": best}
+    return out
 
 
-def _match(rows: list[dict]) -> dict:
-    """The adaptive time at fixed 3x3's RMSE (log-log interpolation between the two noise levels
-    that bracket it) over 3x3's time."""
-    aa3 = next(r for r in rows if r["mode"] == "aa 3")
+def match(rows: list[dict], grid: str = "aa 3") -> dict:
+    """The adaptive time at the RMSE of the fixed grid ``grid`` (log-log interpolation between the two
+    noise levels that bracket it) over the grid's time."""
+    g = next(r for r in rows if r["mode"] == grid)
     ad = sorted((r for r in rows if r["mode"].startswith("noise")), key=lambda r: r["rmse"], reverse=True)
     for a, b in zip(ad, ad[1:]):
-        if a["rmse"] >= aa3["rmse"] >= b["rmse"]:
-            u = (math.log(a["rmse"]) - math.log(aa3["rmse"])) / max(math.log(a["rmse"]) - math.log(b["rmse"]), 1e-12)
+        if a["rmse"] >= g["rmse"] >= b["rmse"]:
+            u = (math.log(a["rmse"]) - math.log(g["rmse"])) / max(math.log(a["rmse"]) - math.log(b["rmse"]), 1e-12)
             t = math.exp(math.log(a["seconds"]) + u * (math.log(b["seconds"]) - math.log(a["seconds"])))
-            return {"seconds": t, "fraction_of_aa3": t / aa3["seconds"], "aa3_seconds": aa3["seconds"]}
-    best = ad[-1]
-    if best["rmse"] <= aa3["rmse"]:  # even the loosest level beats 3x3
-        return {"seconds": ad[0]["seconds"], "fraction_of_aa3": ad[0]["seconds"] / aa3["seconds"],
-                "aa3_seconds": aa3["seconds"], "note": "every level measured is below 3x3's RMSE"}
-    return {"seconds": None, "fraction_of_aa3": None, "aa3_seconds": aa3["seconds"],
-            "note": "no level measured reaches 3x3's RMSE"}
+            spp = a["spp"] + u * (b["spp"] - a["spp"])
+            return {"seconds": t, "fraction": t / g["seconds"], "grid_seconds": g["seconds"], "spp": spp}
+    if ad and ad[0]["rmse"] <= g["rmse"]:  # even the loosest level beats the grid: a bound
+        return {"seconds": ad[0]["seconds"], "fraction": ad[0]["seconds"] / g["seconds"],
+                "grid_seconds": g["seconds"], "spp": ad[0]["spp"],
+                "note": "every level measured is below the grid's RMSE (an upper bound)"}
+    return {"seconds": None, "fraction": None, "grid_seconds": g["seconds"],
+            "note": "no level measured reaches the grid's RMSE"}
 
 
 def effect_costs(r: Renderer, size, repeats: int) -> dict:
@@ -187,84 +199,123 @@ def _interp_psnr(plain: list[dict], seconds: float) -> float | None:
     return None  # outside the plain rows' times
 
 
-def flicker(r: Renderer, frames: int, size, aa_list, ref_aa: int) -> dict:
-    """RMS of frame-to-frame differences of cube_rotation's display images, minus the reference
-    sequence's (its own motion): what sampling adds as flicker."""
+def flicker(r: Renderer, frames: int, size, ref_aa: int, noise_levels=(0.08, 0.04, 0.02)) -> dict:
+    """RMS of frame-to-frame differences of cube_rotation's display images minus the reference
+    sequence's (its own motion: what sampling adds as flicker), with each sequence's RMSE against the
+    reference frames, for the grids aa 2-4 and adaptive levels; then adaptive's flicker at the RMSE of
+    aa 3 and aa 4 (interpolated on RMSE) beside the grid's."""
     from clbox.anim.animation import load_animation
 
     anim = load_animation(REPO / "animations" / "cube_rotation.toml")
     extra = {"render.width": size[0], "render.height": size[1]}
 
-    def motion(overrides) -> float:
-        imgs = [display(r.render(anim.scene_at(i, {**extra, **overrides}), passes=("RGBA",))) for i in range(frames)]
+    def sequence(overrides) -> list[np.ndarray]:
+        return [display(r.render(anim.scene_at(i, {**extra, **overrides}), passes=("RGBA",))) for i in range(frames)]
+
+    def motion(imgs) -> float:
         return float(np.sqrt(np.mean([np.mean((a - b) ** 2) for a, b in zip(imgs, imgs[1:])])))
 
-    ref = motion({"render.aa": ref_aa})
-    out = {"reference": ref}
-    for aa in aa_list:
-        out[f"aa {aa}"] = motion({"render.aa": aa}) - ref
-    out["noise 0.01"] = motion({"render.noise": 0.01, "render.max_samples": 64}) - ref
+    ref = sequence({"render.aa": ref_aa})
+    ref_motion = motion(ref)
+    rows = []
+    for mode, over in ([(f"aa {aa}", {"render.aa": aa}) for aa in (2, 3, 4)]
+                       + [(f"noise {n:g}", {"render.noise": n, "render.max_samples": 64}) for n in noise_levels]):
+        imgs = sequence(over)
+        e = float(np.sqrt(np.mean([np.mean((a - b) ** 2) for a, b in zip(imgs, ref)])))
+        rows.append({"mode": mode, "flicker": motion(imgs) - ref_motion, "rmse": e})
+    out = {"size": f"{size[0]}x{size[1]}", "frames": frames, "reference_samples": ref_aa ** 2,
+           "reference_motion": ref_motion, "rows": rows}
+    ad = sorted((x for x in rows if x["mode"].startswith("noise")), key=lambda x: x["rmse"], reverse=True)
+    for grid in ("aa 3", "aa 4"):
+        g = next(x for x in rows if x["mode"] == grid)
+        at = None
+        for a, b in zip(ad, ad[1:]):
+            if a["rmse"] >= g["rmse"] >= b["rmse"]:
+                u = (a["rmse"] - g["rmse"]) / max(a["rmse"] - b["rmse"], 1e-12)
+                at = a["flicker"] + u * (b["flicker"] - a["flicker"])
+        out[f"at_{grid.replace(' ', '')}"] = {"grid": g["flicker"], "adaptive": at}
     return out
+
+
+def _print_quality(q: dict, ref_aa: int) -> None:
+    ref = q["reference"]
+    print(f"\n{q['scene']} ({q['size']}, reference {ref_aa}x{ref_aa}; a quarter of its samples reads RMSE "
+          f"{ref['rmse_of_quarter_samples']:.4f} against it)")
+    print(f"  {'mode':<12} {'seconds':>8} {'spp':>6} {'RMSE':>8} {'PSNR':>6}")
+    for row in q["rows"]:
+        print(f"  {row['mode']:<12} {row['seconds']:8.3f} {row['spp']:6.2f} {row['rmse']:8.4f} {row['psnr']:6.1f}")
+    target = TARGETS.get(q["scene"])
+    for grid in ("aa3", "aa4"):
+        m = q[f"adaptive_vs_{grid}"]
+        f = m["fraction"]
+        verdict = "" if f is None or target is None else ("  MET" if f <= target else "  NOT MET")
+        spp = "" if f is None else f" ({m['spp']:.1f} spp)"
+        print(f"  adaptive at {grid[2]}x{grid[2]}'s RMSE: {'n/a' if f is None else f'{f:.2f} of its time'}"
+              f"{spp} (target <= {target}){verdict} {m.get('note', '')}")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", default="320x180")
-    ap.add_argument("--ref-aa", type=int, default=12)
+    ap.add_argument("--sizes", default="640x360,1280x720")
+    ap.add_argument("--ref-aa", type=int, default=16)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--scenes", default=",".join(SCENES), help="quality rows of these scenes ('' for none: "
-                    "with --denoise-scenes '' --no-flicker, only the costs of motion blur and depth of field)")
-    ap.add_argument("--flicker-frames", type=int, default=24)
-    ap.add_argument("--no-flicker", action="store_true")
-    ap.add_argument("--denoise-scenes", default="fig3d,fig1a", help="Depth-of-field frames to measure denoising "
-                    "on ('' for none).")
-    ap.add_argument("--cache", default=str(Path.home() / ".cache" / "clbox-quality"))
-    ap.add_argument("--json", default=None, metavar="FILE")
+    ap.add_argument("--scenes", default=",".join(SCENES), help="quality rows of these scenes ('' for none)")
+    ap.add_argument("--noise", default=",".join(f"{n:g}" for n in NOISE), help="adaptive levels measured")
     ap.add_argument("--min-samples", default="4", help="adaptive rows for each of these render.min_samples "
-                    "(comma-separated); the target line reports the best")
+                    "(comma-separated); the target lines report the best")
+    ap.add_argument("--flicker", action="store_true", help="flicker on cube_rotation at equal RMSE")
+    ap.add_argument("--flicker-frames", type=int, default=12)
+    ap.add_argument("--flicker-size", default="320x180")
+    ap.add_argument("--effects", action="store_true", help="the cost of motion blur and depth of field")
+    ap.add_argument("--denoise-scenes", default="", help="depth-of-field frames to measure denoising on")
+    ap.add_argument("--cache", default=str(Path.home() / ".cache" / "clbox-quality"))
+    ap.add_argument("--json", default=None, metavar="FILE",
+                    help="default docs/performance/quality-DATE.json")
     a = ap.parse_args(argv)
-    size = tuple(int(v) for v in a.size.lower().split("x"))
+    sizes = [tuple(int(v) for v in sz.lower().split("x")) for sz in filter(None, a.sizes.split(","))]
+    noise_levels = tuple(float(v) for v in a.noise.split(","))
     r = Renderer()
-    result: dict = {"device": r.describe(), "size": a.size, "ref_samples": a.ref_aa ** 2, "scenes": []}
-    for name in filter(None, a.scenes.split(",")):
-        q = quality_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache),
-                         tuple(int(v) for v in a.min_samples.split(",")))
-        result["scenes"].append(q)
-        print(f"\n{name} ({a.size}, reference {a.ref_aa}x{a.ref_aa})")
-        print(f"  {'mode':<12} {'seconds':>8} {'spp':>6} {'RMSE':>8} {'PSNR':>6}")
-        for row in q["rows"]:
-            print(f"  {row['mode']:<12} {row['seconds']:8.3f} {row['spp']:6.1f} {row['rmse']:8.4f} {row['psnr']:6.1f}")
-        m = q["adaptive_vs_aa3"]
-        frac = m["fraction_of_aa3"]
-        for lo, mm in q["adaptive_vs_aa3_by_min_samples"].items():
-            f2 = mm["fraction_of_aa3"]
-            print(f"  adaptive (min_samples {lo}) at 3x3's RMSE: {'n/a' if f2 is None else f'{f2:.0%} of its time'} "
-                  f"{mm.get('note', '')}")
-        print(f"  best: {'n/a' if frac is None else f'{frac:.0%}'} (min_samples {m['min_samples']})")
-    if a.denoise_scenes:
-        result["denoise"] = []
-        for name in filter(None, a.denoise_scenes.split(",")):
-            d = denoise_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache))
-            result["denoise"].append(d)
-            print(f"\n{name} with depth of field (focus {d['focus']:.3f}, lens radius {d['aperture']:.4f}), "
-                  f"denoised with Open Image Denoise")
-            print(f"  {'mode':<16} {'seconds':>8} {'PSNR':>6} {'plain PSNR at that time':>24}")
-            for row in d["rows"]:
-                eq = row.get("plain_psnr_at_equal_time")
-                extra = "" if not row["denoise"] else ("   (beyond the plain rows)" if eq is None else
-                                                      f"{eq:24.1f}{'  pays' if row['pays'] else ''}")
-                print(f"  {row['mode']:<16} {row['seconds']:8.3f} {row['psnr']:6.1f}{extra}")
-    costs = effect_costs(r, size, a.repeats)
-    result["effects"] = costs
-    print(f"\nmotion blur {costs['motion_blur_ratio']:.3f}x, depth of field {costs['dof_ratio']:.3f}x "
-          f"(Fig. 3c, aa 3, {a.size}; the same samples without them = 1)")
-    if not a.no_flicker:
-        fl = flicker(r, a.flicker_frames, (size[0] // 2, size[1] // 2), (1, 2, 3), min(a.ref_aa, 8))
+    result: dict = {"device": r.describe(), "sizes": a.sizes, "ref_samples": a.ref_aa ** 2,
+                    "command": " ".join(["python scripts/quality.py", *(argv if argv is not None else sys.argv[1:])]),
+                    "scenes": []}
+    for size in sizes:
+        for name in filter(None, a.scenes.split(",")):
+            q = quality_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache),
+                             tuple(int(v) for v in a.min_samples.split(",")), noise_levels)
+            result["scenes"].append(q)
+            _print_quality(q, a.ref_aa)
+    for name in filter(None, a.denoise_scenes.split(",")):
+        size = sizes[0]
+        d = denoise_rows(r, name, size, a.ref_aa, a.repeats, Path(a.cache))
+        result.setdefault("denoise", []).append(d)
+        print(f"\n{name} with depth of field (focus {d['focus']:.3f}, lens radius {d['aperture']:.4f}), "
+              f"denoised with Open Image Denoise")
+        print(f"  {'mode':<16} {'seconds':>8} {'PSNR':>6} {'plain PSNR at that time':>24}")
+        for row in d["rows"]:
+            eq = row.get("plain_psnr_at_equal_time")
+            extra = "" if not row["denoise"] else ("   (beyond the plain rows)" if eq is None else
+                                                  f"{eq:24.1f}{'  pays' if row['pays'] else ''}")
+            print(f"  {row['mode']:<16} {row['seconds']:8.3f} {row['psnr']:6.1f}{extra}")
+    if a.effects:
+        costs = effect_costs(r, sizes[0], a.repeats)
+        result["effects"] = costs
+        print(f"\nmotion blur {costs['motion_blur_ratio']:.3f}x, depth of field {costs['dof_ratio']:.3f}x "
+              f"(Fig. 3c, aa 3, {sizes[0][0]}x{sizes[0][1]}; the same samples without them = 1)")
+    if a.flicker:
+        fsize = tuple(int(v) for v in a.flicker_size.lower().split("x"))
+        fl = flicker(r, a.flicker_frames, fsize, min(a.ref_aa, 8))
         result["flicker"] = fl
-        print("flicker (frame-to-frame RMS above the reference's): "
-              + ", ".join(f"{k} {v:+.4f}" for k, v in fl.items() if k != "reference"))
-    if a.json:
-        Path(a.json).write_text(json.dumps(result, indent=2))
+        print(f"\nflicker on cube_rotation ({fl['size']}, {fl['frames']} frames; frame-to-frame RMS above the "
+              f"{fl['reference_samples']}-sample reference's {fl['reference_motion']:.4f})")
+        for row in fl["rows"]:
+            print(f"  {row['mode']:<12} flicker {row['flicker']:+.4f}  RMSE {row['rmse']:.4f}")
+        for grid in ("aa3", "aa4"):
+            m = fl[f"at_{grid}"]
+            at = "n/a (no adaptive levels bracket it)" if m["adaptive"] is None else f"{m['adaptive']:+.4f}"
+            print(f"  at {grid[2]}x{grid[2]}'s RMSE: grid {m['grid']:+.4f}, adaptive {at}")
+    out = Path(a.json) if a.json else REPO / "docs" / "performance" / f"quality-{time.strftime('%Y-%m-%d')}.json"
+    out.write_text(json.dumps(result, indent=2))
+    print(f"\nwrote {out}")
     return 0
 
 
