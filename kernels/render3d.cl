@@ -228,23 +228,17 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
 /* A round's samples added to each listed pixel's running sums `acc` (CLBOX_SUMS a pixel of the region,
  * zero before the first round: colour, display luminance and its square, hit colour, hits, march
  * steps), in sample order, so a pixel's sums are the same bits however its samples were split into
- * rounds: plain arithmetic, one work-item a pixel, the same in every build; double where the device has
- * it. out, per listed pixel, what the stop rule reads (CLBOX_ROUND_VALUES): its running luminance sum,
- * sum of squares and steps, the index of the first of this round's nearest samples by ray distance
- * (`dist`, if given; 0 if every sample missed), and the luminance sums of this round's blocks of
- * `block` samples (at most 8; none if block is 0). */
-#ifdef cl_khr_fp64
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double clbox_acc_t;
-#else
-typedef float clbox_acc_t;
-#endif
+ * rounds: plain float arithmetic, one work-item a pixel, the same in every build. out, what the stop rule reads, in CLBOX_ROUND_VALUES planes of npix floats (value c of listed pixel i
+ * at c * npix + i): its running luminance sum, sum of squares and steps, the index of the first of this
+ * round's nearest samples by ray distance (`dist`, if given; 0 if every sample missed), and the luminance
+ * sums of this round's blocks of `block` samples (at most 8; none if block is 0). */
+typedef float clbox_acc_t;  /* as the grid kernel's sums of up to aa x aa samples in real */
 #define CLBOX_SUMS 10
 #define CLBOX_ROUND_VALUES 12
 __kernel void clbox_nested_sums(__global const float *restrict samples, __global const int *restrict pixels,
                                 const int npix, const int count, const int block,
                                 __global const float *restrict dist, const int use_dist,
-                                __global clbox_acc_t *restrict acc, __global clbox_acc_t *restrict out) {
+                                __global clbox_acc_t *restrict acc, __global float *restrict out) {
 #pragma OPENCL FP_CONTRACT OFF
     const int i = get_global_id(0);
     if (i >= npix) return;
@@ -273,12 +267,11 @@ __kernel void clbox_nested_sums(__global const float *restrict samples, __global
         }
     }
     for (int c = 0; c < CLBOX_SUMS; c++) a[c] = sum[c];
-    __global clbox_acc_t *o = out + CLBOX_ROUND_VALUES * i;
-    o[0] = sum[3];
-    o[1] = sum[4];
-    o[2] = sum[9];
-    o[3] = (clbox_acc_t)first;
-    for (int c = 0; c < 8; c++) o[4 + c] = blocks[c];
+    out[i] = (float)sum[3];
+    out[npix + i] = (float)sum[4];
+    out[2 * npix + i] = (float)sum[9];
+    out[3 * npix + i] = (float)first;
+    for (int c = 0; c < 8; c++) out[(4 + c) * npix + i] = (float)blocks[c];
 }
 
 /* Test entry: samples [0, count) of the nested pattern of `n` pixels (x, y pairs): (ox, oy, uk, vk,

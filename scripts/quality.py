@@ -39,7 +39,7 @@ from clbox.scene.loader import load_scene  # noqa: E402
 from clbox.scene.model import scene_hash  # noqa: E402
 
 SCENES = ("fig1a", "fig3d", "fig5a")
-NOISE = (0.12, 0.08, 0.06, 0.04, 0.03, 0.02, 0.014)
+NOISE = (0.12, 0.08, 0.06, 0.04, 0.03, 0.02, 0.014, 0.01)
 TARGETS = {"fig1a": 1.0, "fig3d": 0.7, "fig5a": 0.7}  # issue 24: adaptive time at the grid's RMSE / the grid's
 
 

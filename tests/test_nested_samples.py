@@ -100,13 +100,13 @@ def test_the_error_is_the_spread_of_the_block_means():
     lum = rng.random((5, 16))
     s1, s2 = lum.sum(1), (lum * lum).sum(1)
     blocks = np.full((adaptive.MAX_BLOCKS, 5), np.nan, np.float32)
-    fresh = np.zeros((5, 8))
-    fresh[:, :4] = lum[:, :4]  # a first round of 4: blocks of one sample
+    fresh = np.zeros((8, 5))
+    fresh[:4] = lum[:, :4].T  # a first round of 4: blocks of one sample
     adaptive._round_error(blocks, s1, s2, fresh, 0, 4, 1)
     # rounds 4 -> 8 (blocks of 2: the 4 old ones merge pairwise) and 8 -> 16 (blocks of 4)
-    fresh[:, :2] = lum[:, 4:8].reshape(5, 2, 2).sum(2)
+    fresh[:2] = lum[:, 4:8].reshape(5, 2, 2).sum(2).T
     adaptive._round_error(blocks, s1, s2, fresh, 4, 8, 2)
-    fresh[:, :2] = lum[:, 8:16].reshape(5, 2, 4).sum(2)
+    fresh[:2] = lum[:, 8:16].reshape(5, 2, 4).sum(2).T
     err = adaptive._round_error(blocks, s1, s2, fresh, 8, 16, 4)
     means = lum.reshape(5, 4, 4).mean(2)
     assert np.allclose(err, means.std(1, ddof=1) / 2, rtol=1e-5)

@@ -62,8 +62,8 @@ COST_REF = 40.0
 MAX_BLOCKS = 8  # a pixel's block sums kept (B < 8 by block_size)
 SLOTS_CAP = 1 << 30  # the most samples of one pixel a work-item's lanes take (tests set 1: one per lane)
 CHUNK_SAMPLES = 1 << 20  # samples a launch writes at most (6 floats each, and the passes asked for)
-ROUND_VALUES = 12  # per listed pixel from the sum kernel: luminance sum, its squares, steps, the nearest
-# sample, 8 block sums (CLBOX_ROUND_VALUES)
+ROUND_VALUES = 12  # planes from the sum kernel: luminance sum, its squares, steps, the nearest sample, 8 block
+# sums (CLBOX_ROUND_VALUES)
 
 
 def round_totals(lo: int, hi: int) -> list[int]:
@@ -101,22 +101,30 @@ def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndar
     return np.where(taken >= 2, sample_spread(s1, s2, taken) / np.sqrt(np.maximum(taken, 2)), np.inf)
 
 
-def _neighbourhood(values: np.ndarray) -> np.ndarray:
-    """(9, H, W): each pixel's 3x3 neighbourhood (edges repeated)."""
+def _shifted(values: np.ndarray):
+    """Each pixel's 3x3 neighbourhood, as nine views of the edge-padded image (edges repeated)."""
     h, w = values.shape
     p = np.pad(values, 1, mode="edge")
-    return np.array([p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)])
+    return (p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3))
 
 
 def neighbourhood_max(values: np.ndarray) -> np.ndarray:
     """The maximum over each pixel's 3x3 neighbourhood."""
-    return _neighbourhood(values).max(axis=0)
+    out = np.array(values, dtype=np.float64)
+    for v in _shifted(values):
+        np.maximum(out, v, out=out)
+    return out
 
 
 def neighbourhood_spread(values: np.ndarray) -> np.ndarray:
     """The standard deviation of the values in each pixel's 3x3 neighbourhood: what a pixel with one
     sample assumes its own spread to be (open sky: 0; an edge: the jump across it)."""
-    return _neighbourhood(values).std(axis=0, ddof=1)
+    s1 = np.zeros(values.shape)
+    s2 = np.zeros(values.shape)
+    for v in _shifted(np.asarray(values, dtype=np.float64)):
+        s1 += v
+        s2 += v * v
+    return np.sqrt(np.maximum(s2 - s1 * s1 / 9, 0.0) / 8)
 
 
 def apron(region: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
@@ -191,8 +199,8 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         return held[1]
 
     sum_kernel = rt.kernel(built, "clbox_nested_sums")
-    acc_type = np.float64 if "cl_khr_fp64" in rt.device.extensions else np.float32  # the kernel's clbox_acc_t
-    acc_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(npx * SUMS, acc_type))
+    acc_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * SUMS * 4)  # the running sums (float: clbox_acc_t)
+    cl.enqueue_fill_buffer(queue, acc_buf, np.float32(0), 0, npx * SUMS * 4)
     for total in round_totals(lo, hi):
         count = total - j0
         if count <= 0 or not len(listed):
@@ -206,14 +214,14 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
         b = block_size(total)
         rb = b if b and count % b == 0 else 0  # this round's blocks
-        got = np.empty((len(listed), ROUND_VALUES), acc_type)
+        got = np.empty((ROUND_VALUES, len(listed)), np.float32)  # the sum kernel's planes
         for c0 in range(0, len(listed), step):
             pixels = np.ascontiguousarray(listed[c0:c0 + step], dtype=np.int32)
             n = len(pixels)
             list_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pixels)
             out_buf = buffer("samples", n * count * SAMPLE_VALUES * 4)
             dev = {p: buffer(p, n * count * PASS_CHANNELS[p] * 4) for p in data}
-            round_buf = buffer("round", n * ROUND_VALUES * got.itemsize)
+            round_buf = buffer("round", n * ROUND_VALUES * 4)
             t0 = time.perf_counter()
             kernel(queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride),
                    np.int32(rx), np.int32(ry), np.int32(rw), np.int32(W), np.int32(H), np.int32(mask),
@@ -224,9 +232,11 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                        round_buf).wait()
             seconds += time.perf_counter() - t0
             launches += 1
-            cl.enqueue_copy(queue, got[c0:c0 + n], round_buf, is_blocking=True)
+            planes = np.empty((ROUND_VALUES, n), np.float32)
+            cl.enqueue_copy(queue, planes, round_buf, is_blocking=True)
+            got[:, c0:c0 + n] = planes
             if data:  # each pixel's nearest sample's passes (the first of the nearest), if nearer than before
-                at = np.arange(n) * count + got[c0:c0 + n, 3].astype(np.int64)
+                at = np.arange(n) * count + planes[3].astype(np.int64)
                 nearer = None
                 for p in data:  # distance first
                     v = np.empty((n * count, PASS_CHANNELS[p]), np.float32)
@@ -236,11 +246,12 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                         nearer = (v[:, 0] < best[p][pixels, 0]) if j0 else np.ones(n, bool)
                     best[p][pixels[nearer]] = v[nearer]
         log.append((len(listed), count, seconds - round_s))
-        err = _round_error(blocks, got[:, 0], got[:, 1], got[:, 4:], j0, total, rb)
+        lum, lum2 = got[0].astype(np.float64), got[1].astype(np.float64)
+        err = _round_error(blocks, lum, lum2, got[4:], j0, total, rb)
         if rounds == 1:  # the first round's error of the noisiest neighbour, or of the pixel itself
             first = np.zeros(npx)
             if lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
-                first[listed] = got[:, 0]
+                first[listed] = lum
                 first = neighbourhood_spread(first.reshape(rh, rw)).ravel()
                 err = first[listed]
             else:
@@ -249,7 +260,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         # the stop rule (module docstring): the error, with the neighbours' share, weighed by what a
         # further sample of the pixel buys per unit of time
         err = np.maximum(err, spread * (lo / total) ** EDGE_RATE)
-        cost = got[:, 2] / total + COST_STEP
+        cost = got[2] / total + COST_STEP
         err = err * np.sqrt(lo / total * COST_REF / cost)
         keep = (err > noise) & (total < hi) & region_flat[listed]
         taken[listed] = total
@@ -257,7 +268,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         j0 = total
         if progress is not None:
             progress(rounds, rounds + int(len(listed) > 0))
-    flat_sums = np.empty((npx, SUMS), acc_type)
+    flat_sums = np.empty((npx, SUMS), np.float32)
     cl.enqueue_copy(queue, flat_sums, acc_buf, is_blocking=True)
     sums, counts = flat_sums.reshape(rh, rw, SUMS)[cut], taken.reshape(rh, rw)[cut]
     best = {p: v.reshape((rh, rw, v.shape[1]) if v.shape[1] > 1 else (rh, rw))[cut] for p, v in best.items()}
@@ -286,7 +297,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
 def _round_error(blocks: np.ndarray, lum: np.ndarray, lum2: np.ndarray, fresh: np.ndarray, j0: int, total: int,
                  rb: int) -> np.ndarray:
     """The pixels' estimated errors at ``total`` samples (their running luminance sums and sums of
-    squares), after folding this round's block sums ``fresh`` (pixels x blocks of ``rb`` samples) into
+    squares), after folding this round's block sums ``fresh`` (blocks of ``rb`` samples x pixels) into
     ``blocks`` (MAX_BLOCKS x pixels: their blocks of block_size(total) samples, the earlier ones merged to
     it): the spread of the block means where the blocks tile every sample, else the standard error of
     the samples (inf below 2). A round that does not tile (a last round cut short by max_samples) leaves
@@ -300,7 +311,7 @@ def _round_error(blocks: np.ndarray, lum: np.ndarray, lum2: np.ndarray, fresh: n
     if j0 and m > 1:
         for i in range(k0):
             blocks[i] = blocks[i * m:(i + 1) * m].sum(axis=0)
-    blocks[k0:k] = fresh[:, :k - k0].T
+    blocks[k0:k] = fresh[:k - k0]
     kept = blocks[:k].astype(np.float64)
     s1 = kept.sum(axis=0) / b
     s2 = np.einsum("ij,ij->j", kept, kept) / (b * b)
