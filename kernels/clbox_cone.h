@@ -118,6 +118,10 @@ static int clbox_cone_geometry(const clbox_cam_t *cam, real aspect, const clbox_
     return 1;
 }
 
+#endif
+
+/* (The chain below exists in every build: the grid's scalar kernel does not march cones, but the
+ * adaptive kernel's tile cones, clbox_tile_cones, are the same bits in every build.) */
 /* How far the cone (o, a, rho0, chord) clears every one of its rays (see above); 0 if not at all. */
 static real clbox_cone_reach(const real *o, const real *a, real rho0, real chord, const clbox_frac_t *F,
                              __global const real *restrict P, real *seen_fold, real *seen_de, clbox_work_t *work) {
@@ -168,7 +172,56 @@ static real clbox_cone_reach(const real *o, const real *a, real rho0, real chord
     }
     return fmin(reach, max_dist);
 }
-#endif
+
+/* The cone of every ray through any point of image tile (tx, ty) (CLBOX_CONE_TW x CLBOX_CONE_TH pixels, cut
+ * at the image's edge) of a perspective pinhole: its origin the eye, its axis the mean of the rays
+ * through the tile's four corners, its chord the largest of theirs (the corners bound every direction
+ * of the tile: the cosine to the axis is quasi-concave over the image plane, so its least is at a
+ * corner). 0 if the tile is outside the image. */
+static int clbox_footprint_cone(const clbox_cam_t *cam, real aspect, int W, int H, real tx, real ty, real *o, real *a,
+                                real *chord) {
+    const real x1 = fmin(tx + (real)CLBOX_CONE_TW, (real)W), y1 = fmin(ty + (real)CLBOX_CONE_TH, (real)H);
+    if (!(tx < x1 && ty < y1)) return 0;
+    real d[4][3], s[3] = {0, 0, 0};
+    for (int c = 0; c < 4; c++) {
+        const real fx = (c & 1 ? x1 : tx) / (real)W, fy = (c & 2 ? y1 : ty) / (real)H;
+        const real cx = ((real)2 * fx - (real)1) * aspect * cam->fov - cam->shift, cy = ((real)1 - (real)2 * fy) * cam->fov;
+        real v[3] = {cam->fwd.x + cx * cam->right.x + cy * cam->up.x, cam->fwd.y + cx * cam->right.y + cy * cam->up.y,
+                     cam->fwd.z + cx * cam->right.z + cy * cam->up.z};
+        const real l = L_SQRT1(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        for (int k = 0; k < 3; k++) {
+            d[c][k] = v[k] / l;
+            s[k] += d[c][k];
+        }
+    }
+    const real sl = L_SQRT1(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+    real ch = 0;
+    for (int k = 0; k < 3; k++) a[k] = s[k] / sl;
+    for (int c = 0; c < 4; c++) {
+        const real ex = d[c][0] - a[0], ey = d[c][1] - a[1], ez = d[c][2] - a[2];
+        ch = fmax(ch, L_SQRT1(ex * ex + ey * ey + ez * ez));
+    }
+    o[0] = cam->eye.x;
+    o[1] = cam->eye.y;
+    o[2] = cam->eye.z;
+    *chord = ch * (real)1.0001;  /* a little wider: the rays' own rounding */
+    return 1;
+}
+
+/* Whether the scene's rays are coned at all: its CONE slot, and every ray starting at t = 0 (every
+ * origin, the eye or a lens point within the aperture of it, an ODS eye's within |ods| more, well inside
+ * the bound, if there is one). */
+CLBOX_FN int clbox_cone_from_eye(const clbox_cam_t *cam, const clbox_frac_t *F, __global const real *restrict P) {
+    if (P[CLBOX_SL_CONE] == (real)0) return 0;
+    const real bx = P[CLBOX_SL_BOUND_X], br = P[CLBOX_SL_BOUND_R];
+    if (bx > (real)0 || br > (real)0) {
+        const vec_t e = clbox_lift(L(cam->eye.x), L(cam->eye.y), L(cam->eye.z), F);
+        const real m = cam->aperture + fabs(cam->ods);
+        if (bx > (real)0 && !(L_LANE(v_hmax(v_abs(e)), 0) + m < bx * (real)0.999)) return 0;
+        if (br > (real)0 && !(L_LANE(v_len(e), 0) + m < br * (real)0.999)) return 0;
+    }
+    return 1;
+}
 
 /* Per lane, where its ray may start marching: its tile's cone reach, where the cone is marched (the
  * scene's CONE slot, and every ray starting at t = 0: the eye, with its lens, inside the bound); else 0. */
@@ -177,16 +230,7 @@ static lane_t clbox_cone_start(const clbox_cam_t *cam, real aspect, const clbox_
                                clbox_work_t *work) {
     lane_t start = L(0);
 #if CLBOX_CONE_MARCH
-    if (!px->cone || P[CLBOX_SL_CONE] == (real)0) return start;
-    const real bx = P[CLBOX_SL_BOUND_X], br = P[CLBOX_SL_BOUND_R];
-    if (bx > (real)0 || br > (real)0) {
-        /* every origin (the eye, or a lens point within the aperture of it; an ODS eye's within |ods|
-         * more) well inside the bound */
-        const vec_t e = clbox_lift(L(cam->eye.x), L(cam->eye.y), L(cam->eye.z), F);
-        const real m = cam->aperture + fabs(cam->ods);
-        if (bx > (real)0 && !(L_LANE(v_hmax(v_abs(e)), 0) + m < bx * (real)0.999)) return start;
-        if (br > (real)0 && !(L_LANE(v_len(e), 0) + m < br * (real)0.999)) return start;
-    }
+    if (!px->cone || !clbox_cone_from_eye(cam, F, P)) return start;
     /* a perspective image whose tiles are all too wide (the tile's corner rays 3.8 pixels from its
      * centre, a pixel 2 fov / H across at the centre, less elsewhere): no tile is coned */
     if (cam->projection == 0 && (real)3.8 * (real)2 * cam->fov / (real)px->H > (real)1.2 * CLBOX_CONE_WIDEST * P[CLBOX_SL_FUDGE])

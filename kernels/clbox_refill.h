@@ -144,17 +144,17 @@ static void clbox_sample3d(const clbox_cam_t *cam, real aspect, lane_t fx, lane_
     clbox_shade_sample(cam, from, dx, dy, dz, cx, cy, inside, &m, F, Pt, s, work);
 }
 
-/* The trace of one sample per lane, each lane with its own lens point and no cone (the nested samples
- * of adaptive rounds: a packet's lanes are not one tile's pixels at one offset). */
+/* The trace of one sample per lane, each lane with its own lens point, from `start` (the nested samples
+ * of adaptive rounds: their tile's footprint cone reach, or 0). */
 static void clbox_sample3d_lanes(const clbox_cam_t *cam, real aspect, lane_t fx, lane_t fy, lane_t uk, lane_t vk,
-                                 mask_t valid, const clbox_frac_t *F, __global const real *restrict Pt,
+                                 mask_t valid, lane_t start, const clbox_frac_t *F, __global const real *restrict Pt,
                                  clbox_sample3d_t *s, clbox_work_t *work) {
     clbox_lanes3_t from;
     lane_t dx, dy, dz, cx, cy;
     const mask_t inside = clbox_eye_ray(cam, aspect, fx, fy, uk, vk, L(0), L(0), valid, &from, &dx, &dy, &dz, &cx,
                                         &cy);
     clbox_march_t m;
-    clbox_march(from, dx, dy, dz, inside, L(0), F, Pt, &m, work);
+    clbox_march(from, dx, dy, dz, inside, start, F, Pt, &m, work);
     clbox_shade_sample(cam, from, dx, dy, dz, cx, cy, inside, &m, F, Pt, s, work);
 }
 

@@ -130,7 +130,9 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
  * pixels go on. A work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots consecutive
  * listed pixels (neighbours, in packet order), so a round's rays are near each other however few pixels
  * it has left; lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens, CLBOX_REFILL of
- * them at a time with refill). Every sample is traced by itself (no cone) and written on its own (index
+ * them at a time with refill). Every sample is traced by itself, from its image tile's cone reach where
+ * the view is coned (clbox_tile_cones: a cone of the tile's whole footprint, so any sample position of its
+ * pixels may take it), and written on its own (index
  * i * count + q: colour, display luminance, hit; the passes of `passmask` but colour), so the values
  * depend on nothing but the pixel and the sample: any packet shape, lane count, tile, region or farm
  * task gives the same bits. With motion blur (nt > 1) the host gives one slot (a work-item's lanes take
@@ -139,6 +141,8 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                                     const int x0, const int y0, const int tw, const int W, const int H,
                                     const int passmask, const int j0, const int count, const int slots,
                                     __global const int *restrict pixels, const int npix,
+                                    __global const real *restrict cones, const int ctx0, const int cty0,
+                                    const int cntx,
                                     __global float *restrict samples, __global float *restrict zbuf,
                                     __global float *restrict nbuf, __global float *restrict stepbuf,
                                     __global float *restrict trapbuf, __global float *restrict distbuf,
@@ -158,6 +162,13 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     }
     const clbox_nested_seeds_t seeds = clbox_nested_seeds(CLBOX_TO_U(px), CLBOX_TO_U(py));
     const ulane_t slot_u = CLBOX_TO_U(slots_l);
+    /* where each lane's rays may start: its image tile's cone reach (clbox_tile_cones; none: cntx 0) */
+    lane_t start = L(0);
+    if (cntx > 0)
+        for (int k = 0; k < CLBOX_W; k++) {
+            const int cx = (int)L_LANE(px, k) / CLBOX_CONE_TW - ctx0, cy = (int)L_LANE(py, k) / CLBOX_CONE_TH - cty0;
+            L_SETLANE(start, k, cones[cy * cntx + cx]);
+        }
     int bits = 0;  /* the bits a sample index of this launch may have */
     while (bits < 32 && ((uint)(j0 + count - 1) >> bits)) bits++;
     clbox_frac_t F;
@@ -206,7 +217,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
             if (refill)
                 clbox_shade_begun(&begun, r, &cam, &F, Pt, &s, &work);
             else
-                clbox_sample3d_lanes(&cam, aspect, fx[r], fy[r], uk[r], vk[r], live[r], &F, Pt, &s, &work);
+                clbox_sample3d_lanes(&cam, aspect, fx[r], fy[r], uk[r], vk[r], live[r], start, &F, Pt, &s, &work);
             const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
             const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
             for (int k = 0; k < CLBOX_W; k++) {
@@ -223,6 +234,31 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
             }
         }
     }
+}
+
+/* The cones of adaptive renders: for each image tile (CLBOX_CONE_TW x CLBOX_CONE_TH pixels, ntx across from
+ * tile (tx0, ty0)) of a perspective pinhole view, how far every ray through any point of it may march
+ * before it needs its own steps (clbox_footprint_cone: one cone whatever the samples' positions in their
+ * pixels; clbox_cone_reach), or 0 where nothing is coned (the CONE slot, the eye outside the bound, a lens,
+ * another projection, a tile too wide). The chain is the same bits in every build. */
+__kernel void clbox_tile_cones(__global const real *restrict P, const int W, const int H, const int tx0,
+                               const int ty0, const int ntx, const int ntiles, __global real *restrict reach) {
+    const int i = get_global_id(0);
+    if (i >= ntiles) return;
+    clbox_frac_t F;
+    clbox_load_frac(&F, P);
+    clbox_cam_t cam;
+    clbox_load_cam(&cam, P);
+    clbox_work_t work;
+    work.fold = work.de = work.steps = L(0);
+    work.trips = work.calls = 0;
+    real out = 0, o[3], a[3], chord, seen_fold = 0, seen_de = 0;
+    if (cam.projection == 0 && cam.aperture == (real)0 && cam.ods == (real)0 && clbox_cone_from_eye(&cam, &F, P)
+        && clbox_footprint_cone(&cam, (real)W / (real)H, W, H, (real)((tx0 + i % ntx) * CLBOX_CONE_TW),
+                                (real)((ty0 + i / ntx) * CLBOX_CONE_TH), o, a, &chord)
+        && chord < CLBOX_CONE_WIDEST * P[CLBOX_SL_FUDGE])
+        out = clbox_cone_reach(o, a, (real)0, chord, &F, P, &seen_fold, &seen_de, &work);
+    reach[i] = out;
 }
 
 /* A round's samples added to each listed pixel's running sums `acc` (CLBOX_SUMS a pixel of the region,

@@ -222,7 +222,7 @@ def test_the_scalar_kernel_is_the_march_without_cones(packet, scalar):
     assert not np.array_equal(packet.render(s).passes["distance"], a.passes["distance"])  # coned there
 
 
-def test_not_marched_with_glow_for_small_scales_or_by_the_adaptive_kernel(packet):
+def test_not_marched_with_glow_or_for_small_scales(packet):
     s = paper("fig3c", **SMALL)
     assert cone_slot(s.replace(**{"shading.glow": (1.0, 0.5, 0.2, 0.5)})) is None
     assert cone_slot(s.replace(**{"fractal.scale": -1.0})) is None
@@ -230,8 +230,25 @@ def test_not_marched_with_glow_for_small_scales_or_by_the_adaptive_kernel(packet
     # where the march takes every point for the surface (detail >= 1), the cone goes nowhere
     coarse = s.replace(**{"render.detail": 1.5})
     assert _steps(coarse) == _steps(coarse, bound=False)
-    adaptive = s.replace(**{"render.noise": 0.05, "render.max_samples": 8})
-    a = packet.render(adaptive)
+
+
+@pytest.mark.parametrize("key,lost_max,depth_min,rmse_max", TOLERANCE[:4])
+def test_the_adaptive_kernel_marches_its_tiles_footprint_cones(packet, scalar, key, lost_max, depth_min, rmse_max):
+    """Adaptive renders march one cone per image tile, over the tile's whole footprint (any sample position
+    of its pixels): fewer steps, the picture within the grid's cone tolerance of the march without cones,
+    and the scalar kernel marches the same cones (its chain is the same bits in every build)."""
+    # the nested grid of 8 samples (every pixel the same samples either way: only the cone differs)
+    s = paper(key, **{"render.width": 160, "render.height": 90, "camera.fov": 30.0, "render.noise": 0.05,
+                      "render.min_samples": 8, "render.max_samples": 8})
+    on = packet.render(s).passes
     with bound.disabled(bound=False):
-        b = packet.render(adaptive)
-    _same(a, b, "adaptive")
+        off = packet.render(s).passes
+    assert on["steps"].mean() < off["steps"].mean()
+    _within(on, off, s, lost_max, depth_min, rmse_max)
+    adaptive = s.replace(**{"render.min_samples": 4, "render.max_samples": 16})
+    assert np.array_equal(packet.render(adaptive).passes["RGBA"], scalar.render(adaptive).passes["RGBA"])
+    # a lens, motion blur or another projection: not coned (the footprint cone is a pinhole's)
+    lens = s.replace(**{"camera.aperture": 0.002})
+    a = packet.render(lens)
+    with bound.disabled(bound=False):
+        _same(a, packet.render(lens), "adaptive with a lens")

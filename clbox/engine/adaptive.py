@@ -28,10 +28,13 @@ against the grid: the error alone, the rule of the last version, took 1.66x 3x3'
 
 A round's samples are marched in coherent packets: lanes are several samples of few neighbouring pixels
 (the kernel's ``slots``), so a round's rays stay together however scattered its pixels; every sample is
-traced by itself (no cone) and written on its own. A pixel's samples and decisions depend on nothing but
-the pixel and its first-round neighbours (a region's first round also samples a one-pixel apron around
-it), so the result is deterministic and a tile, region, lane count or farm task gives the whole frame's
-bits. The mean pre-tone-map colour then gets the display transform on the device (``clbox_display3d``).
+traced by itself, from its image tile's cone reach where the view is coned (``_tile_cones``: one cone
+per 8x4 tile over the tile's whole footprint, so any sample position may take it; the grid marches one
+per tile and sample), and written on its own. A pixel's samples and decisions depend on nothing but the
+pixel and its first-round neighbours (a region's first round also samples a one-pixel apron around
+it), so the result is deterministic and a tile, region, lane count, kernel or farm task gives the whole
+frame's bits. The mean pre-tone-map colour then gets the display transform on the device
+(``clbox_display3d``).
 """
 from __future__ import annotations
 
@@ -60,6 +63,7 @@ EDGE_RATE = 0.75
 COST_STEP = 4.0
 COST_REF = 40.0
 MAX_BLOCKS = 8  # a pixel's block sums kept (B < 8 by block_size)
+CONE_TILE = (8, 4)  # the kernels' cone tiles (CLBOX_CONE_TW, CLBOX_CONE_TH)
 SLOTS_CAP = 1 << 30  # the most samples of one pixel a work-item's lanes take (tests set 1: one per lane)
 CHUNK_SAMPLES = 1 << 20  # samples a launch writes at most (6 floats each, and the passes asked for)
 ROUND_VALUES = 12  # planes from the sum kernel: luminance sum, its squares, steps, the nearest sample, 8 block
@@ -201,6 +205,9 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     sum_kernel = rt.kernel(built, "clbox_nested_sums")
     acc_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * SUMS * 4)  # the running sums (float: clbox_acc_t)
     cl.enqueue_fill_buffer(queue, acc_buf, np.float32(0), 0, npx * SUMS * 4)
+    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh)) if nt == 1 else None
+    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
+                                                                              np.int32(0))
     for total in round_totals(lo, hi):
         count = total - j0
         if count <= 0 or not len(listed):
@@ -225,7 +232,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
             t0 = time.perf_counter()
             kernel(queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride),
                    np.int32(rx), np.int32(ry), np.int32(rw), np.int32(W), np.int32(H), np.int32(mask),
-                   np.int32(j0), np.int32(count), np.int32(slots), list_buf, np.int32(n), out_buf,
+                   np.int32(j0), np.int32(count), np.int32(slots), list_buf, np.int32(n), *cone_args, out_buf,
                    *(dev.get(p, dummy) for p in _DATA))
             sum_kernel(queue, (-(-n // 64) * 64,), (64,), out_buf, list_buf, np.int32(n), np.int32(count),
                        np.int32(rb), dev.get("distance", dummy), np.int32("distance" in dev), acc_buf,
@@ -320,6 +327,21 @@ def _round_error(blocks: np.ndarray, lum: np.ndarray, lum2: np.ndarray, fresh: n
     if bad.any():
         err[bad] = error_estimate(lum[bad], lum2[bad], np.full(int(bad.sum()), total))
     return err
+
+
+def _tile_cones(rt, built, p_buf, dtype, W: int, H: int, region: tuple[int, int, int, int]):
+    """The cone reach of every image tile (CONE_TILE pixels) the region touches, on the device, and where
+    that grid starts and how wide it is (kernel ``clbox_tile_cones``: 0 where the view is not coned)."""
+    import pyopencl as cl
+
+    rx, ry, rw, rh = region
+    tw, th = CONE_TILE
+    tx0, ty0 = rx // tw, ry // th
+    ntx, nty = -(-(rx + rw) // tw) - tx0, -(-(ry + rh) // th) - ty0
+    buf = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, ntx * nty * np.dtype(dtype).itemsize)
+    rt.kernel(built, "clbox_tile_cones")(rt.queue, (ntx * nty,), (1,), p_buf, np.int32(W), np.int32(H),
+                                         np.int32(tx0), np.int32(ty0), np.int32(ntx), np.int32(ntx * nty), buf)
+    return buf, tx0, ty0, ntx
 
 
 def nested_points(renderer, scene, pixels: np.ndarray, count: int, nt: int = 1) -> np.ndarray:
