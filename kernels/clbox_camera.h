@@ -8,13 +8,12 @@
 /* A hash of a pixel's image coordinates to [0, 1) (Wang-style integer mixing; 24 bits, exact in float):
  * the per-pixel rotation of the lens samples, so neighbouring pixels decorrelate and a tile, a region or
  * a farm task gives the pixel the same samples as the whole frame. */
+/* The integer finaliser every hash of the kernels ends with (scalar or lane-wise words alike). */
+#define CLBOX_MIX32(h) ((h) ^= (h) >> 16, (h) *= 0x7feb352du, (h) ^= (h) >> 15, (h) *= 0x846ca68bu, (h) ^= (h) >> 16)
+
 CLBOX_FN real clbox_pixel_hash(uint x, uint y, uint salt) {
     uint h = x * 0x8da6b343u ^ y * 0xd8163841u ^ salt * 0xcb1ab31fu;
-    h ^= h >> 16;
-    h *= 0x7feb352du;
-    h ^= h >> 15;
-    h *= 0x846ca68bu;
-    h ^= h >> 16;
+    CLBOX_MIX32(h);
     return (real)(h >> 8) * (real)(1.0 / 16777216.0);
 }
 

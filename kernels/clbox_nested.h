@@ -78,11 +78,7 @@ CLBOX_FN lane_t clbox_unit24(ulane_t x) {
 /* A pixel's seed for one of its sequences (the 32-bit hash clbox_pixel_hash keeps 24 bits of). */
 CLBOX_FN ulane_t clbox_pixel_seed(ulane_t x, ulane_t y, uint salt) {
     ulane_t h = (x * 0x8da6b343u) ^ (y * 0xd8163841u) ^ (salt * 0xcb1ab31fu);
-    h ^= h >> 16;
-    h *= 0x7feb352du;
-    h ^= h >> 15;
-    h *= 0x846ca68bu;
-    h ^= h >> 16;
+    CLBOX_MIX32(h);
     return h;
 }
 
@@ -112,11 +108,7 @@ CLBOX_FN void clbox_nested_point(ulane_t j, int bits, const clbox_nested_seeds_t
 /* A scalar hash of two words (the mixing of clbox_pixel_seed). */
 CLBOX_FN uint clbox_hash2(uint a, uint b) {
     uint h = a * 0x8da6b343u ^ b * 0xd8163841u ^ 0x5bd1e995u;
-    h ^= h >> 16;
-    h *= 0x7feb352du;
-    h ^= h >> 15;
-    h *= 0x846ca68bu;
-    h ^= h >> 16;
+    CLBOX_MIX32(h);
     return h;
 }
 
