@@ -288,6 +288,21 @@ def test_tiled_still_equals_untiled(tmp_path, cluster):
         assert np.array_equal(a[name], b[name], equal_nan=True), name
 
 
+def test_an_adaptive_still_tiled_on_the_farm_equals_untiled(tmp_path, cluster):
+    """Adaptive sampling decides from a pixel and its first-round neighbours only (a tile samples a
+    one-pixel apron), so farm tasks give the whole frame's bits, the samples pass included."""
+    sets = ["render.width=40", "render.height=24", "render.noise=0.02", "render.max_samples=16"]
+    render_still(SCENE_3D, tmp_path / "whole.exr", overrides=sets, progress=False)
+    farm = render_still(SCENE_3D, tmp_path / "farm.exr", overrides=sets, progress=False, tiles=(3, 4),
+                        executor=cluster, chunk=2)
+    assert farm["tiles"] == 12
+    a, b = read_image(tmp_path / "whole.exr"), read_image(tmp_path / "farm.exr")
+    assert "samples" in a and a["samples"].max() > a["samples"].min()
+    assert set(a) == set(b)
+    for name in a:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
 def test_failed_tile_is_retried_and_reported(tmp_path, monkeypatch):
     sets = ["render.width=24", "render.height=16"]
     monkeypatch.setenv("CLBOX_FARM_FAULT", "raise:1:1;raise:3")
