@@ -113,17 +113,27 @@ def quality_rows(r: Renderer, name: str, size, ref_aa: int, repeats: int, cache:
     return out
 
 
+def _bracket(rows: list[dict], rmse: float, log: bool):
+    """The adaptive rows (noisiest first) and, for the first two that bracket ``rmse``, them and where
+    ``rmse`` lies between them (0..1, on log RMSE if ``log``), or None."""
+    f = math.log if log else float
+    ad = sorted((r for r in rows if r["mode"].startswith("noise")), key=lambda r: r["rmse"], reverse=True)
+    for a, b in zip(ad, ad[1:]):
+        if a["rmse"] >= rmse >= b["rmse"]:
+            return ad, (a, b, (f(a["rmse"]) - f(rmse)) / max(f(a["rmse"]) - f(b["rmse"]), 1e-12))
+    return ad, None
+
+
 def match(rows: list[dict], grid: str = "aa 3") -> dict:
     """The adaptive time at the RMSE of the fixed grid ``grid`` (log-log interpolation between the two
     noise levels that bracket it) over the grid's time."""
     g = next(r for r in rows if r["mode"] == grid)
-    ad = sorted((r for r in rows if r["mode"].startswith("noise")), key=lambda r: r["rmse"], reverse=True)
-    for a, b in zip(ad, ad[1:]):
-        if a["rmse"] >= g["rmse"] >= b["rmse"]:
-            u = (math.log(a["rmse"]) - math.log(g["rmse"])) / max(math.log(a["rmse"]) - math.log(b["rmse"]), 1e-12)
-            t = math.exp(math.log(a["seconds"]) + u * (math.log(b["seconds"]) - math.log(a["seconds"])))
-            spp = a["spp"] + u * (b["spp"] - a["spp"])
-            return {"seconds": t, "fraction": t / g["seconds"], "grid_seconds": g["seconds"], "spp": spp}
+    ad, found = _bracket(rows, g["rmse"], log=True)
+    if found:
+        a, b, u = found
+        t = math.exp(math.log(a["seconds"]) + u * (math.log(b["seconds"]) - math.log(a["seconds"])))
+        spp = a["spp"] + u * (b["spp"] - a["spp"])
+        return {"seconds": t, "fraction": t / g["seconds"], "grid_seconds": g["seconds"], "spp": spp}
     if ad and ad[0]["rmse"] <= g["rmse"]:  # even the loosest level beats the grid: a bound
         return {"seconds": ad[0]["seconds"], "fraction": ad[0]["seconds"] / g["seconds"],
                 "grid_seconds": g["seconds"], "spp": ad[0]["spp"],
@@ -225,14 +235,10 @@ def flicker(r: Renderer, frames: int, size, ref_aa: int, noise_levels=(0.08, 0.0
         rows.append({"mode": mode, "flicker": motion(imgs) - ref_motion, "rmse": e})
     out = {"size": f"{size[0]}x{size[1]}", "frames": frames, "reference_samples": ref_aa ** 2,
            "reference_motion": ref_motion, "rows": rows}
-    ad = sorted((x for x in rows if x["mode"].startswith("noise")), key=lambda x: x["rmse"], reverse=True)
     for grid in ("aa 3", "aa 4"):
         g = next(x for x in rows if x["mode"] == grid)
-        at = None
-        for a, b in zip(ad, ad[1:]):
-            if a["rmse"] >= g["rmse"] >= b["rmse"]:
-                u = (a["rmse"] - g["rmse"]) / max(a["rmse"] - b["rmse"], 1e-12)
-                at = a["flicker"] + u * (b["flicker"] - a["flicker"])
+        _, found = _bracket(rows, g["rmse"], log=False)
+        at = None if found is None else found[0]["flicker"] + found[2] * (found[1]["flicker"] - found[0]["flicker"])
         out[f"at_{grid.replace(' ', '')}"] = {"grid": g["flicker"], "adaptive": at}
     return out
 
