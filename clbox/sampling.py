@@ -10,10 +10,13 @@ from .dsl import CheckedShape
 from .runtime import get_runtime
 
 
-def shape_source(checked: CheckedShape):
-    """The sampler program for one shape: its C source and slot layout."""
-    prog = emit_shapes({"main": checked}, checked.dim)
+def shape_source(checked: CheckedShape, gradients: bool = False):
+    """The sampler program for one shape: its C source and slot layout (gradients: with the shape's
+    derivative rules, ``clbox_sample_grad``)."""
+    prog = emit_shapes({"main": checked}, checked.dim, gradients=gradients)
     defines = {"CLBOX_GAUGE_MAIN": 1} if "main" in prog.gauges else {}
+    if gradients:
+        defines["CLBOX_GRAD_MAIN"] = 1
     return assemble(checked.dim, prog.source, "sample_rho.cl", defines), prog
 
 
@@ -38,7 +41,17 @@ def device_gauge2(checked: CheckedShape, points: np.ndarray, params: Mapping[str
     return _sample(checked, built, points, params, double, device, "clbox_sample_gauge2")
 
 
-def _sample(checked: CheckedShape, built, rows: np.ndarray, params, double: bool, device, name: str) -> np.ndarray:
+def device_gradient(checked: CheckedShape, points: np.ndarray, params: Mapping[str, float] | None = None,
+                    *, double: bool = False, device: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(rho (N,), grad rho (N, dim)) at each row of points (N, dim), by the shape's compiled derivative
+    rules (``Primitive.grad``): the gradient ``render.fudge = "auto"`` folds dr by."""
+    out = _sample(checked, shape_source(checked, gradients=True), points, params, double, device,
+                  "clbox_sample_grad", width=checked.dim + 1)
+    return out[:, 0], out[:, 1:]
+
+
+def _sample(checked: CheckedShape, built, rows: np.ndarray, params, double: bool, device, name: str,
+            width: int = 1) -> np.ndarray:
     """Run kernel ``name`` of the sampler program ``built`` (shape_source's) on the rows."""
     import pyopencl as cl
 
@@ -53,11 +66,11 @@ def _sample(checked: CheckedShape, built, rows: np.ndarray, params, double: bool
     mf = cl.mem_flags
     d_buf = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=dirs)
     p_buf = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=slots)
-    out = np.empty(n, dtype=dtype)
+    out = np.empty(n * width, dtype=dtype)
     o_buf = cl.Buffer(rt.context, mf.WRITE_ONLY, out.nbytes)
     kernel(rt.queue, (max(n, 1),), None, d_buf, o_buf, p_buf, np.int32(n))
     cl.enqueue_copy(rt.queue, out, o_buf)
-    return out
+    return out if width == 1 else out.reshape(n, width)
 
 
 def random_directions(count: int, dim: int, seed: int = 0) -> np.ndarray:

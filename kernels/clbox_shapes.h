@@ -28,4 +28,26 @@ CLBOX_FN lane_t clbox_guard(lane_t r) {
 
 /* Polar angle in [-pi, pi]; atan2(0, 0) is defined as 0 in OpenCL C. */
 CLBOX_FN lane_t clbox_angle2(lane_t y, lane_t x) { return L_ATAN2(y, x); }
+
+/* ---- gradients of radial functions (the shape's gradient from the compiler: render.fudge = "auto") ----
+ * A generated clbox_d<N>(q, P, &g) returns rho(q) and sets g to grad rho at q. rho is 0-homogeneous,
+ * so g is tangent to the sphere through q and scales as 1/|q|. */
+CLBOX_FN lane_t clbox_sgn(lane_t x) { return L_SEL(x < (real)0, L(-1), L(1)); }
+#define E_(c) clbox_sgn(a.c)
+CLBOX_FN vec_t v_sgn(vec_t a) CLBOX_VMAP(E_)
+#undef E_
+
+/* grad rho for rho = k |q| / G(q), G positively homogeneous of degree 1 with gradient dG (the gauge form
+ * of the norm shapes): rho (q / |q|^2 - dG / G). */
+CLBOX_FN vec_t clbox_rgrad(vec_t q, lane_t rho, lane_t G, vec_t dG) {
+    return v_muls(v_sub(v_divs(q, v_dot(q, q)), v_divs(dG, G)), rho);
+}
+
+#if CLBOX_DIM == 2
+/* grad atan2(q.y, q.x) = (-y, x) / (x^2 + y^2): the polar shapes' chain rule. */
+CLBOX_FN vec_t clbox_dangle(vec_t q) {
+    lane_t n2 = v_dot(q, q);
+    return v_make(-q.y / n2, q.x / n2);
+}
+#endif
 #endif

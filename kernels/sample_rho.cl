@@ -32,3 +32,25 @@ __kernel void clbox_sample_gauge2(__global const real *restrict pts, __global re
     out[i] = L_LANE(clbox_gauge2_main(clbox_row(pts, i), P), 0);
 }
 #endif
+
+#ifdef CLBOX_GRAD_MAIN
+/* The shape's radius and its gradient by the derivative rules (clbox_drho_main) at points: out holds
+ * DIM + 1 reals a row, rho then grad rho. */
+__kernel void clbox_sample_grad(__global const real *restrict pts, __global real *restrict out,
+                                __global const real *restrict P, const int n) {
+    int i = get_global_id(0);
+    if (i >= n) return;
+    vec_t g;
+    const lane_t r = clbox_drho_main(clbox_row(pts, i), P, &g);
+    __global real *o = out + i * (CLBOX_DIM + 1);
+    o[0] = L_LANE(r, 0);
+    o[1] = L_LANE(g.x, 0);
+    o[2] = L_LANE(g.y, 0);
+#if CLBOX_DIM >= 3
+    o[3] = L_LANE(g.z, 0);
+#endif
+#if CLBOX_DIM == 4
+    o[4] = L_LANE(g.w, 0);
+#endif
+}
+#endif

@@ -28,6 +28,7 @@ from ..ir.funcs import FUNCS
 from ..ir.funcs import R as _RAD  # the DSL's trigonometry takes degrees
 from ..shapes import registry
 from ..span import Source
+from .derivative import formula_gradient
 
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9_./-]")
 
@@ -164,6 +165,7 @@ class ShapeProgram:
     entries: dict[str, str]
     gauges: dict[str, str] = field(default_factory=dict)  # name -> clbox_gauge2_<name>, where emitted
     constant: frozenset[str] = frozenset()  # the shapes whose radius is the same in every direction
+    grads: dict[str, str] = field(default_factory=dict)  # name -> clbox_drho_<name>, where asked for
 
     @property
     def params(self) -> set[str]:
@@ -171,15 +173,17 @@ class ShapeProgram:
 
 
 class _Emitter:
-    def __init__(self, dim: int, layout: SlotLayout):
+    def __init__(self, dim: int, layout: SlotLayout, gradients: bool = False):
         self.dim = dim
         self.vec = "vec_t"
         self.layout = layout
         self.out: list[str] = []
         self.count = 0
+        self.gradients = gradients
 
-    def node(self, node: ir.Shape, source: Source) -> tuple[str, str | None]:
-        """The node's radius function and, where it and every child have one, its squared gauge."""
+    def node(self, node: ir.Shape, source: Source) -> tuple[str, str | None, str | None]:
+        """The node's radius function and, where it and every child have one, its squared gauge and
+        (when gradients are asked for) its derivative rule's function."""
         kids = [self.node(c, source) for c in node.children]
         prim = registry.REGISTRY[node.kind]
         n = self.count
@@ -194,14 +198,22 @@ class _Emitter:
         self.layout.entries.append(_SlotEntry(offset, node, prim, source, leaves))
         line = node.span.line + source.line_offset if node.span else 1
         where = f"#line {line} \"{_SAFE_NAME.sub('_', source.name) or 'expr'}\"\n"
-        body = prim.emit(_Ctx(self.dim, self.vec, offset, [k[0] for k in kids], node, leaves))
+        ctx = _Ctx(self.dim, self.vec, offset, [k[0] for k in kids], node, leaves, [k[2] or "" for k in kids])
+        body = prim.emit(ctx)
         self.out.append(f"{where}CLBOX_FN lane_t clbox_s{n}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
         gauge = None
         if prim.gauge2 is not None and all(k[1] for k in kids):
             body = prim.gauge2(_Ctx(self.dim, self.vec, offset, [k[1] or "" for k in kids], node, leaves))
             gauge = f"clbox_g{n}"
             self.out.append(f"{where}CLBOX_FN lane_t {gauge}(vec_t q, __global const real *restrict P) {{ {body} }}\n")
-        return f"clbox_s{n}", gauge
+        grad = None
+        if self.gradients:
+            if prim.grad is None or not all(k[2] for k in kids):
+                raise ValueError(f"{prim.name} has no derivative rule")
+            grad = f"clbox_d{n}"
+            self.out.append(f"{where}CLBOX_FN lane_t {grad}(vec_t q, __global const real *restrict P, vec_t *g) "
+                            f"{{ {prim.grad(ctx)} }}\n")
+        return f"clbox_s{n}", gauge, grad
 
 
 def _radius_varies(node: ir.Shape) -> bool:
@@ -263,6 +275,7 @@ class _Ctx:
     kids: list[str]
     node: ir.Shape
     leaves: list
+    dkids: list[str] = field(default_factory=list)  # the children's derivative-rule functions
 
     def slot(self, i: int) -> str:
         return f"P[{self.base + int(i)}]"
@@ -276,6 +289,13 @@ class _Ctx:
 
     def children(self) -> int:
         return len(self.kids)
+
+    def dchild(self, j: int, q: str, g: str) -> str:
+        return f"{self.dkids[j]}({q}, P, &{g})"
+
+    def formula_grad(self, q: str = "q") -> tuple[str, str, str]:
+        """The gauge formula and its gradient by forward-mode differentiation (codegen.derivative)."""
+        return formula_gradient(self.node.args[0], self.dim, lambda i: self.slot(i), q)
 
     def formula(self, q: str = "q") -> str:
         """The gauge formula as one lane expression. Subtrees more than ``_HOIST`` levels high become
@@ -316,31 +336,45 @@ class _Ctx:
         return "({ " + " ".join(temps) + f" {text}; }})"
 
 
-def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout | None = None) -> ShapeProgram:
+def emit_shapes(shapes: Mapping[str, CheckedShape], dim: int, layout: SlotLayout | None = None,
+                gradients: bool = False) -> ShapeProgram:
     """C functions ``clbox_rho_<name>(vec_t q, P)`` for each named shape, guarded against q = 0
     and non-finite results, plus the slot layout (appended to the engine's reserved one); and
     ``clbox_gauge2_<name>(vec_t q, P)`` (the squared gauge, ``Primitive.gauge2``) for the shapes
-    whose every node has one and whose radius varies with the direction."""
+    whose every node has one and whose radius varies with the direction. gradients: also
+    ``clbox_drho_<name>(vec_t q, P, vec_t *g)``, the radius and its gradient at q (the derivative rules,
+    ``Primitive.grad``; 0 at the zero vector, where no direction exists)."""
     layout = layout or SlotLayout()
     layout.dim = dim
-    em = _Emitter(dim, layout)
+    em = _Emitter(dim, layout, gradients)
     entries: dict[str, str] = {}
     gauges: dict[str, str] = {}
+    grads: dict[str, str] = {}
     varies = {name: _radius_varies(checked.shape) for name, checked in shapes.items()}
     for name, checked in shapes.items():
         if not name.isidentifier():
             raise ValueError(f"bad entry name {name!r}")
         if checked.dim != dim:
             raise ValueError(f"shape {name} was checked for {checked.dim}D, not {dim}D")
-        root, gauge = em.node(checked.shape, checked.source)
+        root, gauge, droot = em.node(checked.shape, checked.source)
         entry = f"clbox_rho_{name}"
         em.out.append(f"CLBOX_FN lane_t {entry}(vec_t q, __global const real *restrict P) "
                       f"{{ return clbox_guard({root}(clbox_unitize(q), P)); }}\n")
         entries[name] = entry
+        if droot:
+            grads[name] = f"clbox_drho_{name}"
+            # the gradient at q from the one at the point the radius is read at (q / m where
+            # clbox_unitize rescales by its largest component m)
+            em.out.append(
+                f"CLBOX_FN lane_t {grads[name]}(vec_t q, __global const real *restrict P, vec_t *g) {{ "
+                f"vec_t u = clbox_unitize(q); vec_t gu; const lane_t r = {droot}(u, P, &gu); "
+                f"const mask_t ok = (r > (real)REAL_TINY) & (r < (real)REAL_MAX) & (clbox_linf(q) > (real)REAL_TINY); "
+                f"const lane_t back = L_SEL(ok, clbox_linf(u) / clbox_linf(q), L(0)); "
+                f"*g = v_muls(gu, back); return clbox_guard(r); }}\n")
         if gauge and varies[name]:
             gauges[name] = f"clbox_gauge2_{name}"
             em.out.append(f"CLBOX_FN lane_t {gauges[name]}(vec_t q, __global const real *restrict P) "
                           f"{{ return {gauge}(q, P); }}\n")
     code = "".join(em.out)
     code += "#line 1 \"clbox-kernel\"\n"
-    return ShapeProgram(code, layout, entries, gauges, frozenset(n for n, v in varies.items() if not v))
+    return ShapeProgram(code, layout, entries, gauges, frozenset(n for n, v in varies.items() if not v), grads)

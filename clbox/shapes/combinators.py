@@ -17,6 +17,18 @@ def _fold(fn: str, c) -> str:
     return body + " return r;"
 
 
+def _fold_grad(op: str):
+    """The active branch's radius and gradient: union takes the largest radius (op ">"), intersect the
+    smallest ("<"); on a tie the first child's (a kink, where either is a one-sided gradient)."""
+    def emit(c) -> str:
+        body = f"vec_t g0; lane_t r = {c.dchild(0, 'q', 'g0')};"
+        for j in range(1, c.children()):
+            body += (f" {{ vec_t gj; const lane_t rj = {c.dchild(j, 'q', 'gj')}; const mask_t m_ = rj {op} r;"
+                     f" r = L_SEL(m_, rj, r); g0 = v_sel(m_, gj, g0); }}")
+        return body + " *g = g0; return r;"
+    return emit
+
+
 def _fold_ref(np_fn):
     def ref(q, v, kids, dim, **_):
         out = kids[0](q)
@@ -30,6 +42,7 @@ register(Primitive(
     name="union", params=[_SHAPES], category="combinator",
     emit=lambda c: _fold("L_MAX", c), reference=_fold_ref(np.maximum),
     gauge2=lambda c: _fold("L_MIN", c),  # the largest radius is the smallest gauge
+    grad=_fold_grad(">"),
     doc="union of star shapes: the largest radius in each direction (also written a | b)",
 ))
 
@@ -37,6 +50,7 @@ register(Primitive(
     name="intersect", params=[_SHAPES], category="combinator",
     emit=lambda c: _fold("L_MIN", c), reference=_fold_ref(np.minimum),
     gauge2=lambda c: _fold("L_MAX", c),
+    grad=_fold_grad("<"),
     doc="intersection of star shapes: the smallest radius in each direction (also written a & b)",
 ))
 
@@ -46,6 +60,9 @@ register(Primitive(
             ParamSpec("t", default=0.5, lo=0.0, hi=1.0, doc="0 gives a, 1 gives b")],
     category="combinator",
     emit=lambda c: f"return L_MIX({c.child(0)}, {c.child(1)}, {c.slot(0)});",
+    grad=lambda c: (f"vec_t ga, gb; const lane_t a = {c.dchild(0, 'q', 'ga')}; "
+                    f"const lane_t b = {c.dchild(1, 'q', 'gb')}; "
+                    f"*g = v_fmas(v_sub(gb, ga), L({c.slot(0)}), ga); return L_MIX(a, b, {c.slot(0)});"),
     reference=lambda q, v, kids, dim, **_: kids[0](q) * (1 - v[0]) + kids[1](q) * v[0],
     doc="linear blend of the radii of a and b (the paper's sphere/cube blend)",
 ))
@@ -56,6 +73,8 @@ register(Primitive(
     category="transform",
     emit=lambda c: f"return {c.slot(0)} * {c.child(0)};",
     gauge2=lambda c: f"return {c.child(0)} * {inv2(c.slot(0))};",
+    grad=lambda c: (f"vec_t gs; const lane_t r = {c.slot(0)} * {c.dchild(0, 'q', 'gs')}; "
+                    f"*g = v_muls(gs, L({c.slot(0)})); return r;"),
     reference=lambda q, v, kids, dim, **_: v[0] * kids[0](q),
     doc="the shape s enlarged by the factor k about its centre",
 ))
@@ -93,6 +112,15 @@ def _rotate_emit(c) -> str:
     return f"vec_t r = v_make({', '.join(rows)}); return {c.child(0, 'r')};"
 
 
+def _rotate_grad(c) -> str:
+    """rho(M q) has the gradient M^T (grad rho)(M q)."""
+    comps = "xyzw"[:c.dim]
+    rows = [" + ".join(f"{c.slot(i * c.dim + j)} * q.{comps[j]}" for j in range(c.dim)) for i in range(c.dim)]
+    back = [" + ".join(f"{c.slot(i * c.dim + j)} * gr.{comps[i]}" for i in range(c.dim)) for j in range(c.dim)]
+    return (f"vec_t r = v_make({', '.join(rows)}); vec_t gr; const lane_t v = {c.dchild(0, 'r', 'gr')}; "
+            f"*g = v_make({', '.join(back)}); return v;")
+
+
 def _rotate_ref(q, v, kids, dim, **_):
     # Independent of rotation_matrix: rotate the points plane by plane.
     p = q.copy()
@@ -106,7 +134,7 @@ def _rotate_ref(q, v, kids, dim, **_):
 
 register(Primitive(
     name="rotate", params=_rotate_params, category="transform",
-    emit=_rotate_emit, reference=_rotate_ref, gauge2=_rotate_emit,
+    emit=_rotate_emit, reference=_rotate_ref, gauge2=_rotate_emit, grad=_rotate_grad,
     pack=lambda dim, v: rotation_matrix(dim, v).reshape(-1).tolist(),
     nslots=lambda dim: dim * dim,
     doc="the shape s evaluated at the rotated point, exactly as the reference shaders do: "

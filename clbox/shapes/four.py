@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 
 from .planar import SIZE
-from .registry import ParamSpec, Primitive, inv, norm, register, squared
+from .registry import ParamSpec, Primitive, argmax_terms, inv, linf_terms, norm, radial_grad, register, squared
 
 FOUR_D = frozenset({4})
 
@@ -33,6 +33,8 @@ register(Primitive(
     # The tesseract |x_i| <= h intersected with the 16-cell L1 <= 2h.
     emit=lambda c: f"return {c.slot(0)} * v_len(q) / L_MAX(clbox_linf(q), (real)0.5 * clbox_l1(q));",
     gauge2=lambda c: squared(f"L_MAX(clbox_linf(q), (real)0.5 * clbox_l1(q)) * {inv(c.slot(0))}"),
+    grad=lambda c: (argmax_terms([*linf_terms(4), ("(real)0.5 * clbox_l1(q)", "v_muls(v_sgn(q), L(0.5))")])
+                    + radial_grad(c.slot(0), "d", "gd")),
     reference=_cell24_ref,
     doc="the 24-cell with inradius h: the tesseract of half-side h cut by the 16-cell L1 <= 2h, with its "
         "24 vertices at the permutations of (+-h, +-h, 0, 0) (circumradius h*sqrt(2))",

@@ -90,6 +90,10 @@ class EmitContext(Protocol):
     # (in a gauge2 emitter: the squared gauge of child j at point q)
     def children(self) -> int: ...
     def formula(self, q: str = "q") -> str: ...  # gauge: C expression of the formula at point q
+    # gradient emitters only: a call returning child j's radius at point q and setting the vec_t
+    # variable g (declared by the caller) to its gradient there
+    def dchild(self, j: int, q: str, g: str) -> str: ...
+    def formula_grad(self, q: str = "q") -> tuple[str, str, str]: ...  # gauge: (statements, value, gradient)
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,14 @@ class Primitive:
     ``gauge2`` (optional) returns the same shape as its squared gauge g(q)^2, g = |q| / rho(q), for any
     point q (not made unit): the fold needs only I^2/|q|^2 = 1/g^2 and the test |q| < I, i.e. g^2 < 1,
     and for the norm shapes (cube: g = max|q_i|/h) that is a few min/max and one multiply where the
-    radius form needs |q| (a square root) and a division, both on the fold loop's critical path."""
+    radius form needs |q| (a square root) and a division, both on the fold loop's critical path.
+
+    ``grad`` (the derivative rule) returns C statements that ``return`` rho(q), as ``emit`` does, and
+    set ``*g`` to the gradient of rho at q (a ``vec_t``): rho is 0-homogeneous, so the gradient is
+    tangent to the sphere. Combinators take their active branch's gradient (``ctx.dchild``). The
+    renderer's ``fudge = "auto"`` folds dr by the true stretch this gradient gives
+    (docs/distance-estimate.md); tests/test_shape_gradient.py holds every rule to finite differences
+    of ``reference``."""
 
     name: str
     params: Callable[[int], Sequence[ParamSpec]] | Sequence[ParamSpec]
@@ -114,6 +125,7 @@ class Primitive:
     category: str = "primitive"  # primitive | combinator | transform
     aliases: dict[str, Set[int]] = field(default_factory=dict)  # name -> dims it is valid in
     gauge2: Callable[[EmitContext], str] | None = None  # C statements returning g(q)^2 (see above)
+    grad: Callable[[EmitContext], str] | None = None  # C statements returning rho, setting *g (see above)
 
     def params_for(self, dim: int) -> tuple[ParamSpec, ...]:
         return tuple(self.params(dim) if callable(self.params) else self.params)
@@ -174,6 +186,39 @@ def inv2(slot: str) -> str:
 def squared(expr: str) -> str:
     """C statements returning the square of a gauge expression."""
     return f"lane_t g = {expr}; return g * g;"
+
+
+def argmax_terms(terms: Sequence[tuple[str, str]], out: str = "d", grad: str = "gd") -> str:
+    """C statements declaring ``lane_t out`` = the largest of the terms' values and ``vec_t grad`` = the
+    gradient of the first term that attains it: the derivative rule of a max (an edge or corner of a
+    polytope is a kink; either face's gradient is a one-sided one). terms: (value, gradient) C texts."""
+    body = f"lane_t {out} = {terms[0][0]}; vec_t {grad} = {terms[0][1]}; "
+    for value, gradient in terms[1:]:
+        body += (f"{{ const lane_t t_ = {value}; const mask_t m_ = t_ > {out}; "
+                 f"{out} = L_SEL(m_, t_, {out}); {grad} = v_sel(m_, {gradient}, {grad}); }} ")
+    return body
+
+
+def axis_vec(dim: int, i: int, expr: str) -> str:
+    """The vec_t with ``expr`` in component i and zeros elsewhere."""
+    return "v_make(" + ", ".join(expr if j == i else "L(0)" for j in range(dim)) + ")"
+
+
+def linf_terms(dim: int, scales: Sequence[str] | None = None) -> list[tuple[str, str]]:
+    """(|q_i| / a_i, its gradient) per axis for ``argmax_terms``: the cube's and the box's gauge.
+    scales: C texts of the lanes 1 / a_i (None: 1)."""
+    comps = "xyzw"[:dim]
+    out = []
+    for i, ax in enumerate(comps):
+        k = f" * {scales[i]}" if scales else ""
+        out.append((f"L_ABS(q.{ax}){k}", axis_vec(dim, i, f"clbox_sgn(q.{ax}){k}")))
+    return out
+
+
+def radial_grad(k: str, gauge: str, gauge_grad: str) -> str:
+    """C statements of the derivative rule for rho = k |q| / G (G = ``gauge``, its gradient
+    ``gauge_grad``, both already declared): the form of every norm shape."""
+    return f"lane_t rho_ = {k} * v_len(q) / {gauge}; *g = clbox_rgrad(q, rho_, {gauge}, {gauge_grad}); return rho_;"
 
 
 def all_names() -> list[str]:

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .planar import EXPONENT, SIZE, gielis_log_c, gielis_ref, lit
-from .registry import ParamSpec, Primitive, inv, norm, register, squared
+from .planar import EXPONENT, SIZE, axes_grad, gielis_dlog_c, gielis_log_c, gielis_ref, lit
+from .registry import ParamSpec, Primitive, argmax_terms, inv, linf_terms, norm, radial_grad, register, squared
 
 THREE_D = frozenset({3})
 PHI = (1.0 + math.sqrt(5.0)) / 2.0
@@ -62,6 +62,18 @@ def _normals_gauge2(normals, paired: bool):
     def emit(c) -> str:
         body = radius(c)
         return body[:body.rindex("return")] + squared(f"d * {inv(c.slot(0))}")
+    return emit
+
+
+def _normals_grad(normals, paired: bool):
+    """The face with the largest q . n gives the gradient n / d of the gauge's max (sgn(q . n) n paired)."""
+    def emit(c) -> str:
+        terms = []
+        for n in normals:
+            dot = " + ".join(f"q.{axis} * {lit(x)}" for axis, x in zip("xyz", n) if x != 0.0)
+            vec = f"v_make({', '.join(f'L({lit(x)})' for x in n)})"
+            terms.append((f"L_ABS({dot})", f"v_muls({vec}, clbox_sgn({dot}))") if paired else (f"({dot})", vec))
+        return argmax_terms(terms) + radial_grad(c.slot(0), "d", "gd")
     return emit
 
 
@@ -124,6 +136,8 @@ register(Primitive(
                     f"return v_len(q) / v_hmax(d);"),
     gauge2=lambda c: squared(f"v_hmax(v_mul(v_abs(q), v_make({inv(c.slot(0))}, {inv(c.slot(1))}, "
                              f"{inv(c.slot(2))})))"),
+    grad=lambda c: (argmax_terms(linf_terms(3, [inv(c.slot(i)) for i in range(3)]))
+                    + radial_grad("L(1)", "d", "gd")),
     reference=_box_ref,
     doc="axis-aligned box with half-extents a, b, c along x, y, z (box(h, h, h) is cube(h))",
 ))
@@ -144,6 +158,7 @@ register(Primitive(
                     f"return v_len(q) / v_len(w);"),
     gauge2=lambda c: (f"vec_t w = v_mul(q, v_make({inv(c.slot(0))}, {inv(c.slot(1))}, {inv(c.slot(2))})); "
                       f"return v_dot(w, w);"),
+    grad=lambda c: axes_grad(c, 3),
     reference=_ellipsoid_ref,
     doc="ellipsoid (x/a)^2 + (y/b)^2 + (z/c)^2 = 1 with semi-axes a, b, c along x, y, z",
 ))
@@ -159,6 +174,8 @@ register(Primitive(
     # max |q . (+-1, +-1, +-1)/sqrt3| = L1(q)/sqrt3: the reference's octahedron, L1 <= sqrt3 h.
     emit=lambda c: f"return {lit(SQRT3)} * {c.slot(0)} * v_len(q) / clbox_l1(q);",
     gauge2=lambda c: squared(f"clbox_l1(q) * L((real)1 / ({lit(SQRT3)} * {c.slot(0)}))"),
+    grad=lambda c: ("lane_t d = clbox_l1(q); vec_t gd = v_sgn(q); "
+                    + radial_grad(f"{lit(SQRT3)} * {c.slot(0)}", "d", "gd")),
     reference=_polytope_ref("octahedron"),
     doc="regular octahedron with inradius h (the reference's platonic octahedron): vertices on the axes "
         "at sqrt(3)*h, i.e. |x| + |y| + |z| <= sqrt(3)*h",
@@ -168,6 +185,7 @@ register(Primitive(
     name="tetrahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["tetrahedron"], paired=False),
     gauge2=_normals_gauge2(C_NORMALS["tetrahedron"], paired=False),
+    grad=_normals_grad(C_NORMALS["tetrahedron"], paired=False),
     reference=_polytope_ref("tetrahedron"),
     doc="regular tetrahedron with inradius h: face normals (1,1,1), (1,-1,-1), (-1,1,-1), (-1,-1,1) "
         "over sqrt(3); vertices at 3h opposite them",
@@ -177,6 +195,7 @@ register(Primitive(
     name="dodecahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["dodecahedron"], paired=True),
     gauge2=_normals_gauge2(C_NORMALS["dodecahedron"], paired=True),
+    grad=_normals_grad(C_NORMALS["dodecahedron"], paired=True),
     reference=_polytope_ref("dodecahedron"),
     doc="regular dodecahedron with inradius h: 12 faces with normals along (0, +-1, +-phi) and its "
         "cyclic permutations (phi the golden ratio)",
@@ -186,6 +205,7 @@ register(Primitive(
     name="icosahedron", dims=THREE_D, params=_H,
     emit=_normals_emit(C_NORMALS["icosahedron"], paired=True),
     gauge2=_normals_gauge2(C_NORMALS["icosahedron"], paired=True),
+    grad=_normals_grad(C_NORMALS["icosahedron"], paired=True),
     reference=_polytope_ref("icosahedron"),
     doc="regular icosahedron with inradius h: 20 faces with normals along (+-1, +-1, +-1) and "
         "(0, +-1/phi, +-phi) with its cyclic permutations",
@@ -221,6 +241,27 @@ def _ss3_emit(c) -> str:
         + "lane_t cm = r1 * L_COS(mu); lane_t sm = L_SIN(mu); "
         f"return {s} * r2 * L_SQRT(cm * cm + sm * sm);"
     )
+
+
+def _ss3_grad(c) -> str:
+    """ln rho = ln s + ln r2(mu) + ln(r1(lam)^2 cos^2 mu + sin^2 mu) / 2, by the chain rule through the
+    two angles: grad lam = (-y, x, 0) / (x^2 + y^2), grad mu = (z x / rxy, z y / rxy, -rxy) / |q|^2
+    (0 at the poles, where the longitude has no gradient)."""
+    s, m1, n1, n2, n3, m2, n4, n5, n6, th, ph = (c.slot(i) for i in range(11))
+    radius = _ss3_emit(c)
+    head = radius[:radius.rindex("return")]
+    return (head
+            + gielis_dlog_c("x1", n1, n2, n3, "r1") + " " + gielis_dlog_c("x2", n4, n5, n6, "r2") + " "
+            + "lane_t cmu = L_COS(mu); lane_t Q = cm * cm + sm * sm; "
+            f"lane_t dlam = r1_d * {m1} * (real)0.25 * cm * cm / Q; "
+            f"lane_t dmu = r2_d * {m2} * (real)0.25 + cmu * sm * ((real)1 - r1 * r1) / Q; "
+            "lane_t n2 = v_dot(q, q); lane_t p2 = q.x * q.x + q.y * q.y; lane_t pr = L_SQRT(p2); "
+            "mask_t off_ = p2 > (real)REAL_TINY * n2; lane_t ip2 = L_SEL(off_, (real)1 / p2, L(0)); "
+            "lane_t zr = L_SEL(off_, q.z / pr, L(0)); "
+            "vec_t gl = v_make(-q.y * ip2, q.x * ip2, L(0)); "
+            "vec_t gm = v_divs(v_make(zr * q.x, zr * q.y, -pr), n2); "
+            f"lane_t rho_ = {s} * r2 * L_SQRT(Q); "
+            "*g = v_muls(v_add(v_muls(gl, dlam), v_muls(gm, dmu)), rho_); return rho_;")
 
 
 def _ss3_ref(q, v, kids, dim, **_):
@@ -259,7 +300,7 @@ register(Primitive(
             ParamSpec("n6", default=1.0, **EXPONENT, doc="latitude sin exponent"),
             ParamSpec("theta", default=0.0, **_ANGLE, doc="latitude offset, degrees (ThetaPiOffset)"),
             ParamSpec("phi", default=0.0, **_ANGLE, doc="longitude offset, degrees (PhiPiOffset)")],
-    emit=_ss3_emit, reference=_ss3_ref, pack=_ss3_pack, nslots=lambda dim: 11,
+    emit=_ss3_emit, reference=_ss3_ref, pack=_ss3_pack, nslots=lambda dim: 11, grad=_ss3_grad,
     doc="the paper's 3D Gielis supershape, exactly as its reference shader computes |I| (the spherical "
         "product of two supercircles r1(longitude; m1, n1..n3) and r2(latitude; m2, n4..n6), size s, at "
         "the parametric angles, not the true ray hit); theta/phi offsets in degrees (0 matches the "
