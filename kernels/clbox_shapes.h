@@ -29,7 +29,7 @@ CLBOX_FN lane_t clbox_guard(lane_t r) {
 /* Polar angle in [-pi, pi]; atan2(0, 0) is defined as 0 in OpenCL C. */
 CLBOX_FN lane_t clbox_angle2(lane_t y, lane_t x) { return L_ATAN2(y, x); }
 
-/* ---- gradients of radial functions (the shape's gradient from the compiler: render.fudge = "auto") ----
+/* ---- gradients of radial functions (the shape's gradient from the compiler: render.de = "stretch") ----
  * A generated clbox_d<N>(q, P, &g) returns rho(q) and sets g to grad rho at q. rho is 0-homogeneous,
  * so g is tangent to the sphere through q and scales as 1/|q|. */
 CLBOX_FN lane_t clbox_sgn(lane_t x) { return L_SEL(x < (real)0, L(-1), L(1)); }

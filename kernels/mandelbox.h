@@ -210,7 +210,51 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
 #define clbox_norm2_tiny(q) ((((q).x * (q).x + ((q).y * (q).y + (real)REAL_TINY)) + (q).z * (q).z) + (q).w * (q).w)
 #endif
 
-#ifndef CLBOX_FORMULA
+#if !defined(CLBOX_FORMULA) && defined(CLBOX_DE_STRETCH)
+/* render.de = "stretch": the shape fold moves p exactly as below, but *dr takes the fold's true stretch,
+ * the largest singular value of its Jacobian (docs/distance-estimate.md), from the shapes' gradients
+ * (clbox_drho_*, the compiler's derivative rules): inside the inversion shape (I^2 / r^2)(k + sqrt(1 + k^2)),
+ * k = |grad_S ln I| = |grad I(q)| |q| / I; inside the min shape, ratio mode, h (k_h + sqrt(k_h^2 + 4)) / 2
+ * with h = I^2 / K^2 and k_h = 2 |grad_S ln I - grad_S ln K| (the two shapes about one centre; apart, the
+ * directions differ and this is the same formula at the two points); the constant min scale is conformal.
+ * k is capped at CLBOX_K_MAX (a cusp, e.g. pnorm with p < 1 on an axis plane, has an unbounded one). */
+#define CLBOX_K_MAX ((real)100)
+CLBOX_FN lane_t clbox_capped_(lane_t k) { return L_SEL(k < CLBOX_K_MAX, k, L(CLBOX_K_MAX)); }
+
+CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_t sc, vec_t mc,
+                                __global const real *restrict P, const int centred) {
+    vec_t q = centred ? p : v_sub(p, sc);
+    vec_t qm = centred ? p : v_sub(p, mc);
+    const lane_t r2 = clbox_norm2_tiny(q);
+    const lane_t m2 = centred ? r2 : L_FMAX(v_dot(qm, qm), L(REAL_TINY));
+    vec_t gi, gk;
+    const lane_t I = clbox_drho_max(q, P, &gi);
+    const lane_t K = clbox_drho_min(qm, P, &gk);
+    const lane_t I2 = I * I, K2 = K * K;
+    const mask_t in_min = m2 < K2;
+    const mask_t in_max = !in_min & (r2 < I2);
+    const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I);
+    lane_t R = I2 / r2;
+    lane_t S = R * (ki + L_SQRT((real)1 + ki * ki));
+#ifdef CLBOX_MIN_RATIO
+    /* grad_S ln I - grad_S ln K as vectors: grad rho(q) |q| / rho */
+    const lane_t si = L_SQRT(r2) / I, sk = L_SQRT(m2) / K;
+    const vec_t d = v_sub(v_muls(gi, si), v_muls(gk, sk));
+    const lane_t kh = clbox_capped_((real)2 * L_SQRT(v_dot(d, d)));
+    const lane_t h = I2 / K2 * F->min_factor;
+    R = L_SEL(in_min, h, R);
+    S = L_SEL(in_min, h * (kh + L_SQRT(kh * kh + (real)4)) * (real)0.5, S);
+#else
+    R = L_SEL(in_min, L(F->min_scale * F->min_factor), R);
+    S = L_SEL(in_min, L(F->min_scale * F->min_factor), S);
+#endif
+    R = L_SEL(in_min | in_max, R, L(1));
+    S = L_SEL(in_min | in_max, S, L(1));
+    q = v_muls(q, R);
+    *dr = *dr * S;
+    return centred ? q : v_add(q, sc);
+}
+#elif !defined(CLBOX_FORMULA)
 /* Shape fold about the inversion centre (3D/4D): scales p and *dr by the same factor R, chosen per lane
  * by region (inside the min shape / inside the inversion shape / outside: R = 1, exact). One division
  * per lane. `centred` (a constant where it is inlined): both centres are the origin, so q = q_m = p and

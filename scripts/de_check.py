@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
-"""How far the scalar-dr march is from a careful one, shape by shape (issue 22's table): for an exterior
-view (Fig. 1a, its fudge 0.7) and an interior one (Fig. 3d, 0.373), each shape of inversion put in place of
-the scene's, the scene's own small frame against a march with fudge/8 and 8x the steps (clbox check-de's
-comparison): holes, spurious hits, hits > 5% deeper, the overstep share, and the shape's largest stretch
-of one inversion. JSON to docs/performance/de-check-DATE.json.
+"""Fixed step factors, render.fudge = "auto" and render.de = "stretch" against a careful march, shape by shape
+(issue 22's table): for an exterior view (Fig. 1a, its fudge 0.7) and an interior one (Fig. 3d, 0.373), each
+shape of inversion put in place of the scene's, the scene's small frame in each mode (MODES) against a march
+to the same surface in 8x smaller steps (clbox check-de's comparison, in each frame's own dr rule): hit masks
+that differ (holes, spurious hits), hits > 5% deeper, the overstep share, the shape's largest stretch of one
+inversion, and the time of each frame (median of 3, side by side in this process; "auto"'s measurement
+apart, once per scene). JSON to docs/performance/de-check-DATE.json.
 
     python scripts/de_check.py                 # 128x72
     python scripts/de_check.py --size 96x54    # quicker
@@ -13,7 +15,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import math
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -25,46 +27,78 @@ SHAPES = ["sphere({r})", "cube({r})", "box({r}, {q}, {r})", "ellipsoid({r}, {q},
           "rotate(octahedron({r}), y=20)", "cube({r}) | sphere({u})", "cube({r}) & sphere({u})",
           "supershape3(8, 0.3, 0.3, 0.3, 1, 1)"]
 VIEWS = {"fig1a (exterior)": ("fig1a.toml", 1.0), "fig3d (interior)": ("fig3d.toml", 2.528)}
+# each shape three ways: the view's own fixed factor, render.fudge = "auto" (the NOMINAL surface, a measured
+# step factor), and render.de = "stretch" (dr by the fold's true stretch) at the view's factor
+MODES = {"fixed": [], "auto": ["render.fudge=auto"], "stretch": ["render.de=stretch"]}
+
+
+def _timed(renderer, scene, passes) -> tuple[dict, float]:
+    times, out = [], None
+    for _ in range(3):
+        t0 = time.perf_counter()
+        out = renderer.render(scene, passes=passes).passes
+        times.append(time.perf_counter() - t0)
+    return out, statistics.median(times)
 
 
 def main() -> int:
     from clbox.dsl import compile_shape
     from clbox.engine import Renderer
-    from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_FUDGE, STEP_FACTOR, _depth, _small, compare, overstep_share
+    from clbox.engine.fudge import compare, depth, fudge_value, resolve, same_surface, small
+    from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_FUDGE, STEP_FACTOR, overstep_share
     from clbox.scene.loader import load_scene
     from clbox.shapes.stretch import largest_stretch
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="128x72")
+    ap.add_argument("--time-size", default="320x180", help="the size each mode's frame is timed at")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.split("x"))
+    time_size = tuple(int(v) for v in a.time_size.split("x"))
     renderer = Renderer()
     rows = []
-    print(f"{'view':18s} {'shape':40s} {'stretch':>7s} {'differ':>7s} {'holes':>6s} {'deeper':>6s} {'overstep':>8s}")
+    print(f"{'view':18s} {'shape':34s} {'stretch':>7s} {'mode':>7s} {'fudge':>6s} {'mask':>6s} {'deeper':>7s} "
+          f"{'overstep':>8s} {'time':>7s} {'ratio':>5s}")
     for view, (file, r) in VIEWS.items():
         for template in SHAPES:
             shape = template.format(r=r, q=round(0.25 * r, 6), u=round(1.2 * r, 6))
-            scene = load_scene(ROOT / "animations" / "paper" / file, [f"fractal.shape={shape}"])
-            t0 = time.perf_counter()
-            fudge, steps = float(scene.render.fudge), int(scene.render.max_steps)
-            ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
-            ref_steps = int(math.ceil(steps * fudge / ref_fudge))
-            ref = _depth(renderer, _small(scene, size, ref_fudge, ref_steps))
-            own = _small(scene, size, fudge, steps)
-            passes = renderer.render(own, passes=MARCH_PASSES).passes
-            c = compare(passes["Z"].astype(float), ref, fudge)
-            over = overstep_share(renderer, own, passes)
             stretch = largest_stretch(compile_shape(shape, 3).shape, 3)[0]
-            row = {"view": view, "shape": shape, "fudge": fudge, "largest_stretch": round(stretch, 4),
-                   "pixels": c.pixels, "differ": round(c.differ, 5), "holes": round(c.holes / c.pixels, 5),
-                   "spurious": round(c.spurious / c.pixels, 5), "deeper": round(c.deeper / c.pixels, 5),
-                   "overstep_of_hits": round(over, 5), "seconds": round(time.perf_counter() - t0, 2)}
-            rows.append(row)
-            print(f"{view:18s} {shape:40s} {stretch:7.3f} {100 * c.differ:6.2f}% {100 * row['holes']:5.2f}% "
-                  f"{100 * row['deeper']:5.2f}% {100 * over:7.2f}%", flush=True)
+            base = None
+            for mode, extra in MODES.items():
+                scene = load_scene(ROOT / "animations" / "paper" / file, [f"fractal.shape={shape}", *extra])
+                scene, measured = resolve(scene, renderer)
+                fudge, steps = fudge_value(scene), int(scene.render.max_steps)
+                ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
+                ref_detail, ref_steps = same_surface(scene, ref_fudge)
+                ref = depth(renderer, small(scene, size, ref_fudge, ref_steps, ref_detail))
+                own = small(scene, size, fudge, steps)
+                passes = renderer.render(own, passes=MARCH_PASSES).passes
+                _, seconds = _timed(renderer, small(scene, time_size, fudge, steps), ("Z",))
+                c = compare(passes["Z"].astype(float), ref, fudge)
+                over = overstep_share(renderer, own, passes)
+                hits = max(int(sum(1 for z in passes["Z"].ravel() if z == z and z != float("inf"))), 1)
+                base = base or seconds
+                row = {"view": view, "shape": shape, "mode": mode, "fudge": round(fudge, 6),
+                       "measure_seconds": round(measured.seconds, 3) if measured else 0.0,
+                       "largest_stretch": round(stretch, 4),
+                       "pixels": c.pixels, "mask_differ": round((c.holes + c.spurious) / c.pixels, 5),
+                       "holes": round(c.holes / c.pixels, 5), "spurious": round(c.spurious / c.pixels, 5),
+                       "deeper_of_hits": round(c.deeper / hits, 5), "overstep_of_hits": round(over, 5),
+                       "seconds": round(seconds, 4), "time_ratio": round(seconds / base, 3)}
+                rows.append(row)
+                print(f"{view:18s} {shape:34s} {stretch:7.3f} {mode:>7s} {fudge:6.3f} "
+                      f"{100 * row['mask_differ']:5.2f}% {100 * row['deeper_of_hits']:6.2f}% {100 * over:7.2f}% "
+                      f"{seconds:6.3f}s {seconds / base:5.2f}", flush=True)
+    for mode in MODES:
+        these = [r for r in rows if r["mode"] == mode]
+        met = [r for r in these if r["mask_differ"] <= 0.005 and r["deeper_of_hits"] < 0.01]
+        print(f"{mode}: meets the targets (masks >= 99.5% agree, < 1% of hits > 5% deeper) in {len(met)} of "
+              f"{len(these)}; time against fixed: median {statistics.median(r['time_ratio'] for r in these):.2f}, "
+              f"max {max(r['time_ratio'] for r in these):.2f}")
     out = a.out or ROOT / "docs" / "performance" / f"de-check-{datetime.date.today().isoformat()}.json"
     out.write_text(json.dumps({"date": datetime.date.today().isoformat(), "size": list(size),
+                               "time_size": list(time_size),
                                "device": renderer.describe(), "rows": rows}, indent=1) + "\n")
     print(f"wrote {out}")
     return 0

@@ -14,6 +14,7 @@ from clbox.scene.loader import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG1A = ROOT / "animations" / "paper" / "fig1a.toml"
+FIG3D = ROOT / "animations" / "paper" / "fig3d.toml"
 
 
 def test_compare_counts_holes_spurious_hits_and_deeper_hits():
@@ -24,19 +25,41 @@ def test_compare_counts_holes_spurious_hits_and_deeper_hits():
     assert (c.holes, c.spurious, c.deeper, c.pixels) == (1, 1, 1, 4) and c.differ == 0.75
 
 
-def test_a_reckless_step_factor_leaves_holes_that_a_smaller_one_closes(renderer):
-    """The issue's measurement: Fig. 1a with a sharp supershape loses ~11% of its pixels to holes at its
-    fudge 0.7; a step factor far too large loses more, and the bisection's smaller factors fewer."""
-    scene = load_scene(FIG1A, ["fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
-    at_own = check_de(scene, renderer, size=(64, 36), target=0.001, bisect_steps=3)
-    assert not at_own.ok and at_own.at_scene.holes > 0.05 * at_own.at_scene.pixels
-    assert at_own.closest is not None and at_own.closest.fudge < 0.7
-    assert at_own.closest.holes < at_own.at_scene.holes  # a smaller step factor misses less
-    reckless = check_de(scene.replace(**{"render.fudge": 2.0}), renderer, size=(64, 36), target=0.001,
+def test_a_reckless_step_factor_goes_deeper_than_the_careful_march_and_a_smaller_one_less(renderer):
+    """Fig. 3d's interior with a thin box (largest stretch 11.4) oversteps at its 0.373: ~1.9% of the pixels
+    land > 5% deeper than a march to the same surface in 8x smaller steps; a reckless factor more, and the
+    bisection's smaller factors less. (Against a careful march with a smaller factor alone, whose surface is
+    thicker, every bolder march read "deeper": 20-50% of pixels, the first version of this comparison.)"""
+    scene = load_scene(FIG3D, ["fractal.shape=box(2.528, 0.632, 2.528)"])
+    at_own = check_de(scene, renderer, size=(64, 36), target=0.005, bisect_steps=4)
+    assert not at_own.ok and at_own.at_scene.deeper > 0.01 * at_own.at_scene.pixels
+    assert at_own.best is not None and at_own.best < 0.3
+    reckless = check_de(scene.replace(**{"render.fudge": 2.0}), renderer, size=(64, 36), target=0.005,
                         bisect_steps=1)
-    assert reckless.at_scene.holes > at_own.at_scene.holes
-    assert at_own.floor is not None and at_own.floor.differ < at_own.at_scene.differ  # the measure's own noise
-    assert "does not meet the target" in "\n".join(reckless.lines())
+    assert reckless.at_scene.differ > 2 * at_own.at_scene.differ
+    assert at_own.floor is not None and at_own.floor.differ < at_own.at_scene.differ / 4  # the measure's own noise
+    lines = "\n".join(at_own.lines())
+    assert "does not meet the target" in lines and f"render.detail = {at_own.best_detail:.4g}" in lines
+    assert at_own.best_detail == pytest.approx(scene.render.detail * at_own.best / 0.373102)
+
+
+def test_auto_measures_a_factor_that_meets_its_targets_where_the_fixed_one_does_not(renderer):
+    """render.fudge = "auto" keeps the NOMINAL surface and steps by the largest factor its own small
+    frame shows safe: the thin box's interior within issue 22's targets at a size it did not measure at."""
+    from clbox.engine.fudge import AUTO_DEEPER, AUTO_MASK, NOMINAL, resolve
+
+    scene = load_scene(FIG3D, ["fractal.shape=box(2.528, 0.632, 2.528)", "render.fudge=auto"])
+    resolved, measured = resolve(scene, renderer)
+    assert measured is not None and measured.fudge < 0.3
+    assert measured.at_choice.mask <= AUTO_MASK and measured.at_choice.deeper_of_hits <= AUTO_DEEPER
+    assert resolved.render.detail == pytest.approx(scene.render.detail * measured.fudge / NOMINAL)
+    assert resolve(scene, renderer)[1] is measured  # once per scene and process
+    checked = check_de(scene, renderer, size=(80, 45), target=0.01, bisect_steps=1)
+    assert checked.auto is measured and checked.at_scene.fudge == measured.fudge
+    assert checked.at_scene.mask <= 0.005 and checked.at_scene.deeper_of_hits < 0.01  # the issue's targets
+    assert "render.fudge = \"auto\" chose" in "\n".join(checked.lines())
+    frame = renderer.render(scene.replace(**{"render.width": 32, "render.height": 18}), passes=("Z",))
+    assert frame.meta["fudge_auto"]["fudge"] == pytest.approx(measured.fudge, rel=1e-5)  # the size is not the key
 
 
 def test_check_de_refuses_2d_and_bad_targets(renderer):
@@ -50,7 +73,7 @@ def test_the_cli_exits_1_when_the_scene_does_not_meet_its_target():
     r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "90%"])
     assert r.exit_code == 0, r.output
     assert "meets the target (90% of pixels)" in r.output and "the largest fudge within 90%" in r.output
-    r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "0.0001%",
+    r = CliRunner().invoke(cli, ["check-de", str(FIG3D), "--size", "48x27", "--target", "0.0001%",
                                  "--set", "fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
     assert r.exit_code == 1 and "does not meet the target" in r.output
     assert "overstep (the stepped DE at the hit below 0.1 x its threshold" in r.output
@@ -78,9 +101,10 @@ def test_the_fold_report_names_each_shapes_stretch_and_a_jump_at_the_min_boundar
 def test_the_overstep_share_grows_with_a_reckless_step_factor(renderer):
     """Mandelbulber2's missed DE: hits whose stepped DE is far below the threshold went into the surface.
     Fig. 3d's interior at 64x36 (measured 0.1% careful, 0.7% at its 0.373, 16% at 2.0)."""
-    from clbox.jobs.check_de import _small, overstep_share
+    from clbox.engine.fudge import small
+    from clbox.jobs.check_de import overstep_share
 
-    scene = load_scene(ROOT / "animations" / "paper" / "fig3d.toml")
-    careful, own, reckless = (overstep_share(renderer, _small(scene, (64, 36), f, int(750 / f)))
+    scene = load_scene(FIG3D)
+    careful, own, reckless = (overstep_share(renderer, small(scene, (64, 36), f, int(750 / f)))
                               for f in (0.05, 0.373, 2.0))
     assert careful < 0.005 < own < 0.05 < reckless

@@ -59,6 +59,7 @@ import numpy as np
 
 from .. import ir
 from ..ir.evaluate import evaluate
+from .fudge import fudge_value, stretch_de
 
 #: Global switches (tests and the benchmark compare renders with and without them): see disabled().
 ENABLED = True  # the bound
@@ -256,6 +257,8 @@ class _Fractal:
     min_hi: float
     ratio: bool
     min_factor: float
+    stretch_inv: float = 1.0  # render.de = "stretch": dr's extra factor in the inversion branch, at most
+    stretch_min: float = 1.0  # and in the min branch (ratio mode; the constant min scale is conformal)
 
 
 def _prove(fr: _Fractal, X: np.ndarray, norm: bool) -> np.ndarray:
@@ -299,12 +302,14 @@ def _prove(fr: _Fractal, X: np.ndarray, norm: bool) -> np.ndarray:
             ok &= ~acts | (dist_s > 0)
             R = np.ones(n)
             R = np.where(live & inv, np.maximum(R, (fr.rho_sup * (1 + _SLACK) / dist_s) ** 2), R)
+            Rd = np.where(live & inv, R * fr.stretch_inv, R)  # dr's factor: the true stretch under "stretch"
             if fr.min_lo < 1.0:
                 ok &= ~(live & mn)  # a min branch that may shrink the point must be out of reach
             else:
                 ok &= ~(live & mn) | (dist_m > 0)
                 hi_min = (fr.min_factor * (fr.rho_sup * (1 + _SLACK) / dist_m) ** 2) if fr.ratio else fr.min_hi
                 R = np.where(live & mn, np.maximum(R, hi_min), R)
+                Rd = np.where(live & mn, np.maximum(Rd, hi_min * (fr.stretch_min if fr.ratio else 1.0)), Rd)
             if norm:
                 b = np.where(acts, b - 2 * fr.sc_two, b)
             # x -> S x + c
@@ -320,13 +325,26 @@ def _prove(fr: _Fractal, X: np.ndarray, norm: bool) -> np.ndarray:
                 b = np.where(live, aS * b, b)
                 sign = np.where(live, np.where(same, 1.0, -1.0), sign)
             ok &= ~live | ((a >= 0) & (a * X + b > 0))
-            dr = np.where(live, dr * aS * R + 1, dr)
+            dr = np.where(live, dr * aS * Rd + 1, dr)
             dr_max = np.maximum(dr_max, dr)
             done |= live & ok & (a * X + b > bail)
     m = np.where(done, fr.bail, np.minimum(fr.bail, a * X + b))
     tail = aS ** (1 - fr.N) if S != 0 else 0.0
     de = (m - abs(S - 1)) / dr_max * (1 - _SLACK) - tail
     return np.where(ok & np.isfinite(de) & (de > 0), de, -np.inf)
+
+
+def _stretch_bounds(shape: ir.Shape, min_shape: ir.Shape, dim: int, params) -> tuple[float, float]:
+    """Upper bounds on the true-stretch dr factors beyond the point's own (render.de = "stretch"): the
+    inversion shape's largest stretch s_I = k + sqrt(1 + k^2) (MEASURED: sampled and refined, widened by
+    10% as the measured extents are), and the ratio branch's (k_h + sqrt(k_h^2 + 4)) / 2 with
+    k_h <= 2 (k_I + k_K), k = (s - 1/s) / 2."""
+    from ..shapes.stretch import largest_stretch
+
+    s_i = largest_stretch(shape, dim, params)[0] * 1.1
+    s_k = largest_stretch(min_shape, dim, params)[0] * 1.1
+    kh = (s_i - 1 / s_i) + (s_k - 1 / s_k)
+    return s_i, (kh + math.sqrt(kh * kh + 4)) / 2
 
 
 def _smallest(fr: _Fractal, norm: bool, need, reach: float) -> float:
@@ -365,7 +383,8 @@ def scene_bound(scene, shapes: tuple[ir.Shape, ir.Shape], min_scale: float | Non
         "dim": f.dim, "kind": f.kind, "julia": list(f.julia), "N": f.iterations, "bail": f.bailout, "F": f.fold,
         "S": f.scale, "min_scale": min_scale, "min_factor": f.min_factor, "sc": list(f.shape_center),
         "mc": list(f.min_center), "rotate": f.dim == 3 and f.rotation_angle % 360.0 != 0.0,
-        "params": sorted(scene.params.items()), "detail": scene.render.detail, "fudge": scene.render.fudge,
+        "params": sorted(scene.params.items()), "detail": scene.render.detail, "fudge": fudge_value(scene),
+        "stretch": stretch_de(scene),
         "max_dist": scene.render.max_distance,
         "reach": float(np.linalg.norm(np.asarray(scene.camera.eye, dtype=np.float64))) + scene.camera.aperture
         + (scene.camera.eye_separation / 2 if scene.camera.stereo != "off" else 0.0),  # stereo eyes' origins
@@ -404,11 +423,13 @@ def _bound(key_text: str, shape: ir.Shape, min_shape: ir.Shape) -> Bound:
     c = np.array(k["julia"], dtype=np.float64) if julia else np.zeros(1)
     sc, mc = np.array(k["sc"], dtype=np.float64), np.array(k["mc"], dtype=np.float64)
 
+    stretch = _stretch_bounds(shape, min_shape, dim, params) if k["stretch"] else (1.0, 1.0)
+
     def fr_for() -> _Fractal:
         return _Fractal(dim, julia, S, float(k["F"]), int(k["N"]), float(k["bail"]),
                         float(np.max(np.abs(c))), float(np.linalg.norm(c)), rho_inf, rho_sup, kappa_sup,
                         float(np.max(np.abs(sc))), float(np.linalg.norm(sc)), float(np.max(np.abs(mc))),
-                        float(np.linalg.norm(mc)), min_lo, min_hi, ratio, mf)
+                        float(np.linalg.norm(mc)), min_lo, min_hi, ratio, mf, *stretch)
 
     fr = fr_for()
     delta = detail / (1.0 - detail)

@@ -32,6 +32,7 @@ from ..errors import DslError, RenderError, SceneError
 from ..ir.evaluate import evaluate
 from ..scene.model import Scene, focus_depth, vector_for_dim
 from ..span import Source
+from .fudge import fudge_value, stretch_de
 
 # The order of the engine's part of P as the first wave laid it out, kept so that the generated
 # source (and the kernel hash every frame records) stays what it was; a slot declared later (a scene
@@ -123,6 +124,7 @@ def _de_tail(scene: Scene) -> float:
 #: Slots computed from several scene values (name -> (count, value; None leaves the slot 0)).
 DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "BAIL2": (1, lambda s: s.fractal.bailout * s.fractal.bailout),
+    "FUDGE": (1, fudge_value),
     "MIN_SCALE": (1, lambda s: _ms if (_ms := min_scale_value(s)) is not None else 1.0),
     "ABS_SM1": (1, lambda s: abs(float(s.fractal.scale) - 1.0)),
     "DE_TAIL": (1, _de_tail),
@@ -310,6 +312,7 @@ class Structure:
     precision: str
     config: KernelConfig = KernelConfig()
     formula: str = ""  # kind = "formula": its structure (transforms, shapes, stages, final DE)
+    stretch: bool = False  # render.de = "stretch" on a Mandelbox kind: dr takes the fold's true stretch
 
 
 @dataclass
@@ -393,7 +396,8 @@ def structure_of(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     formula = formula_signature(scene_formula_of(scene)) if scene.fractal.kind == "formula" else ""
     return Structure(scene.fractal.dim, _shape_signature(shape.shape), _shape_signature(min_shape.shape),
                      scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision,
-                     config or KernelConfig(), formula)
+                     config or KernelConfig(), formula,
+                     stretch_de(scene) and scene.fractal.dim >= 3 and scene.fractal.kind != "formula")
 
 
 def scene_formula_of(scene: Scene):
@@ -446,7 +450,7 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
         generated, formula_slots = fprog.source, fprog.slots
         prog = None
     else:
-        prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout)
+        prog = emit_shapes({"max": shapes[0], "min": shapes[1]}, st.dim, layout, gradients=st.stretch)
         generated = prog.source
     defines = {f"CLBOX_SL_{name}": off for name, (off, _) in layout.reserved.items()
                if not name.startswith("FORMULA_")}  # a formula's slots are read by its generated code
@@ -461,6 +465,8 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
             defines[f"CLBOX_GAUGE_{name.upper()}"] = 1
         for name in prog.constant:  # and these radii out of the loop (the same in every direction)
             defines[f"CLBOX_CONSTANT_{name.upper()}"] = 1
+        if st.stretch:  # the fold's dr by the shapes' gradients (kernels/mandelbox.h)
+            defines["CLBOX_DE_STRETCH"] = 1
     defines["CLBOX_W"] = cfg.lanes
     defines["CLBOX_PW"] = cfg.pw
     defines["CLBOX_PH"] = cfg.ph

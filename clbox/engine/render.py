@@ -25,6 +25,7 @@ from ..output.colour import srgb_decode
 from ..scene.model import Scene, check_values
 from ..scene.stereo import STEREO_PACKED, eye_scene, stereo_eyes
 from . import finish as finisher
+from . import fudge
 from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
@@ -209,8 +210,20 @@ class Renderer:
         ``shading.bloom``, a whole frame comes finished (denoised, with the raw beauty as ``noisy`` when
         beauty is asked for; the picture bloomed); a region comes with their inputs, to be finished once
         stitched (``finish.finish_passes``)."""
+        scene, auto = fudge.resolve(scene, self)  # render.fudge = "auto": the factor measured for this scene
+        if auto is not None and times:  # motion blur: every time stratum marches as the frame's scene does
+            times = [fudge.resolved_like(t, scene) for t in times]
         if scene.fractal.dim >= 3 and scene.camera.stereo in STEREO_PACKED:
-            return self._render_stereo(scene, passes, progress, region, times)
+            frame = self._render_stereo(scene, passes, progress, region, times)
+        else:
+            frame = self._render_one(scene, passes, progress, region, times)
+        if auto is not None:
+            frame.meta["fudge_auto"] = auto.log()
+        return frame
+
+    def _render_one(self, scene: Scene, passes: tuple[str, ...] | None,
+                    progress: Callable[[int, int], None] | None, region: tuple[int, int, int, int] | None,
+                    times: Sequence[Scene] | None) -> Frame:
         t_start = time.perf_counter()
         ep, built = self.program(scene)
         dim = scene.fractal.dim

@@ -3,10 +3,13 @@
 The ray marcher trusts the distance estimate times ``render.fudge``. For a sphere of inversion the DE is a
 bound; for other shapes the fold stretches space more than the running derivative says, and a step factor
 that is too large marches through thin structure (holes) or stops too deep. No setting shows it; this
-does: the scene is rendered small at its own settings and with a conservative march (a small step factor
-with as many more steps), and the two hit masks and depths compared (Mandelbulber2 optimises its DE factor
-against a share of "missed DE" pixels the same way). The largest step factor whose frame differs from the
-conservative one in at most ``target`` of its pixels is found by bisection on the same small renders.
+does: the scene is rendered small at its own settings and with a careful march to the same surface (the
+factor and the detail divided by 8, 8x the steps: clbox.engine.fudge.same_surface; a smaller factor alone
+would also thicken the surface, and every bolder march would read "deeper"), and the two hit masks and
+depths compared (Mandelbulber2 optimises its DE factor against a share of "missed DE" pixels the same way).
+The largest step factor whose frame differs from the careful one in at most ``target`` of its pixels is
+found by bisection on the same small renders. A scene with ``render.fudge = "auto"`` is checked at the
+factor it measures.
 """
 from __future__ import annotations
 
@@ -15,40 +18,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..engine.fudge import (
+    AUTO_SIZE,
+    CAREFUL,
+    NOMINAL,
+    Comparison,
+    Measured,
+    compare,
+    fudge_value,
+    resolve,
+    same_surface,
+    small,
+)
+from ..engine.fudge import depth as _depth
 from ..errors import ClboxError
-from ..scene.overrides import ONE_SAMPLE
 
-DEEPER = 0.05  # a hit this much deeper (relative) than the careful march's counts as a wrong depth
 REFERENCE_FUDGE = 0.05
-STEP_FACTOR = 8  # the careful march: fudge / 8 at most, with 8x the steps
+STEP_FACTOR = CAREFUL  # the careful march: fudge / 8 at most, with detail / 8 (the same surface) and 8x the steps
 OVERSTEP = 0.1  # a hit whose stepped DE is below this share of its threshold went into the surface
-
-
-@dataclass
-class Comparison:
-    fudge: float
-    pixels: int
-    holes: int  # the careful march hits, this one does not
-    spurious: int  # this one hits, the careful one does not
-    deeper: int  # both hit, this one more than DEEPER deeper
-
-    @property
-    def differ(self) -> float:
-        return (self.holes + self.spurious + self.deeper) / max(self.pixels, 1)
-
-    def line(self) -> str:
-        def pct(n: int) -> str:
-            return f"{100 * n / max(self.pixels, 1):.2f}%"
-
-        return (f"fudge {self.fudge:.6g}: {100 * self.differ:.2f}% of pixels differ (holes {pct(self.holes)}, "
-                f"spurious hits {pct(self.spurious)}, > {DEEPER:.0%} deeper {pct(self.deeper)})")
 
 
 @dataclass
 class DeCheck:
     scene: str
     size: tuple[int, int]
-    reference: tuple[float, int]  # (fudge, max_steps) of the careful march
+    reference: tuple[float, int, float]  # (fudge, max_steps, detail) of the careful march: the same surface
     at_scene: Comparison
     best: float | None  # the largest fudge that meets the target (None: none of those tried did)
     target: float
@@ -58,14 +52,28 @@ class DeCheck:
     fold: list[str] | None = None  # what the fold's shapes say of the DE (fold_report)
     overstep: tuple[float, float] | None = None  # (at the scene's settings, the careful march's): shares of hits
 
+    scene_fudge: float = 1.0
+    scene_detail: float = 0.0
+    auto: Measured | None = None  # render.fudge = "auto": what it measured (the settings checked)
+
+    @property
+    def best_detail(self) -> float:
+        """The detail that keeps the scene's surface at the best factor (``same_surface``)."""
+        return self.scene_detail * (self.best or 0.0) / self.scene_fudge
+
     @property
     def ok(self) -> bool:
         return self.at_scene.differ <= self.target
 
     def lines(self) -> list[str]:
         w, h = self.size
-        out = [f"{self.scene} at {w}x{h}, against a march with fudge {self.reference[0]:.6g} and max_steps "
-               f"{self.reference[1]}:", f"  at its settings, {self.at_scene.line()}"]
+        out = [f"{self.scene} at {w}x{h}, against a march to the same surface in smaller steps (fudge "
+               f"{self.reference[0]:.6g}, detail {self.reference[2]:.4g}, max_steps {self.reference[1]}):"]
+        if self.auto is not None:
+            a = self.auto
+            out.append(f"  render.fudge = \"auto\" chose {a.fudge:.4g} (detail {a.detail:.4g}: the surface of fudge "
+                       f"{NOMINAL:g}; {a.renders} renders at {AUTO_SIZE[0]}x{AUTO_SIZE[1]}, {a.seconds:.2f} s)")
+        out.append(f"  at its settings, {self.at_scene.line()}")
         if self.best is not None:
             out.append(f"  the largest fudge within {100 * self.target:g}%: {self.best:.4g} (bisection, "
                        f"{self.renders} renders)")
@@ -85,19 +93,10 @@ class DeCheck:
         out.extend(f"  {line}" for line in self.fold or ())
         verdict = "meets" if self.ok else "does not meet"
         out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
-                   + ("" if self.ok or self.best is None else f": set render.fudge = {self.best:.4g}"))
+                   + ("" if self.ok or self.best is None else
+                      f": set render.fudge = {self.best:.4g} with render.detail = {self.best_detail:.4g} (the same "
+                      f"surface; the fudge alone also thickens it)"))
         return out
-
-
-def _small(scene, size, fudge: float, steps: int):
-    w, h = size
-    return scene.replace(**{**ONE_SAMPLE, "render.width": w, "render.height": h, "camera.aperture": 0.0,
-                            "camera.stereo": "off", "render.fudge": float(fudge),
-                            "render.max_steps": int(min(steps, 1_000_000))})
-
-
-def _depth(renderer, scene) -> np.ndarray:
-    return renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
 
 
 MARCH_PASSES = ("Z", "P", "distance")  # what a comparison (Z) and the overstep share (P, distance) read
@@ -115,16 +114,7 @@ def overstep_share(renderer, scene, passes=None) -> float:
         return 0.0
     de = renderer.de_points(scene, passes["P"][hit].astype(np.float64))[:, 0]
     threshold = distance[hit] * float(scene.render.detail)
-    return float(np.mean(de * float(scene.render.fudge) < OVERSTEP * threshold))
-
-
-def compare(z: np.ndarray, ref: np.ndarray, fudge: float) -> Comparison:
-    hit, ref_hit = np.isfinite(z), np.isfinite(ref)
-    both = hit & ref_hit
-    with np.errstate(invalid="ignore"):  # misses are inf: only pixels that both hit are compared
-        deeper = both & (np.where(both, z - ref, 0.0) > DEEPER * np.maximum(np.where(both, ref, 0.0), 1e-12))
-    return Comparison(fudge, int(z.size), int((ref_hit & ~hit).sum()), int((hit & ~ref_hit).sum()),
-                      int(deeper.sum()))
+    return float(np.mean(de * fudge_value(scene) < OVERSTEP * threshold))
 
 
 def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: float = 0.001,
@@ -135,21 +125,22 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         raise ClboxError("check-de is for 3D and 4D scenes: a 2D frame is escape time, not a ray march")
     if not 0 < target < 1:
         raise ClboxError(f"--target must be a share of pixels between 0 and 1 (0.001 = 0.1%), got {target!r}")
-    r = scene.render
-    fudge, steps = float(r.fudge), int(r.max_steps)
+    scene, auto = resolve(scene, renderer)  # "auto": the factor it measures, then checked like a number
+    fudge, steps = fudge_value(scene), int(scene.render.max_steps)
     ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
-    ref_steps = int(math.ceil(steps * fudge / ref_fudge))
-    careful = _small(scene, size, ref_fudge, ref_steps)
+    ref_detail, ref_steps = same_surface(scene, ref_fudge)
+    careful = small(scene, size, ref_fudge, ref_steps, ref_detail)
     ref_passes = renderer.render(careful, passes=MARCH_PASSES).passes
     ref = ref_passes["Z"].astype(np.float64)
-    own = _small(scene, size, fudge, steps)
+    own = small(scene, size, fudge, steps)
     own_passes = renderer.render(own, passes=MARCH_PASSES).passes
     renders = 2
 
     def at(f: float) -> Comparison:
         nonlocal renders
         renders += 1
-        return compare(_depth(renderer, _small(scene, size, f, math.ceil(steps * fudge / f))), ref, f)
+        detail, f_steps = same_surface(scene, f)
+        return compare(_depth(renderer, small(scene, size, f, f_steps, detail)), ref, f)
 
     floor = at(ref_fudge * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
     here = compare(own_passes["Z"].astype(np.float64), ref, fudge)
@@ -166,8 +157,9 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         else:
             hi, closest = mid, c
     overstep = (overstep_share(renderer, own, own_passes), overstep_share(renderer, careful, ref_passes))
-    return DeCheck(name or scene.name, size, (ref_fudge, ref_steps), here, best, target, renders,
-                   None if best is not None else closest, floor, fold_report(scene), overstep)
+    return DeCheck(name or scene.name, size, (ref_fudge, ref_steps, ref_detail), here, best, target, renders,
+                   None if best is not None else closest, floor, fold_report(scene), overstep, fudge,
+                   float(scene.render.detail), auto)
 
 
 def fold_report(scene, count: int = 4000) -> list[str]:

@@ -98,6 +98,9 @@ def convert(kind: tuple, v: Any, key: str, loc: Loc, meta: Mapping, dim: int | N
             return _number(v, key, loc, {})
         if not isinstance(v, str):
             raise loc.error(f"{key} must be a string, got {describe(v)}")
+        if meta.get("words") is not None:  # a number field's words (render.fudge = "auto")
+            _check_range(v, key, loc, meta)  # type: ignore[arg-type]
+            return v
         choices = meta.get("choices")
         if choices is not None and v not in choices:
             near = close(v, choices)

@@ -9,6 +9,7 @@ clbox.scene.convert checks values by it) how to check a value:
     "optional"      a vector that may also be empty, [] (unset: camera.focus_point)
     "required"      the key must be present in a file (only fractal.dim)
     "number_ok"     a str field that also accepts a TOML number (min_scale)
+    "words"         the strings a number field also accepts (render.fudge = "auto")
     "slot"          the kernel reads the value as it is from this slot of the parameter buffer
                     (``CLBOX_SL_<slot>`` in kernels/; vectors of "dim" length take 4 values, booleans
                     are 0/1). Slots derived from several values are packed in clbox.engine.program.
@@ -110,7 +111,8 @@ class RenderSettings:
     precision: str = _f("float", choices=("float", "double"))
     max_steps: int = _f(474, min=1, max=1000000, slot="MAX_STEPS")
     detail: float = _f(2.44e-4, min=_POS, slot="DETAIL")
-    fudge: float = _f(0.373102, min=_POS, max=10.0, slot="FUDGE")
+    fudge: float | str = _f(0.373102, min=_POS, max=10.0, words=("auto",))  # the FUDGE slot: fudge_value
+    de: str = _f("scalar", choices=("scalar", "stretch"))  # dr's rule in the shape fold (clbox.engine.fudge)
     max_distance: float = _f(100.0, min=_POS, slot="MAX_DIST")
     shutter: float = _f(0.0, min=0.0, max=1.0)
     shutter_offset: str = _f("centered", choices=("centered", "start", "end"))
@@ -238,6 +240,11 @@ def show_value(v) -> str:
 def value_error(key: str, v, meta: Mapping[str, Any]) -> str | None:
     """What is wrong with a number or choice under a field's rules (``min``/``max``/``choices``), as
     the message says it, or None: the one wording of these rules (files, --set, Python-built scenes)."""
+    words = meta.get("words")
+    if words is not None and isinstance(v, str):
+        if v in words:
+            return None
+        return f"{key} must be a number or {' or '.join(show_value(w) for w in words)}, got {show_value(v)}"
     lo, hi = meta.get("min"), meta.get("max")
     if lo is not None and v < lo:
         if 0 < lo <= 1e-9:
@@ -269,7 +276,7 @@ def check_values(scene: "Scene") -> None:
                 if allowed and len(v) not in allowed:
                     raise SceneError(f"{key} needs {allowed[0]} components for a {dim}D scene, got {len(v)}")
                 continue
-            if isinstance(v, (int, float)) and not isinstance(v, bool) or "choices" in meta:
+            if isinstance(v, (int, float)) and not isinstance(v, bool) or "choices" in meta or "words" in meta:
                 message = value_error(key, v, meta)
                 if message:
                     raise SceneError(message)

@@ -110,7 +110,7 @@ class Primitive:
     ``grad`` (the derivative rule) returns C statements that ``return`` rho(q), as ``emit`` does, and
     set ``*g`` to the gradient of rho at q (a ``vec_t``): rho is 0-homogeneous, so the gradient is
     tangent to the sphere. Combinators take their active branch's gradient (``ctx.dchild``). The
-    renderer's ``fudge = "auto"`` folds dr by the true stretch this gradient gives
+    renderer's ``de = "stretch"`` folds dr by the true stretch this gradient gives
     (docs/distance-estimate.md); tests/test_shape_gradient.py holds every rule to finite differences
     of ``reference``."""
 

@@ -1,0 +1,224 @@
+"""``render.fudge``: the ray march's DE step factor, a number or "auto" (and ``render.de``, dr's rule).
+
+The march stops where DE x fudge < t x detail, so a scene's *surface* is DE < t x detail / fudge and its
+step is fudge x DE: one number sets both. A march to the same surface in smaller steps is the scene's
+factor divided by k with detail divided by k (``same_surface``); against it, a frame's step error is
+what differs: holes, spurious hits, hits that land deeper (``compare``, clbox check-de).
+
+"auto" keeps the surface of the paper presets' factor (``NOMINAL``, the model's default number) and
+steps by the largest factor whose small frame (``AUTO_SIZE``) differs from the careful march by less
+than the targets (``AUTO_MASK`` of the pixels in the hit mask, ``AUTO_DEEPER`` of the hits > 5% deeper),
+found by bisection on log(fudge), as Mandelbulber2's DE-factor optimiser does. The measurement is a
+function of the frame's scene alone (camera included), memoised per process, so a frame renders the
+same in any order, process or tile. The renderer resolves it (``resolve``) before anything reads the
+factor; the frame's log records the factor and what its measurement cost.
+
+``render.de = "stretch"`` multiplies dr by the shape fold's true stretch (the largest singular value of
+its Jacobian, from the shapes' compiled gradients: kernels/mandelbox.h CLBOX_DE_STRETCH), so the estimate
+is a bound where the theory of docs/distance-estimate.md says it is. Measured, it does not pay: at equal
+time the scalar rule with a smaller factor has the smaller step error (docs/distance-estimate.md).
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SceneError
+from ..scene.overrides import ONE_SAMPLE
+
+NOMINAL = 0.373102  # the surface "auto" keeps: the paper presets' factor, the model's default number
+AUTO_SIZE = (96, 54)
+AUTO_MAX = 1.0  # the boldest factor "auto" may choose
+CAREFUL = 8  # the careful march: the surface's factor / 8 with detail / 8 and 8x the steps
+AUTO_MASK = 0.0025  # "auto"'s targets, half issue 22's (>= 99.5% of hit masks agree, < 1% of hits deeper)
+AUTO_DEEPER = 0.005
+BISECT = 5  # log-bisection steps between the careful factor and AUTO_MAX: to within 1.1x
+DEEPER = 0.05  # a hit this much deeper (relative) than the careful march's counts as a wrong depth
+
+
+def fudge_auto(scene) -> bool:
+    """Whether the scene's step factor is measured (``render.fudge = "auto"``)."""
+    f = scene.render.fudge
+    return isinstance(f, str) and f.strip() == "auto"
+
+
+def stretch_de(scene) -> bool:
+    """Whether dr takes the shape fold's true stretch (``render.de = "stretch"``)."""
+    return scene.render.de == "stretch"
+
+
+def fudge_value(scene) -> float:
+    """The DE step factor: the scene's number; for "auto" not yet resolved, the surface's NOMINAL."""
+    f = scene.render.fudge
+    if isinstance(f, str):
+        if f.strip() != "auto":
+            raise SceneError(f"render.fudge must be a number or \"auto\", got {f!r}")
+        return NOMINAL
+    return float(f)
+
+
+def same_surface(scene, fudge: float, steps_of: float | None = None) -> tuple[float, int]:
+    """(detail, max_steps) that keep the scene's surface at step factor ``fudge`` (and as many more steps
+    as the smaller factor needs, never fewer than the scene's)."""
+    own = fudge_value(scene)
+    steps = int(scene.render.max_steps) if steps_of is None else steps_of
+    return float(scene.render.detail) * fudge / own, max(int(steps), int(math.ceil(steps * own / fudge)))
+
+
+def small(scene, size: tuple[int, int], fudge: float, steps: int, detail: float | None = None):
+    """The scene's small frame (one sample, no lens, mono) marched with step factor ``fudge``, at most
+    ``steps`` steps and surface threshold ``detail`` (None: the scene's)."""
+    w, h = size
+    return scene.replace(**{**ONE_SAMPLE, "render.width": w, "render.height": h, "camera.aperture": 0.0,
+                            "camera.stereo": "off", "render.fudge": float(fudge),
+                            "render.detail": float(scene.render.detail if detail is None else detail),
+                            "render.max_steps": int(min(steps, 1_000_000))})
+
+
+@dataclass
+class Comparison:
+    fudge: float
+    pixels: int
+    holes: int  # the careful march hits, this one does not
+    spurious: int  # this one hits, the careful one does not
+    deeper: int  # both hit, this one more than DEEPER deeper
+    hits: int = 0  # this one's hits
+
+    @property
+    def differ(self) -> float:
+        return (self.holes + self.spurious + self.deeper) / max(self.pixels, 1)
+
+    @property
+    def mask(self) -> float:
+        """The share of pixels whose hit masks differ."""
+        return (self.holes + self.spurious) / max(self.pixels, 1)
+
+    @property
+    def deeper_of_hits(self) -> float:
+        return self.deeper / max(self.hits, 1)
+
+    def meets_auto(self) -> bool:
+        return self.mask <= AUTO_MASK and self.deeper_of_hits <= AUTO_DEEPER
+
+    def line(self) -> str:
+        def pct(n: int) -> str:
+            return f"{100 * n / max(self.pixels, 1):.2f}%"
+
+        return (f"fudge {self.fudge:.6g}: {100 * self.differ:.2f}% of pixels differ (holes {pct(self.holes)}, "
+                f"spurious hits {pct(self.spurious)}, > {DEEPER:.0%} deeper {pct(self.deeper)})")
+
+
+def compare(z: np.ndarray, ref: np.ndarray, fudge: float) -> Comparison:
+    """A frame's Z pass against the careful march's."""
+    hit, ref_hit = np.isfinite(z), np.isfinite(ref)
+    both = hit & ref_hit
+    with np.errstate(invalid="ignore"):  # misses are inf: only pixels that both hit are compared
+        deeper = both & (np.where(both, z - ref, 0.0) > DEEPER * np.maximum(np.where(both, ref, 0.0), 1e-12))
+    return Comparison(fudge, int(z.size), int((ref_hit & ~hit).sum()), int((hit & ~ref_hit).sum()),
+                      int(deeper.sum()), int(hit.sum()))
+
+
+def depth(renderer, scene) -> np.ndarray:
+    return renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What "auto" chose for a scene and what it cost."""
+
+    fudge: float
+    detail: float
+    max_steps: int
+    at_choice: Comparison
+    renders: int
+    seconds: float
+
+    def log(self) -> dict:
+        return {"fudge": round(self.fudge, 6), "detail": self.detail, "max_steps": self.max_steps,
+                "mask_differ": round(self.at_choice.mask, 5), "deeper_of_hits": round(self.at_choice.deeper_of_hits, 5),
+                "renders": self.renders, "seconds": round(self.seconds, 3)}
+
+
+def measure(scene, renderer, size: tuple[int, int] = AUTO_SIZE) -> Measured:
+    """The largest step factor in [careful, AUTO_MAX] whose small frame marches to the NOMINAL surface
+    within the targets, by bisection on log(fudge) (the careful factor meets them by construction)."""
+    t0 = time.perf_counter()
+    base = scene.replace(**{"render.fudge": NOMINAL})
+    careful = NOMINAL / CAREFUL
+    detail, steps = same_surface(base, careful)
+    ref = depth(renderer, small(base, size, careful, steps, detail))
+    renders = 1
+
+    def at(f: float) -> Comparison:
+        nonlocal renders
+        renders += 1
+        d, s = same_surface(base, f)
+        return compare(depth(renderer, small(base, size, f, s, d)), ref, f)
+
+    lo, best = careful, compare(ref, ref, careful)
+    hi_c = at(AUTO_MAX)
+    if hi_c.meets_auto():
+        lo, best = AUTO_MAX, hi_c
+    else:
+        hi = AUTO_MAX
+        for _ in range(BISECT):
+            mid = math.sqrt(lo * hi)
+            c = at(mid)
+            if c.meets_auto():
+                lo, best = mid, c
+            else:
+                hi = mid
+    d, s = same_surface(base, lo)
+    return Measured(lo, d, s, best, renders, time.perf_counter() - t0)
+
+
+_MEMO: OrderedDict[str, Measured] = OrderedDict()
+_MEMO_SIZE = 64
+
+
+def _key(scene) -> str:
+    """What the measurement depends on: the scene less its look, size and sampling (the small frame's)."""
+    import json
+
+    data = scene.to_dict()
+    for section in ("shading", "shading2d", "output"):
+        data.pop(section, None)
+    render = dict(data.get("render", {}))
+    for k in ("width", "height", "aa", "noise", "min_samples", "max_samples", "time_samples", "shutter",
+              "shutter_offset", "denoise"):
+        render.pop(k, None)
+    data["render"] = render
+    data.pop("name", None)
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+def resolve(scene, renderer):
+    """(the scene with "auto" replaced by its measured factor and the detail and max_steps of the same
+    surface, what was measured or None): scenes with a number, and 2D scenes (no march), pass through."""
+    if not fudge_auto(scene):
+        return scene, None
+    if scene.fractal.dim < 3:
+        return scene.replace(**{"render.fudge": NOMINAL}), None
+    key = _key(scene)
+    found = _MEMO.get(key)
+    if found is None:
+        found = measure(scene, renderer)
+        _MEMO[key] = found
+        while len(_MEMO) > _MEMO_SIZE:
+            _MEMO.popitem(last=False)
+    else:
+        _MEMO.move_to_end(key)
+    return scene.replace(**{"render.fudge": found.fudge, "render.detail": found.detail,
+                            "render.max_steps": found.max_steps}), found
+
+
+def resolved_like(scene, resolved):
+    """``scene`` (another time of the same frame) marched with ``resolved``'s measured settings."""
+    if not fudge_auto(scene):
+        return scene
+    r = resolved.render
+    return scene.replace(**{"render.fudge": r.fudge, "render.detail": r.detail, "render.max_steps": r.max_steps})
