@@ -125,7 +125,9 @@ static int clbox_cone_geometry(const clbox_cam_t *cam, real aspect, const clbox_
 /* How far the cone (o, a, rho0, chord) clears every one of its rays (see above); 0 if not at all. */
 static real clbox_cone_reach(const real *o, const real *a, real rho0, real chord, const clbox_frac_t *F,
                              __global const real *restrict P, real *seen_fold, real *seen_de, clbox_work_t *work) {
-    const real fudge = P[CLBOX_SL_FUDGE], max_dist = P[CLBOX_SL_MAX_DIST], detail = P[CLBOX_SL_DETAIL];
+    /* the trust (the DE x the march's step factor) clears; the surface test is the march's (DE x fudge) */
+    const real fudge = P[CLBOX_SL_FUDGE], step = P[CLBOX_SL_STEP], max_dist = P[CLBOX_SL_MAX_DIST];
+    const real detail = P[CLBOX_SL_DETAIL];
     real reach = 0, h = 0;
     for (int round = 0; round < CLBOX_CONE_ROUNDS && reach < max_dist; round++) {
         const int m = h > (real)0 ? CLBOX_CONE_K : 1;
@@ -138,14 +140,15 @@ static real clbox_cone_reach(const real *o, const real *a, real rho0, real chord
             clbox_work_t cw;
             cw.fold = cw.de = cw.steps = L(0);
             cw.trips = cw.calls = 0;
-            const lane_t D = clbox_de3(o[0] + tj * a[0], o[1] + tj * a[1], o[2] + tj * a[2], MASK_TRUE, F, P,
-                                       &scratch, &cw) * fudge;
+            const lane_t E = clbox_de3(o[0] + tj * a[0], o[1] + tj * a[1], o[2] + tj * a[2], MASK_TRUE, F, P,
+                                       &scratch, &cw);
+            const lane_t D = E * step, N = E * fudge;
             const lane_t w = D - (rho0 + tj * chord);
             int l = 0;
             for (; l < CLBOX_W && c0 + l < m; l++) {
-                const real wk = L_LANE(w, l), t = L_LANE(tj, l), dk = L_LANE(D, l);
+                const real wk = L_LANE(w, l), t = L_LANE(tj, l), dk = L_LANE(D, l), nk = L_LANE(N, l);
                 /* a gap, a cone as wide as the DE, or an axis point the march would take for the surface */
-                if (!(wk > CLBOX_CONE_KEEP * dk) || t - wk > nr || dk < (t + dk) * detail) {
+                if (!(wk > CLBOX_CONE_KEEP * dk) || t - wk > nr || nk < (t + nk) * detail) {
                     gap = 1;
                     break;
                 }
@@ -233,7 +236,7 @@ static lane_t clbox_cone_start(const clbox_cam_t *cam, real aspect, const clbox_
     if (!px->cone || !clbox_cone_from_eye(cam, F, P)) return start;
     /* a perspective image whose tiles are all too wide (the tile's corner rays 3.8 pixels from its
      * centre, a pixel 2 fov / H across at the centre, less elsewhere): no tile is coned */
-    if (cam->projection == 0 && (real)3.8 * (real)2 * cam->fov / (real)px->H > (real)1.2 * CLBOX_CONE_WIDEST * P[CLBOX_SL_FUDGE])
+    if (cam->projection == 0 && (real)3.8 * (real)2 * cam->fov / (real)px->H > (real)1.2 * CLBOX_CONE_WIDEST * P[CLBOX_SL_STEP])
         return start;
     /* the distinct tiles among the packet's lanes (one for an 8x4 packet that is a tile) */
     const lane_t tx = L_FLOOR(px->px / (real)CLBOX_CONE_TW) * (real)CLBOX_CONE_TW;
@@ -248,7 +251,7 @@ static lane_t clbox_cone_start(const clbox_cam_t *cam, real aspect, const clbox_
         int owner;
         if (!clbox_cone_geometry(cam, aspect, px, kx, ky, uk, vk, o, a, &rho0, &chord, &owner)) continue;
         /* a cone of large pixels (a small image) is wide from the start: not worth its rounds */
-        if (!(chord < CLBOX_CONE_WIDEST * P[CLBOX_SL_FUDGE])) continue;
+        if (!(chord < CLBOX_CONE_WIDEST * P[CLBOX_SL_STEP])) continue;
         start = L_SEL(mine, L(clbox_cone_reach(o, a, rho0, chord, F, P, &seen_fold, &seen_de, work)), start);
 #ifdef CLBOX_COUNT
         /* the cone's work, once per tile whatever the build: on the lane of its first pixel */

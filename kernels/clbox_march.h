@@ -128,22 +128,27 @@ static void clbox_march_begin(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t 
 CLBOX_FN void clbox_march_step(clbox_lanes3_t from, lane_t dx, lane_t dy, lane_t dz, const clbox_frac_t *F,
                                __global const real *restrict P, clbox_ray_t *r, clbox_work_t *work) {
     const real detail = P[CLBOX_SL_DETAIL];
-    const real fudge = P[CLBOX_SL_FUDGE];
+    const real fudge = P[CLBOX_SL_FUDGE], step = P[CLBOX_SL_STEP];
     const mask_t act = r->act;
     lane_t total = r->m.total;
     clbox_trap_t t = clbox_trap_start();
-    lane_t d = clbox_de3(from.x + total * dx, from.y + total * dy, from.z + total * dz, act, F, P, &t, work) * fudge;
+    const lane_t de = clbox_de3(from.x + total * dx, from.y + total * dy, from.z + total * dz, act, F, P, &t, work);
+    /* the surface is DE x fudge < distance x detail (the hit and where it lands: the reference's march);
+     * a ray steps by DE x step (render.step, "auto"'s measured factor; = fudge unless set) */
+    lane_t d = de * fudge;
     lane_t nt = total + d;
     lane_t ne = nt * detail;
     mask_t h = act & (d < ne);
-    r->m.total = L_SEL(act, L_SEL(h, nt - (ne - d), nt), total);
+    const lane_t s = de * step; /* its own statement: no contraction into an FMA (step = fudge: s = d) */
+    const lane_t ns = total + s;
+    r->m.total = L_SEL(act, L_SEL(h, nt - (ne - d), ns), total);
     r->m.eps = L_SEL(act, ne, r->m.eps);
     r->m.trap = clbox_trap_sel(act, t, r->m.trap);
     r->m.hit = r->m.hit | h;
 #ifdef CLBOX_COUNT
     work->steps += L_SEL(act, L(1), L(0));
 #endif
-    const mask_t go = act & !h & !(nt > r->t_end);
+    const mask_t go = act & !h & !(ns > r->t_end);
     r->m.steps += L_SEL(go, L(1), L(0));
     r->n = L_SEL(act, r->n + (real)1, r->n);
     r->act = go & (r->n < (real)(int)P[CLBOX_SL_MAX_STEPS]);

@@ -256,7 +256,7 @@ __kernel void clbox_tile_cones(__global const real *restrict P, const int W, con
     if (cam.projection == 0 && cam.aperture == (real)0 && cam.ods == (real)0 && clbox_cone_from_eye(&cam, &F, P)
         && clbox_footprint_cone(&cam, (real)W / (real)H, W, H, (real)((tx0 + i % ntx) * CLBOX_CONE_TW),
                                 (real)((ty0 + i / ntx) * CLBOX_CONE_TH), o, a, &chord)
-        && chord < CLBOX_CONE_WIDEST * P[CLBOX_SL_FUDGE])
+        && chord < CLBOX_CONE_WIDEST * P[CLBOX_SL_STEP])
         out = clbox_cone_reach(o, a, (real)0, chord, &F, P, &seen_fold, &seen_de, &work);
     reach[i] = out;
 }

@@ -28,7 +28,7 @@ SHAPES = ["sphere({r})", "cube({r})", "box({r}, {q}, {r})", "ellipsoid({r}, {q},
           "supershape3(8, 0.3, 0.3, 0.3, 1, 1)"]
 VIEWS = {"fig1a (exterior)": ("fig1a.toml", 1.0), "fig3d (interior)": ("fig3d.toml", 2.528)}
 # each shape three ways: the view's own fixed factor, render.fudge = "auto" (the NOMINAL surface, a measured
-# step factor), and render.de = "stretch" (dr by the fold's true stretch) at the view's factor
+# step), and render.de = "stretch" (dr by the fold's true stretch) at the view's factor
 MODES = {"fixed": [], "auto": ["render.fudge=auto"], "stretch": ["render.de=stretch"]}
 
 
@@ -44,7 +44,7 @@ def _timed(renderer, scene, passes) -> tuple[dict, float]:
 def main() -> int:
     from clbox.dsl import compile_shape
     from clbox.engine import Renderer
-    from clbox.engine.fudge import compare, depth, fudge_value, resolve, same_surface, small
+    from clbox.engine.fudge import compare, depth, resolve, small, step_value, stepped
     from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_FUDGE, STEP_FACTOR, overstep_share
     from clbox.scene.loader import load_scene
     from clbox.shapes.stretch import largest_stretch
@@ -58,7 +58,7 @@ def main() -> int:
     time_size = tuple(int(v) for v in a.time_size.split("x"))
     renderer = Renderer()
     rows = []
-    print(f"{'view':18s} {'shape':34s} {'stretch':>7s} {'mode':>7s} {'fudge':>6s} {'mask':>6s} {'deeper':>7s} "
+    print(f"{'view':18s} {'shape':34s} {'stretch':>7s} {'mode':>7s} {'step':>6s} {'mask':>6s} {'deeper':>7s} "
           f"{'overstep':>8s} {'time':>7s} {'ratio':>5s}")
     for view, (file, r) in VIEWS.items():
         for template in SHAPES:
@@ -68,18 +68,17 @@ def main() -> int:
             for mode, extra in MODES.items():
                 scene = load_scene(ROOT / "animations" / "paper" / file, [f"fractal.shape={shape}", *extra])
                 scene, measured = resolve(scene, renderer)
-                fudge, steps = fudge_value(scene), int(scene.render.max_steps)
-                ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
-                ref_detail, ref_steps = same_surface(scene, ref_fudge)
-                ref = depth(renderer, small(scene, size, ref_fudge, ref_steps, ref_detail))
-                own = small(scene, size, fudge, steps)
+                fudge = step_value(scene)
+                own = small(scene, size)
+                ref = depth(renderer, stepped(own, min(REFERENCE_FUDGE, fudge / STEP_FACTOR)))
                 passes = renderer.render(own, passes=MARCH_PASSES).passes
-                _, seconds = _timed(renderer, small(scene, time_size, fudge, steps), ("Z",))
+                _, seconds = _timed(renderer, small(scene, time_size), ("Z",))
                 c = compare(passes["Z"].astype(float), ref, fudge)
                 over = overstep_share(renderer, own, passes)
                 hits = max(int(sum(1 for z in passes["Z"].ravel() if z == z and z != float("inf"))), 1)
                 base = base or seconds
-                row = {"view": view, "shape": shape, "mode": mode, "fudge": round(fudge, 6),
+                row = {"view": view, "shape": shape, "mode": mode, "step": round(fudge, 6),
+                       "surface_fudge": scene.render.fudge,
                        "measure_seconds": round(measured.seconds, 3) if measured else 0.0,
                        "largest_stretch": round(stretch, 4),
                        "pixels": c.pixels, "mask_differ": round((c.holes + c.spurious) / c.pixels, 5),

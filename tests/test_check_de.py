@@ -27,20 +27,19 @@ def test_compare_counts_holes_spurious_hits_and_deeper_hits():
 
 def test_a_reckless_step_factor_goes_deeper_than_the_careful_march_and_a_smaller_one_less(renderer):
     """Fig. 3d's interior with a thin box (largest stretch 11.4) oversteps at its 0.373: ~1.9% of the pixels
-    land > 5% deeper than a march to the same surface in 8x smaller steps; a reckless factor more, and the
-    bisection's smaller factors less. (Against a careful march with a smaller factor alone, whose surface is
+    land > 5% deeper than a march to the same surface in 8x smaller steps; a reckless step more, and the
+    bisection's smaller steps less. (Against a careful march with a smaller factor alone, whose surface is
     thicker, every bolder march read "deeper": 20-50% of pixels, the first version of this comparison.)"""
     scene = load_scene(FIG3D, ["fractal.shape=box(2.528, 0.632, 2.528)"])
     at_own = check_de(scene, renderer, size=(64, 36), target=0.005, bisect_steps=4)
     assert not at_own.ok and at_own.at_scene.deeper > 0.01 * at_own.at_scene.pixels
     assert at_own.best is not None and at_own.best < 0.3
-    reckless = check_de(scene.replace(**{"render.fudge": 2.0}), renderer, size=(64, 36), target=0.005,
+    reckless = check_de(scene.replace(**{"render.step": 2.0}), renderer, size=(64, 36), target=0.005,
                         bisect_steps=1)
     assert reckless.at_scene.differ > 2 * at_own.at_scene.differ
     assert at_own.floor is not None and at_own.floor.differ < at_own.at_scene.differ / 4  # the measure's own noise
     lines = "\n".join(at_own.lines())
-    assert "does not meet the target" in lines and f"render.detail = {at_own.best_detail:.4g}" in lines
-    assert at_own.best_detail == pytest.approx(scene.render.detail * at_own.best / 0.373102)
+    assert "does not meet the target" in lines and f"set render.step = {at_own.best:.4g}" in lines
 
 
 def test_auto_measures_a_factor_that_meets_its_targets_where_the_fixed_one_does_not(renderer):
@@ -50,16 +49,17 @@ def test_auto_measures_a_factor_that_meets_its_targets_where_the_fixed_one_does_
 
     scene = load_scene(FIG3D, ["fractal.shape=box(2.528, 0.632, 2.528)", "render.fudge=auto"])
     resolved, measured = resolve(scene, renderer)
-    assert measured is not None and measured.fudge < 0.3
+    assert measured is not None and measured.step < 0.3
     assert measured.at_choice.mask <= AUTO_MASK and measured.at_choice.deeper_of_hits <= AUTO_DEEPER
-    assert resolved.render.detail == pytest.approx(scene.render.detail * measured.fudge / NOMINAL)
+    assert (resolved.render.fudge, resolved.render.step) == (NOMINAL, measured.step)  # the surface kept
+    assert resolved.render.detail == scene.render.detail
     assert resolve(scene, renderer)[1] is measured  # once per scene and process
     checked = check_de(scene, renderer, size=(80, 45), target=0.01, bisect_steps=1)
-    assert checked.auto is measured and checked.at_scene.fudge == measured.fudge
+    assert checked.auto is measured and checked.at_scene.fudge == measured.step
     assert checked.at_scene.mask <= 0.005 and checked.at_scene.deeper_of_hits < 0.01  # the issue's targets
     assert "render.fudge = \"auto\" chose" in "\n".join(checked.lines())
     frame = renderer.render(scene.replace(**{"render.width": 32, "render.height": 18}), passes=("Z",))
-    assert frame.meta["fudge_auto"]["fudge"] == pytest.approx(measured.fudge, rel=1e-5)  # the size is not the key
+    assert frame.meta["fudge_auto"]["step"] == pytest.approx(measured.step, rel=1e-5)  # the size is not the key
 
 
 def test_check_de_refuses_2d_and_bad_targets(renderer):
@@ -72,7 +72,7 @@ def test_check_de_refuses_2d_and_bad_targets(renderer):
 def test_the_cli_exits_1_when_the_scene_does_not_meet_its_target():
     r = CliRunner().invoke(cli, ["check-de", str(FIG1A), "--size", "48x27", "--target", "90%"])
     assert r.exit_code == 0, r.output
-    assert "meets the target (90% of pixels)" in r.output and "the largest fudge within 90%" in r.output
+    assert "meets the target (90% of pixels)" in r.output and "the largest step within 90%" in r.output
     r = CliRunner().invoke(cli, ["check-de", str(FIG3D), "--size", "48x27", "--target", "0.0001%",
                                  "--set", "fractal.shape=supershape3(8, 0.3, 0.3, 0.3, 1, 1)"])
     assert r.exit_code == 1 and "does not meet the target" in r.output
@@ -101,10 +101,9 @@ def test_the_fold_report_names_each_shapes_stretch_and_a_jump_at_the_min_boundar
 def test_the_overstep_share_grows_with_a_reckless_step_factor(renderer):
     """Mandelbulber2's missed DE: hits whose stepped DE is far below the threshold went into the surface.
     Fig. 3d's interior at 64x36 (measured 0.1% careful, 0.7% at its 0.373, 16% at 2.0)."""
-    from clbox.engine.fudge import small
+    from clbox.engine.fudge import small, stepped
     from clbox.jobs.check_de import overstep_share
 
-    scene = load_scene(FIG3D)
-    careful, own, reckless = (overstep_share(renderer, small(scene, (64, 36), f, int(750 / f)))
-                              for f in (0.05, 0.373, 2.0))
+    scene = small(load_scene(FIG3D), (64, 36))
+    careful, own, reckless = (overstep_share(renderer, stepped(scene, f)) for f in (0.05, 0.373102, 2.0))
     assert careful < 0.005 < own < 0.05 < reckless

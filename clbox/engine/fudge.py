@@ -1,17 +1,19 @@
 """``render.fudge``: the ray march's DE step factor, a number or "auto" (and ``render.de``, dr's rule).
 
-The march stops where DE x fudge < t x detail, so a scene's *surface* is DE < t x detail / fudge and its
-step is fudge x DE: one number sets both. A march to the same surface in smaller steps is the scene's
-factor divided by k with detail divided by k (``same_surface``); against it, a frame's step error is
-what differs: holes, spurious hits, hits that land deeper (``compare``, clbox check-de).
+The march stops where DE x fudge < t x detail: ``fudge`` and ``detail`` make a scene's *surface* (and its
+look: the shading's AO and shadows step by fudge too). The march steps by DE x ``render.step`` (0: the
+fudge, the reference shaders' single factor). A march to the same surface in smaller steps is the scene
+with a smaller step (``stepped``); against it, a frame's step error is what differs: holes, spurious hits,
+hits that land deeper (``compare``, clbox check-de).
 
-"auto" keeps the surface of the paper presets' factor (``NOMINAL``, the model's default number) and
-steps by the largest factor whose small frame (``AUTO_SIZE``) differs from the careful march by less
+"auto" keeps the surface of the paper presets' factor (``NOMINAL``, the model's old default number) and
+steps by the largest step up to it whose small frame (``AUTO_SIZE``) differs from the careful march by less
 than the targets (``AUTO_MASK`` of the pixels in the hit mask, ``AUTO_DEEPER`` of the hits > 5% deeper),
-found by bisection on log(fudge), as Mandelbulber2's DE-factor optimiser does. The measurement is a
-function of the frame's scene alone (camera included), memoised per process, so a frame renders the
-same in any order, process or tile. The renderer resolves it (``resolve``) before anything reads the
-factor; the frame's log records the factor and what its measurement cost.
+found by bisection on log(step), as Mandelbulber2's DE-factor optimiser does; a scene that meets them at
+NOMINAL renders exactly as it did with that number. The measurement is a function of the frame's scene
+alone (camera included), memoised per process, so a frame renders the same in any order, process or tile.
+The renderer resolves it (``resolve``) before anything reads the factor; the frame's metadata and log
+record the step and what its measurement found.
 
 ``render.de = "stretch"`` multiplies dr by the shape fold's true stretch (the largest singular value of
 its Jacobian, from the shapes' compiled gradients: kernels/mandelbox.h CLBOX_DE_STRETCH), so the estimate
@@ -32,8 +34,8 @@ from ..scene.overrides import ONE_SAMPLE
 
 NOMINAL = 0.373102  # the surface "auto" keeps: the paper presets' factor, the model's default number
 AUTO_SIZE = (96, 54)
-AUTO_MAX = 1.0  # the boldest factor "auto" may choose
-CAREFUL = 8  # the careful march: the surface's factor / 8 with detail / 8 and 8x the steps
+AUTO_MAX = NOMINAL  # the boldest step "auto" takes: never bolder than the presets (there, their pixels exactly)
+CAREFUL = 8  # the careful march: the step / 8 with 8x the steps (the same surface)
 AUTO_MASK = 0.0025  # "auto"'s targets, half issue 22's (>= 99.5% of hit masks agree, < 1% of hits deeper)
 AUTO_DEEPER = 0.005
 BISECT = 5  # log-bisection steps between the careful factor and AUTO_MAX: to within 1.1x
@@ -61,22 +63,25 @@ def fudge_value(scene) -> float:
     return float(f)
 
 
-def same_surface(scene, fudge: float, steps_of: float | None = None) -> tuple[float, int]:
-    """(detail, max_steps) that keep the scene's surface at step factor ``fudge`` (and as many more steps
-    as the smaller factor needs, never fewer than the scene's)."""
-    own = fudge_value(scene)
+def step_value(scene) -> float:
+    """The march's step factor: render.step, or the fudge where it is 0."""
+    return float(scene.render.step) if scene.render.step > 0 else fudge_value(scene)
+
+
+def stepped(scene, step: float, steps_of: int | None = None):
+    """The scene marched to its own surface with step factor ``step``, with as many more steps as the smaller
+    factor needs (never fewer than the scene's)."""
+    own = step_value(scene)
     steps = int(scene.render.max_steps) if steps_of is None else steps_of
-    return float(scene.render.detail) * fudge / own, max(int(steps), int(math.ceil(steps * own / fudge)))
+    return scene.replace(**{"render.step": float(step),
+                            "render.max_steps": int(min(1_000_000, max(steps, math.ceil(steps * own / step))))})
 
 
-def small(scene, size: tuple[int, int], fudge: float, steps: int, detail: float | None = None):
-    """The scene's small frame (one sample, no lens, mono) marched with step factor ``fudge``, at most
-    ``steps`` steps and surface threshold ``detail`` (None: the scene's)."""
+def small(scene, size: tuple[int, int]):
+    """The scene's small frame: one sample, no lens, mono."""
     w, h = size
     return scene.replace(**{**ONE_SAMPLE, "render.width": w, "render.height": h, "camera.aperture": 0.0,
-                            "camera.stereo": "off", "render.fudge": float(fudge),
-                            "render.detail": float(scene.render.detail if detail is None else detail),
-                            "render.max_steps": int(min(steps, 1_000_000))})
+                            "camera.stereo": "off"})
 
 
 @dataclass
@@ -130,34 +135,31 @@ def depth(renderer, scene) -> np.ndarray:
 class Measured:
     """What "auto" chose for a scene and what it cost."""
 
-    fudge: float
-    detail: float
+    step: float
     max_steps: int
     at_choice: Comparison
     renders: int
     seconds: float
 
     def log(self) -> dict:
-        return {"fudge": round(self.fudge, 6), "detail": self.detail, "max_steps": self.max_steps,
+        return {"fudge": NOMINAL, "step": round(self.step, 6), "max_steps": self.max_steps,
                 "mask_differ": round(self.at_choice.mask, 5), "deeper_of_hits": round(self.at_choice.deeper_of_hits, 5),
                 "renders": self.renders, "seconds": round(self.seconds, 3)}
 
 
 def measure(scene, renderer, size: tuple[int, int] = AUTO_SIZE) -> Measured:
-    """The largest step factor in [careful, AUTO_MAX] whose small frame marches to the NOMINAL surface
-    within the targets, by bisection on log(fudge) (the careful factor meets them by construction)."""
+    """The largest step factor in [careful, AUTO_MAX] whose small frame reaches the NOMINAL surface within
+    the targets, by bisection on log(step) (the careful factor meets them by construction)."""
     t0 = time.perf_counter()
-    base = scene.replace(**{"render.fudge": NOMINAL})
+    base = small(scene.replace(**{"render.fudge": NOMINAL, "render.step": 0.0}), size)
     careful = NOMINAL / CAREFUL
-    detail, steps = same_surface(base, careful)
-    ref = depth(renderer, small(base, size, careful, steps, detail))
+    ref = depth(renderer, stepped(base, careful))
     renders = 1
 
     def at(f: float) -> Comparison:
         nonlocal renders
         renders += 1
-        d, s = same_surface(base, f)
-        return compare(depth(renderer, small(base, size, f, s, d)), ref, f)
+        return compare(depth(renderer, stepped(base, f)), ref, f)
 
     lo, best = careful, compare(ref, ref, careful)
     hi_c = at(AUTO_MAX)
@@ -172,8 +174,8 @@ def measure(scene, renderer, size: tuple[int, int] = AUTO_SIZE) -> Measured:
                 lo, best = mid, c
             else:
                 hi = mid
-    d, s = same_surface(base, lo)
-    return Measured(lo, d, s, best, renders, time.perf_counter() - t0)
+    steps = stepped(scene.replace(**{"render.fudge": NOMINAL, "render.step": 0.0}), lo).render.max_steps
+    return Measured(lo, steps, best, renders, time.perf_counter() - t0)
 
 
 _MEMO: OrderedDict[str, Measured] = OrderedDict()
@@ -197,8 +199,8 @@ def _key(scene) -> str:
 
 
 def resolve(scene, renderer):
-    """(the scene with "auto" replaced by its measured factor and the detail and max_steps of the same
-    surface, what was measured or None): scenes with a number, and 2D scenes (no march), pass through."""
+    """(the scene with "auto" replaced by the NOMINAL surface, its measured step and the steps that needs,
+    what was measured or None): scenes with a number, and 2D scenes (no march), pass through."""
     if not fudge_auto(scene):
         return scene, None
     if scene.fractal.dim < 3:
@@ -212,7 +214,7 @@ def resolve(scene, renderer):
             _MEMO.popitem(last=False)
     else:
         _MEMO.move_to_end(key)
-    return scene.replace(**{"render.fudge": found.fudge, "render.detail": found.detail,
+    return scene.replace(**{"render.fudge": NOMINAL, "render.step": found.step,
                             "render.max_steps": found.max_steps}), found
 
 
@@ -221,4 +223,4 @@ def resolved_like(scene, resolved):
     if not fudge_auto(scene):
         return scene
     r = resolved.render
-    return scene.replace(**{"render.fudge": r.fudge, "render.detail": r.detail, "render.max_steps": r.max_steps})
+    return scene.replace(**{"render.fudge": r.fudge, "render.step": r.step, "render.max_steps": r.max_steps})

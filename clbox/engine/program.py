@@ -125,6 +125,7 @@ def _de_tail(scene: Scene) -> float:
 DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "BAIL2": (1, lambda s: s.fractal.bailout * s.fractal.bailout),
     "FUDGE": (1, fudge_value),
+    "STEP": (1, lambda s: float(s.render.step) if s.render.step > 0 else fudge_value(s)),
     "MIN_SCALE": (1, lambda s: _ms if (_ms := min_scale_value(s)) is not None else 1.0),
     "ABS_SM1": (1, lambda s: abs(float(s.fractal.scale) - 1.0)),
     "DE_TAIL": (1, _de_tail),

@@ -27,8 +27,9 @@ from ..engine.fudge import (
     compare,
     fudge_value,
     resolve,
-    same_surface,
     small,
+    step_value,
+    stepped,
 )
 from ..engine.fudge import depth as _depth
 from ..errors import ClboxError
@@ -42,9 +43,9 @@ OVERSTEP = 0.1  # a hit whose stepped DE is below this share of its threshold we
 class DeCheck:
     scene: str
     size: tuple[int, int]
-    reference: tuple[float, int, float]  # (fudge, max_steps, detail) of the careful march: the same surface
+    reference: tuple[float, int]  # (step, max_steps) of the careful march to the same surface
     at_scene: Comparison
-    best: float | None  # the largest fudge that meets the target (None: none of those tried did)
+    best: float | None  # the largest step factor that meets the target (None: none of those tried did)
     target: float
     renders: int
     closest: Comparison | None = None  # without a best: the smallest factor tried
@@ -52,14 +53,7 @@ class DeCheck:
     fold: list[str] | None = None  # what the fold's shapes say of the DE (fold_report)
     overstep: tuple[float, float] | None = None  # (at the scene's settings, the careful march's): shares of hits
 
-    scene_fudge: float = 1.0
-    scene_detail: float = 0.0
     auto: Measured | None = None  # render.fudge = "auto": what it measured (the settings checked)
-
-    @property
-    def best_detail(self) -> float:
-        """The detail that keeps the scene's surface at the best factor (``same_surface``)."""
-        return self.scene_detail * (self.best or 0.0) / self.scene_fudge
 
     @property
     def ok(self) -> bool:
@@ -67,23 +61,23 @@ class DeCheck:
 
     def lines(self) -> list[str]:
         w, h = self.size
-        out = [f"{self.scene} at {w}x{h}, against a march to the same surface in smaller steps (fudge "
-               f"{self.reference[0]:.6g}, detail {self.reference[2]:.4g}, max_steps {self.reference[1]}):"]
+        out = [f"{self.scene} at {w}x{h}, against a march to the same surface in smaller steps (render.step "
+               f"{self.reference[0]:.6g}, max_steps {self.reference[1]}):"]
         if self.auto is not None:
             a = self.auto
-            out.append(f"  render.fudge = \"auto\" chose {a.fudge:.4g} (detail {a.detail:.4g}: the surface of fudge "
-                       f"{NOMINAL:g}; {a.renders} renders at {AUTO_SIZE[0]}x{AUTO_SIZE[1]}, {a.seconds:.2f} s)")
+            out.append(f"  render.fudge = \"auto\" chose render.step = {a.step:.4g} (the surface of fudge {NOMINAL:g}; "
+                       f"{a.renders} renders at {AUTO_SIZE[0]}x{AUTO_SIZE[1]}, {a.seconds:.2f} s)")
         out.append(f"  at its settings, {self.at_scene.line()}")
         if self.best is not None:
-            out.append(f"  the largest fudge within {100 * self.target:g}%: {self.best:.4g} (bisection, "
+            out.append(f"  the largest step within {100 * self.target:g}%: {self.best:.4g} (bisection, "
                        f"{self.renders} renders)")
         elif self.closest is not None:
-            out.append(f"  no fudge tried down to {self.closest.fudge:.4g} meets it ({self.renders} renders); there, "
+            out.append(f"  no step tried down to {self.closest.fudge:.4g} meets it ({self.renders} renders); there, "
                        f"{self.closest.line()}")
         if self.floor is not None:
             below = self.floor.differ > self.target
             out.append(f"  the careful march's own floor: {100 * self.floor.differ:.2f}% of pixels differ at "
-                       f"fudge {self.floor.fudge:.4g}"
+                       f"step {self.floor.fudge:.4g}"
                        + (" (the target is below it: no factor can be shown to meet it at this size)" if below else ""))
         if self.overstep is not None:
             here, careful = self.overstep
@@ -94,8 +88,8 @@ class DeCheck:
         verdict = "meets" if self.ok else "does not meet"
         out.append(f"  {verdict} the target ({100 * self.target:g}% of pixels)"
                    + ("" if self.ok or self.best is None else
-                      f": set render.fudge = {self.best:.4g} with render.detail = {self.best_detail:.4g} (the same "
-                      f"surface; the fudge alone also thickens it)"))
+                      f": set render.step = {self.best:.4g} (the same surface and look; a smaller render.fudge "
+                      f"would also thicken the surface), or render.fudge = \"auto\""))
         return out
 
 
@@ -114,40 +108,41 @@ def overstep_share(renderer, scene, passes=None) -> float:
         return 0.0
     de = renderer.de_points(scene, passes["P"][hit].astype(np.float64))[:, 0]
     threshold = distance[hit] * float(scene.render.detail)
-    return float(np.mean(de * fudge_value(scene) < OVERSTEP * threshold))
+    return float(np.mean(de * fudge_value(scene) < OVERSTEP * threshold))  # the surface's own test
 
 
 def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: float = 0.001,
              name: str = "", bisect_steps: int = 7) -> DeCheck:
-    """Compare the scene's march with a careful one on a small frame; find the largest fudge that meets
-    ``target`` (a share of pixels) by bisection between the careful factor and the scene's (or 1)."""
+    """Compare the scene's march with a careful one to the same surface on a small frame; find the largest
+    step factor that meets ``target`` (a share of pixels) by bisection between the careful step and the
+    scene's (or 1)."""
     if scene.fractal.dim == 2:
         raise ClboxError("check-de is for 3D and 4D scenes: a 2D frame is escape time, not a ray march")
     if not 0 < target < 1:
         raise ClboxError(f"--target must be a share of pixels between 0 and 1 (0.001 = 0.1%), got {target!r}")
-    scene, auto = resolve(scene, renderer)  # "auto": the factor it measures, then checked like a number
-    fudge, steps = fudge_value(scene), int(scene.render.max_steps)
-    ref_fudge = min(REFERENCE_FUDGE, fudge / STEP_FACTOR)
-    ref_detail, ref_steps = same_surface(scene, ref_fudge)
-    careful = small(scene, size, ref_fudge, ref_steps, ref_detail)
+    scene, auto = resolve(scene, renderer)  # "auto": the step it measures, then checked like a number
+    scene = small(scene, size)
+    step = step_value(scene)
+    ref_step = min(REFERENCE_FUDGE, step / STEP_FACTOR)
+    careful = stepped(scene, ref_step)
+    ref_steps = int(careful.render.max_steps)
     ref_passes = renderer.render(careful, passes=MARCH_PASSES).passes
     ref = ref_passes["Z"].astype(np.float64)
-    own = small(scene, size, fudge, steps)
+    own = scene
     own_passes = renderer.render(own, passes=MARCH_PASSES).passes
     renders = 2
 
     def at(f: float) -> Comparison:
         nonlocal renders
         renders += 1
-        detail, f_steps = same_surface(scene, f)
-        return compare(_depth(renderer, small(scene, size, f, f_steps, detail)), ref, f)
+        return compare(_depth(renderer, stepped(scene, f)), ref, f)
 
-    floor = at(ref_fudge * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
-    here = compare(own_passes["Z"].astype(np.float64), ref, fudge)
-    lo, hi = ref_fudge, max(fudge, 1.0) if here.differ <= target else fudge
-    best = fudge if here.differ <= target else None
-    if best is not None and hi > fudge:  # the scene is fine: how much further could it go?
-        lo = fudge
+    floor = at(ref_step * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
+    here = compare(own_passes["Z"].astype(np.float64), ref, step)
+    lo, hi = ref_step, max(step, 1.0) if here.differ <= target else step
+    best = step if here.differ <= target else None
+    if best is not None and hi > step:  # the scene is fine: how much further could it go?
+        lo = step
     closest = here
     for _ in range(bisect_steps):
         mid = math.sqrt(lo * hi)  # step factors span decades: bisect their logarithm
@@ -157,9 +152,8 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         else:
             hi, closest = mid, c
     overstep = (overstep_share(renderer, own, own_passes), overstep_share(renderer, careful, ref_passes))
-    return DeCheck(name or scene.name, size, (ref_fudge, ref_steps, ref_detail), here, best, target, renders,
-                   None if best is not None else closest, floor, fold_report(scene), overstep, fudge,
-                   float(scene.render.detail), auto)
+    return DeCheck(name or scene.name, size, (ref_step, ref_steps), here, best, target, renders,
+                   None if best is not None else closest, floor, fold_report(scene), overstep, auto)
 
 
 def fold_report(scene, count: int = 4000) -> list[str]:

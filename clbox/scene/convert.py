@@ -83,7 +83,8 @@ def convert(kind: tuple, v: Any, key: str, loc: Loc, meta: Mapping, dim: int | N
         for m in members:
             if _accepts(m, v):
                 return convert(m, v, key, loc, meta, dim)
-        names = " or ".join(_kind_name(m) for m in members)
+        names = " or ".join(_kind_name(m) if m[0] != "str" or not meta.get("words") else
+                            " or ".join(json.dumps(w) for w in meta["words"]) for m in members)
         raise loc.error(f"{key} must be {names}, got {describe(v)}")
     if k == "float":
         return _number(v, key, loc, meta)

@@ -111,7 +111,8 @@ class RenderSettings:
     precision: str = _f("float", choices=("float", "double"))
     max_steps: int = _f(474, min=1, max=1000000, slot="MAX_STEPS")
     detail: float = _f(2.44e-4, min=_POS, slot="DETAIL")
-    fudge: float | str = _f(0.373102, min=_POS, max=10.0, words=("auto",))  # the FUDGE slot: fudge_value
+    fudge: float | str = _f("auto", min=_POS, max=10.0, words=("auto",))  # the FUDGE slot: fudge_value
+    step: float = _f(0.0, min=0.0, max=10.0)  # the STEP slot: the march's step factor, 0 = fudge
     de: str = _f("scalar", choices=("scalar", "stretch"))  # dr's rule in the shape fold (clbox.engine.fudge)
     max_distance: float = _f(100.0, min=_POS, slot="MAX_DIST")
     shutter: float = _f(0.0, min=0.0, max=1.0)

@@ -1,0 +1,90 @@
+"""render.fudge (a number or "auto") and render.de ("scalar" or "stretch"), issue 22: located errors, the
+stretch rule against the scalar one where they must agree, and what "auto" records."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clbox.engine import Renderer
+from clbox.engine.fudge import NOMINAL, fudge_value, resolve, step_value, stepped
+from clbox.engine.program import build_source
+from clbox.errors import SceneError
+from clbox.scene.loader import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "animations" / "paper"
+
+
+@pytest.mark.parametrize("value, message", [
+    ("-1", "render.fudge must be > 0, got -1.0"),
+    ("0", "render.fudge must be > 0, got 0.0"),
+    ('"fast"', 'render.fudge must be a number or "auto", got "fast"'),
+    ("true", 'render.fudge must be a number or "auto", got a boolean (true)'),
+    ("11", "render.fudge must be <= 10.0, got 11.0"),
+])
+def test_a_bad_fudge_is_a_located_error(tmp_path, value, message):
+    p = tmp_path / "s.toml"
+    p.write_text(f"[fractal]\ndim = 3\n\n[render]\nwidth = 8\nfudge = {value}\n")
+    with pytest.raises(SceneError) as err:
+        load_scene(p)
+    assert f"s.toml:6:1: {message}" in str(err.value)
+
+
+def test_a_bad_fudge_or_de_on_the_command_line_names_the_override():
+    with pytest.raises(SceneError, match=r'--set render.fudge=fast: render.fudge must be a number or "auto"'):
+        load_scene(PAPER / "fig3d.toml", ["render.fudge=fast"])
+    with pytest.raises(SceneError, match=r'render.de must be one of "scalar", "stretch"'):
+        load_scene(PAPER / "fig3d.toml", ["render.de=exact"])
+    assert load_scene(PAPER / "fig3d.toml", ["render.fudge=auto"]).render.fudge == "auto"
+
+
+def test_a_smaller_step_keeps_the_surface_and_takes_more_steps():
+    scene = load_scene(PAPER / "fig3d.toml")
+    careful = stepped(scene, scene.render.fudge / 8)
+    assert step_value(scene) == scene.render.fudge and step_value(careful) == scene.render.fudge / 8
+    assert (careful.render.fudge, careful.render.detail) == (scene.render.fudge, scene.render.detail)
+    assert careful.render.max_steps == 8 * scene.render.max_steps
+    assert stepped(scene, 2 * scene.render.fudge).render.max_steps == scene.render.max_steps  # never fewer
+
+
+def test_a_step_equal_to_the_fudge_is_the_march_as_it_was(renderer):
+    """render.step = fudge (or 0) marches the reference's single factor bit for bit."""
+    scene = load_scene(PAPER / "fig3d.toml", ["render.width=48", "render.height=27"])
+    a = renderer.render(scene, passes=("Z", "steps", "RGBA")).passes
+    b = renderer.render(scene.replace(**{"render.step": scene.render.fudge}), passes=("Z", "steps", "RGBA")).passes
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    c = renderer.render(stepped(scene, scene.render.fudge / 4), passes=("Z", "steps")).passes
+    assert c["steps"].mean() > 2 * a["steps"].mean()
+    hit = np.isfinite(a["Z"]) & np.isfinite(c["Z"])
+    assert hit.mean() > 0.9 and np.median(np.abs(c["Z"][hit] - a["Z"][hit]) / a["Z"][hit]) < 1e-3  # same surface
+
+
+def test_the_stretch_rule_leaves_a_spheres_dr_as_it_is(renderer):
+    """A sphere's fold is conformal: its gradient is 0, the stretch 1, and the frame the scalar rule's."""
+    sets = ["render.width=48", "render.height=27"]
+    scalar = load_scene(PAPER / "fig1a.toml", sets)
+    stretch = load_scene(PAPER / "fig1a.toml", [*sets, "render.de=stretch"])
+    assert build_source(stretch).structure.stretch and "CLBOX_DE_STRETCH" in build_source(stretch).source
+    a = renderer.render(scalar, passes=("Z", "steps")).passes
+    b = renderer.render(stretch, passes=("Z", "steps")).passes
+    assert np.array_equal(a["Z"], b["Z"]) and np.array_equal(a["steps"], b["steps"])
+
+
+def test_the_stretch_rule_marches_more_steps_for_a_cube_and_packet_equals_scalar():
+    scene = load_scene(PAPER / "fig3d.toml", ["render.width=32", "render.height=18", "render.de=stretch"])
+    packet, scalar = Renderer(kernel="packet"), Renderer(kernel="scalar")
+    a = packet.render(scene, passes=("Z", "steps")).passes
+    b = scalar.render(scene, passes=("Z", "steps")).passes
+    assert np.array_equal(a["Z"], b["Z"]) and np.array_equal(a["steps"], b["steps"])
+    plain = packet.render(scene.replace(**{"render.de": "scalar"}), passes=("steps",)).passes
+    assert a["steps"].mean() > 1.2 * plain["steps"].mean()  # the true stretch: a smaller DE, more steps
+
+
+def test_auto_is_resolved_before_the_march_and_a_number_passes_through(renderer):
+    scene = load_scene(PAPER / "fig3d.toml", ["render.width=32", "render.height=18"])
+    assert resolve(scene, renderer) == (scene, None)
+    assert fudge_value(scene.replace(**{"render.fudge": "auto"})) == NOMINAL
+    two_d = load_scene(PAPER / "fig3a.toml", ["render.fudge=auto"])
+    assert resolve(two_d, renderer) == (two_d.replace(**{"render.fudge": NOMINAL}), None)
