@@ -532,6 +532,10 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
         click.echo(f"note: {note}", err=True)
     click.echo(str(result["path"]))
     click.echo(f"{result['width']}x{result['height']} in {result['seconds']:.2f} s on {result['device']}", err=True)
+    march = result.get("march") or {}
+    if "step" in march and march["step"] < march["fudge"]:  # "auto" stepped more carefully than the presets
+        click.echo(f"render.fudge = \"auto\": render.step {march['step']:.4g} (a small frame overstepped at "
+                   f"{march['fudge']:g}; docs/distance-estimate.md)", err=True)
 
 
 @cli.command()

@@ -88,3 +88,35 @@ def test_auto_is_resolved_before_the_march_and_a_number_passes_through(renderer)
     assert fudge_value(scene.replace(**{"render.fudge": "auto"})) == NOMINAL
     two_d = load_scene(PAPER / "fig3a.toml", ["render.fudge=auto"])
     assert resolve(two_d, renderer) == (two_d.replace(**{"render.fudge": NOMINAL}), None)
+
+
+def test_the_overstep_pass_marks_hits_that_went_into_the_surface(renderer):
+    """Mandelbulber2's missed DE as a pass: 1 where the DE at the hit x fudge is below 0.1 x the threshold;
+    its share of the hits is the frame's log entry, and a reckless step makes more of them."""
+    from clbox.engine.fudge import small
+
+    scene = small(load_scene(PAPER / "fig3d.toml"), (64, 36))
+    frame = renderer.render(scene, passes=("Z", "overstep"))
+    over, z = frame.passes["overstep"], frame.passes["Z"]
+    assert set(frame.passes) == {"Z", "overstep"} and over.shape == z.shape
+    assert set(np.unique(over)) <= {0.0, 1.0} and not over[~np.isfinite(z)].any()
+    assert frame.meta["overstep_share"] == pytest.approx(over.sum() / np.isfinite(z).sum())
+    reckless = renderer.render(stepped(scene, 2.0), passes=("overstep",))
+    assert reckless.meta["overstep_share"] > 3 * frame.meta["overstep_share"] > 0
+    assert frame.march() == {"overstep_share": round(frame.meta["overstep_share"], 6)}
+
+
+def test_a_still_records_the_step_auto_chose_and_its_overstep_share(tmp_path):
+    from click.testing import CliRunner
+
+    from clbox.cli import cli
+    from clbox.output import read_metadata
+
+    out = tmp_path / "box.exr"
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3d.toml"), "--size", "64x36", "-o", str(out),
+                                 "--set", "fractal.shape=box(2.528, 0.632, 2.528)", "--set", "render.fudge=auto"])
+    assert r.exit_code == 0, r.output
+    march = read_metadata(out)["march"]
+    assert march["fudge"] == NOMINAL and 0.04 < march["step"] < 0.3 and 0 <= march["overstep_share"] < 1
+    assert march["mask_differ"] <= 0.0025 and march["deeper_of_hits"] <= 0.005
+    assert f"render.step {march['step']:.4g}" in r.output

@@ -11,7 +11,7 @@ from ..errors import RenderError
 from ..scene.model import Scene
 
 PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4, "beauty": 4, "background": 3,
-                 "distance": 1, "P": 3, "albedo": 3}
+                 "distance": 1, "P": 3, "albedo": 3, "overstep": 1}
 
 
 @dataclass
@@ -25,6 +25,17 @@ class Frame:
     tiles: int = 1
     device: str = ""
     meta: dict = field(default_factory=dict)
+
+    def march(self) -> dict:
+        """What the march did that a frame's file and log keep (deterministic: no timings): the step
+        "auto" chose for it and what its measurement found, and the share of hits that overstepped."""
+        out: dict = {}
+        auto = self.meta.get("fudge_auto")
+        if auto:
+            out.update({k: auto[k] for k in ("fudge", "step", "max_steps", "mask_differ", "deeper_of_hits")})
+        if "overstep_share" in self.meta:
+            out["overstep_share"] = round(float(self.meta["overstep_share"]), 6)
+        return out
 
     @property
     def rgba(self) -> np.ndarray:

@@ -29,6 +29,8 @@ from . import fudge
 from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
+from .overstep import PASS as OVERSTEP_PASS
+from .overstep import overstep_plane
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 from .view import apply_view, scene_view
 
@@ -228,9 +230,10 @@ class Renderer:
         ep, built = self.program(scene)
         dim = scene.fractal.dim
         adaptive = scene.render.noise > 0
-        known = PASSES_2D if dim == 2 else PASSES_3D + ((SAMPLES_PASS,) if adaptive else ())
-        bits = _PASS_BITS_2D if dim == 2 else {**_PASS_BITS_3D, SAMPLES_PASS: 0}
-        wanted = tuple(known) if passes is None else tuple(dict.fromkeys(passes))
+        default = PASSES_2D if dim == 2 else PASSES_3D + ((SAMPLES_PASS,) if adaptive else ())
+        known = default if dim == 2 else default + (OVERSTEP_PASS,)  # the overstep pass: on request
+        bits = _PASS_BITS_2D if dim == 2 else {**_PASS_BITS_3D, SAMPLES_PASS: 0, OVERSTEP_PASS: 0}
+        wanted = tuple(default) if passes is None else tuple(dict.fromkeys(passes))
         unknown = [p for p in wanted if p not in known]
         if unknown or not wanted:
             raise RenderError(f"unknown pass {unknown[0]!r} for a {dim}D scene; passes are {', '.join(known)}"
@@ -245,6 +248,8 @@ class Renderer:
         finish = finisher.wanted(scene)  # denoise, bloom: steps that need the whole frame
         if finish:  # their inputs; a tile returns them for the job to finish the stitched frame
             inner = finisher.with_inputs(wanted, scene)
+        if OVERSTEP_PASS in wanted:  # made from the hits' positions and distances
+            inner = tuple(dict.fromkeys([p for p in inner if p != OVERSTEP_PASS] + ["P", "distance"]))
         mask = 0
         for p in inner:
             mask |= bits[p]
@@ -252,12 +257,20 @@ class Renderer:
             frame = render_adaptive(self, scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress)
         else:
             frame = self._render_grid(scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress, t_start)
+        over = None
+        if dim >= 3 and "P" in frame.passes and "distance" in frame.passes:  # the frame's overstep share
+            over, frame.meta["overstep_share"] = overstep_plane(self, scene, frame.passes["P"],
+                                                                frame.passes["distance"])
+        if OVERSTEP_PASS in wanted:
+            frame.passes = {p: v for p, v in frame.passes.items() if p in wanted or p not in ("P", "distance")}
         if finish and whole:
             t0 = time.perf_counter()
             frame.passes = finisher.finish_passes(scene, frame.passes, wanted)
             frame.meta["finish_seconds"] = time.perf_counter() - t0
         elif view is not None and not finish:
             frame.passes = apply_view(frame.passes, scene, view, wanted)
+        if OVERSTEP_PASS in wanted and over is not None:
+            frame.passes[OVERSTEP_PASS] = over
         frame.meta["passes"] = tuple(frame.passes)
         return frame
 

@@ -25,18 +25,17 @@ from ..engine.fudge import (
     Comparison,
     Measured,
     compare,
-    fudge_value,
     resolve,
     small,
     step_value,
     stepped,
 )
 from ..engine.fudge import depth as _depth
+from ..engine.overstep import OVERSTEP, overstep_plane
 from ..errors import ClboxError
 
 REFERENCE_FUDGE = 0.05
 STEP_FACTOR = CAREFUL  # the careful march: fudge / 8 at most, with detail / 8 (the same surface) and 8x the steps
-OVERSTEP = 0.1  # a hit whose stepped DE is below this share of its threshold went into the surface
 
 
 @dataclass
@@ -97,18 +96,10 @@ MARCH_PASSES = ("Z", "P", "distance")  # what a comparison (Z) and the overstep 
 
 
 def overstep_share(renderer, scene, passes=None) -> float:
-    """The share of the frame's hits that went into the surface: the DE at the hit point, times the step
-    factor, below OVERSTEP x the march's threshold there (the distance x render.detail) - what
-    Mandelbulber2 counts as a "missed DE". The device's own DE at the P pass's points; ``passes``: the
-    frame's P and distance where they are rendered already."""
+    """The share of the frame's hits that went into the surface (clbox.engine.overstep, Mandelbulber2's
+    "missed DE"); ``passes``: the frame's P and distance where they are rendered already."""
     passes = passes or renderer.render(scene, passes=("P", "distance")).passes
-    distance = passes["distance"].astype(np.float64)
-    hit = np.isfinite(distance)
-    if not hit.any():
-        return 0.0
-    de = renderer.de_points(scene, passes["P"][hit].astype(np.float64))[:, 0]
-    threshold = distance[hit] * float(scene.render.detail)
-    return float(np.mean(de * fudge_value(scene) < OVERSTEP * threshold))  # the surface's own test
+    return overstep_plane(renderer, scene, passes["P"], passes["distance"])[1]
 
 
 def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: float = 0.001,

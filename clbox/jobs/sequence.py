@@ -237,6 +237,8 @@ def _run(job: Job, *, settings, progress, renderer, order, executor, chunk, retr
             _check_visible(t.path, result, outcome.get("worker"))
         entry = {"file": t.path.name, "hash": t.hash, "sha256": result["sha256"],
                  "seconds": round(result["seconds"], 4), "kernel_hash": result["kernel_hash"]}
+        if result.get("march"):  # render.fudge = "auto"'s step and the overstep share (Frame.march)
+            entry["march"] = result["march"]
         n = disp.report.attempts.get(index, 1)
         if n > 1:
             entry["attempts"] = n
