@@ -9,6 +9,7 @@ apart, once per scene). JSON to docs/performance/de-check-DATE.json.
 
     python scripts/de_check.py                 # 128x72
     python scripts/de_check.py --size 96x54    # quicker
+    python scripts/de_check.py --sweep         # Fig. 3d's hard shapes: error and time per step, scalar and stretch
 """
 from __future__ import annotations
 
@@ -41,6 +42,32 @@ def _timed(renderer, scene, passes) -> tuple[dict, float]:
     return out, statistics.median(times)
 
 
+SWEEP_SHAPES = ["box(2.528, 0.632, 2.528)", "octahedron(2.528)", "supershape3(8, 0.3, 0.3, 0.3, 1, 1)"]
+
+
+def sweep(renderer, size, time_size) -> int:
+    """Step error and time per step on Fig. 3d's interior, the scalar rule against the stretch rule: which
+    buys the smaller error for the time."""
+    import numpy as np
+
+    from clbox.engine.fudge import compare, depth, small, stepped
+    from clbox.scene.loader import load_scene
+
+    for shape in SWEEP_SHAPES:
+        for de in ("scalar", "stretch"):
+            base = small(load_scene(ROOT / "animations" / "paper" / "fig3d.toml",
+                                    [f"fractal.shape={shape}", f"render.de={de}"]), size)
+            ref = depth(renderer, stepped(base, 0.03))
+            for f in (0.15, 0.22, 0.3, 0.373102, 0.5):
+                z = depth(renderer, stepped(base, f))
+                c = compare(z, ref, f)
+                _, seconds = _timed(renderer, stepped(small(base, time_size), f), ("Z",))
+                print(f"{shape:36s} {de:7s} step {f:5.3f} mask {100 * c.mask:5.2f}% "
+                      f"deeper {100 * c.deeper / max(np.isfinite(z).sum(), 1):5.2f}% of hits  {seconds:.3f} s",
+                      flush=True)
+    return 0
+
+
 def main() -> int:
     from clbox.dsl import compile_shape
     from clbox.engine import Renderer
@@ -53,10 +80,13 @@ def main() -> int:
     ap.add_argument("--size", default="128x72")
     ap.add_argument("--time-size", default="320x180", help="the size each mode's frame is timed at")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--sweep", action="store_true", help="steps 0.15-0.5 with the scalar and the stretch rule")
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.split("x"))
     time_size = tuple(int(v) for v in a.time_size.split("x"))
     renderer = Renderer()
+    if a.sweep:
+        return sweep(renderer, size, time_size)
     rows = []
     print(f"{'view':18s} {'shape':34s} {'stretch':>7s} {'mode':>7s} {'step':>6s} {'mask':>6s} {'deeper':>7s} "
           f"{'overstep':>8s} {'time':>7s} {'ratio':>5s}")

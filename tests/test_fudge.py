@@ -120,3 +120,13 @@ def test_a_still_records_the_step_auto_chose_and_its_overstep_share(tmp_path):
     assert march["fudge"] == NOMINAL and 0.04 < march["step"] < 0.3 and 0 <= march["overstep_share"] < 1
     assert march["mask_differ"] <= 0.0025 and march["deeper_of_hits"] <= 0.005
     assert f"render.step {march['step']:.4g}" in r.output
+
+
+def test_auto_is_measured_per_view_except_in_an_interactive_one():
+    r = Renderer()
+    a = load_scene(PAPER / "fig3d.toml", ["render.fudge=auto", "fractal.shape=box(2.528, 0.632, 2.528)"])
+    b = a.replace(**{"camera.fov": 40.0})
+    assert resolve(a, r)[1] is not resolve(b, r)[1]  # each frame's own camera: any order gives the same pixels
+    r.auto_camera = False  # the studio: once per fractal
+    c = a.replace(**{"fractal.scale": 1.9})
+    assert resolve(c, r)[1] is resolve(c.replace(**{"camera.fov": 40.0}), r)[1]

@@ -78,8 +78,10 @@ def stepped(scene, step: float, steps_of: int | None = None):
 
 
 def small(scene, size: tuple[int, int]):
-    """The scene's small frame: one sample, no lens, mono."""
+    """The scene's small frame: one sample, no lens, mono (an equirect one 2:1, its projection's shape)."""
     w, h = size
+    if scene.camera.projection == "equirect":
+        w = 2 * h
     return scene.replace(**{**ONE_SAMPLE, "render.width": w, "render.height": h, "camera.aperture": 0.0,
                             "camera.stereo": "off"})
 
@@ -182,12 +184,13 @@ _MEMO: OrderedDict[str, Measured] = OrderedDict()
 _MEMO_SIZE = 64
 
 
-def _key(scene) -> str:
-    """What the measurement depends on: the scene less its look, size and sampling (the small frame's)."""
+def _key(scene, camera: bool = True) -> str:
+    """What the measurement depends on: the scene less its look, size and sampling (the small frame's);
+    camera=False: less its camera too (an interactive view measures once per fractal, not per move)."""
     import json
 
     data = scene.to_dict()
-    for section in ("shading", "shading2d", "output"):
+    for section in ("shading", "shading2d", "output") + (() if camera else ("camera",)):
         data.pop(section, None)
     render = dict(data.get("render", {}))
     for k in ("width", "height", "aa", "noise", "min_samples", "max_samples", "time_samples", "shutter",
@@ -205,7 +208,7 @@ def resolve(scene, renderer):
         return scene, None
     if scene.fractal.dim < 3:
         return scene.replace(**{"render.fudge": NOMINAL}), None
-    key = _key(scene)
+    key = _key(scene, getattr(renderer, "auto_camera", True))
     found = _MEMO.get(key)
     if found is None:
         found = measure(scene, renderer)

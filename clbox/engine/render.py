@@ -133,6 +133,9 @@ class Renderer:
         self.local_size = tuple(local_size or LOCAL_SIZE[kernel])
         self._bufs: dict = {}
         self.last_counts: dict | None = None
+        # render.fudge = "auto" measures each frame's scene with its camera (a frame renders the same in any
+        # order or process); an interactive view sets False to measure once per fractal, not per move
+        self.auto_camera = True
 
     def config(self, precision: str = "float", scene: Scene | None = None) -> KernelConfig:
         """The kernel configuration this renderer uses for a precision (and, given one, a scene: the

@@ -70,6 +70,7 @@ class Studio:
         self.session = StudioSession.open(path)
         self.folder = self.session.path.parent
         self.renderer = Renderer(settings=settings, tile_size=TILE)
+        self.renderer.auto_camera = False  # "auto"'s step: measured once per fractal, not at every move
         self.settings = settings
         self.lock = threading.RLock()
         self.live = LiveView(self, self.renderer)
