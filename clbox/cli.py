@@ -536,6 +536,9 @@ def render(ctx, scene, output, size, aa, noise, samples, denoise, sets, view, di
     if "step" in march and march["step"] < march["fudge"]:  # "auto" stepped more carefully than the presets
         click.echo(f"render.fudge = \"auto\": render.step {march['step']:.4g} (a small frame overstepped at "
                    f"{march['fudge']:g}; docs/distance-estimate.md)", err=True)
+    if march.get("overstep_share"):
+        click.echo(f"overstep: {100 * march['overstep_share']:.2f}% of hits went into the surface (the overstep "
+                   f"pass; clbox check-de)", err=True)
 
 
 @cli.command()

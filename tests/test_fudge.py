@@ -106,20 +106,21 @@ def test_the_overstep_pass_marks_hits_that_went_into_the_surface(renderer):
     assert frame.march() == {"overstep_share": round(frame.meta["overstep_share"], 6)}
 
 
-def test_a_still_records_the_step_auto_chose_and_its_overstep_share(tmp_path):
+def test_a_still_logs_the_step_auto_chose_and_its_overstep_share(tmp_path, renderer):
     from click.testing import CliRunner
 
     from clbox.cli import cli
-    from clbox.output import read_metadata
+    from clbox.jobs.still import render_still
 
-    out = tmp_path / "box.exr"
-    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3d.toml"), "--size", "64x36", "-o", str(out),
-                                 "--set", "fractal.shape=box(2.528, 0.632, 2.528)", "--set", "render.fudge=auto"])
-    assert r.exit_code == 0, r.output
-    march = read_metadata(out)["march"]
+    sets = ["fractal.shape=box(2.528, 0.632, 2.528)", "render.fudge=auto", "render.width=64", "render.height=36"]
+    march = render_still(PAPER / "fig3d.toml", tmp_path / "box.exr", overrides=sets, progress=False,
+                         renderer=renderer)["march"]
     assert march["fudge"] == NOMINAL and 0.04 < march["step"] < 0.3 and 0 <= march["overstep_share"] < 1
     assert march["mask_differ"] <= 0.0025 and march["deeper_of_hits"] <= 0.005
-    assert f"render.step {march['step']:.4g}" in r.output
+    r = CliRunner().invoke(cli, ["render", str(PAPER / "fig3d.toml"), "-o", str(tmp_path / "cli.exr"),
+                                 *[x for s in sets for x in ("--set", s)]])
+    assert r.exit_code == 0, r.output
+    assert f"render.step {march['step']:.4g}" in r.output and "overstep" in r.output
 
 
 def test_auto_is_measured_per_view_except_in_an_interactive_one():
@@ -130,3 +131,9 @@ def test_auto_is_measured_per_view_except_in_an_interactive_one():
     r.auto_camera = False  # the studio: once per fractal
     c = a.replace(**{"fractal.scale": 1.9})
     assert resolve(c, r)[1] is resolve(c.replace(**{"camera.fov": 40.0}), r)[1]
+
+
+def test_auto_with_a_step_given_is_not_measured(renderer):
+    scene = load_scene(PAPER / "fig3d.toml", ["render.fudge=auto", "render.step=0.2"])
+    resolved, measured = resolve(scene, renderer)
+    assert measured is None and (resolved.render.fudge, resolved.render.step) == (NOMINAL, 0.2)

@@ -12,8 +12,8 @@ than the targets (``AUTO_MASK`` of the pixels in the hit mask, ``AUTO_DEEPER`` o
 found by bisection on log(step), as Mandelbulber2's DE-factor optimiser does; a scene that meets them at
 NOMINAL renders exactly as it did with that number. The measurement is a function of the frame's scene
 alone (camera included), memoised per process, so a frame renders the same in any order, process or tile.
-The renderer resolves it (``resolve``) before anything reads the factor; the frame's metadata and log
-record the step and what its measurement found.
+The renderer resolves it (``resolve``) before anything reads the factor; the frame's log (the sequence
+manifest, ``clbox render``'s report) records the step and what its measurement found.
 
 ``render.de = "stretch"`` multiplies dr by the shape fold's true stretch (the largest singular value of
 its Jacobian, from the shapes' compiled gradients: kernels/mandelbox.h CLBOX_DE_STRETCH), so the estimate
@@ -201,14 +201,21 @@ def _key(scene, camera: bool = True) -> str:
     return json.dumps(data, sort_keys=True, default=str)
 
 
+def _device(renderer) -> str:
+    """The device a measurement ran on (packet and scalar kernels give the same bits; devices need not)."""
+    describe = getattr(renderer, "describe", None)
+    return describe() if callable(describe) else ""
+
+
 def resolve(scene, renderer):
     """(the scene with "auto" replaced by the NOMINAL surface, its measured step and the steps that needs,
-    what was measured or None): scenes with a number, and 2D scenes (no march), pass through."""
+    what was measured or None): scenes with a number pass through; a 2D scene (no march) or one that sets
+    render.step takes the NOMINAL surface unmeasured."""
     if not fudge_auto(scene):
         return scene, None
-    if scene.fractal.dim < 3:
+    if scene.fractal.dim < 3 or scene.render.step > 0:  # no march, or a step given: nothing to measure
         return scene.replace(**{"render.fudge": NOMINAL}), None
-    key = _key(scene, getattr(renderer, "auto_camera", True))
+    key = _key(scene, getattr(renderer, "auto_camera", True)) + "\0" + _device(renderer)
     found = _MEMO.get(key)
     if found is None:
         found = measure(scene, renderer)

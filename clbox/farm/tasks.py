@@ -156,7 +156,7 @@ def _failure(err: BaseException, kind: str = "render") -> list:
 # ----------------------------------------------------------------------------------- frame tasks
 
 def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: float | None, kernel_hash: str,
-                   times=None, following=None, march: dict | None = None) -> dict:
+                   times=None, following=None) -> dict:
     """The provenance stored in every frame file (key order is part of the file's bytes); with motion
     blur, the scene at each time stratum too, and with motion vectors the next frame's camera, so the
     frame can be rendered again from the file alone."""
@@ -168,20 +168,17 @@ def frame_metadata(scene, index: int, animation: str, frame_hash: str, fps: floa
         meta["times"] = [t.to_dict() for t in times]
     if following is not None:
         meta["following_camera"] = following.to_dict()["camera"]
-    if march:  # render.fudge = "auto"'s step, the overstep share (Frame.march)
-        meta["march"] = march
     return meta
 
 
-def frame_file(frame: dict, passes: dict, kernel_hash: str, animation: str, fps: float | None,
-               march: dict | None = None):
+def frame_file(frame: dict, passes: dict, kernel_hash: str, animation: str, fps: float | None):
     """(passes, metadata, EXR header) of a sequence frame's file: what write_phase writes and
     ``clbox verify`` writes again. ``frame``: index, scene, hash, and optional times and following."""
     from ..engine.camera_space import exr_header
 
     index = frame["index"]
     meta = frame_metadata(frame["scene"], index, animation, frame["hash"], fps, kernel_hash, frame.get("times"),
-                          frame.get("following"), march)
+                          frame.get("following"))
     return frame_passes(frame, passes), meta, exr_header(frame["scene"], fps=fps, frame=index)
 
 
@@ -248,16 +245,15 @@ def write_phase(payload: dict, partial: dict) -> dict:
     for frame, out, seconds, builds in partial["rendered"]:  # noqa: B007  (the last frame's count is returned)
         index = frame["index"]
         try:
-            march = out.march()
             passes, meta, header = frame_file(frame, out.passes, out.kernel_hash, payload["animation"],
-                                              payload["fps"], march)
+                                              payload["fps"])
             path = Path(frame["path"])
             if not path.parent.is_dir():
                 raise ClboxError(f"the output folder {path.parent} does not exist on {socket.gethostname()}: "
                                  f"every machine must see the output folder at the same path")
             write_image(path, passes, meta, header=header)
             done[index] = {"sha256": file_checksum(path), "size": path.stat().st_size, "seconds": seconds,
-                           "kernel_hash": out.kernel_hash, "march": march}
+                           "kernel_hash": out.kernel_hash, "march": out.march()}  # for the manifest (the log)
         except Exception as err:
             failed[index] = _failure(err, "output")
     return {"worker": partial["worker"], "pid": partial["pid"], "done": done, "failed": failed, "builds": builds}

@@ -55,7 +55,7 @@ MiB, GiB = 1 << 20, 1 << 30
 # Copies of the engine's and writer's layout (tests check they still match the code they describe).
 TILE = (1024, 512)  # engine.render.DEFAULT_TILE
 PASS_CHANNELS = {"RGBA": 4, "iterations": 1, "Z": 1, "N": 3, "steps": 1, "trap": 4, "beauty": 4, "background": 3,
-                 "distance": 1, "P": 3, "albedo": 3}
+                 "distance": 1, "P": 3, "albedo": 3, "overstep": 1}
 ALL_PASSES = {2: ("RGBA", "iterations"),
               3: ("RGBA", "Z", "N", "steps", "trap", "beauty", "background", "distance", "P", "albedo")}
 ALL_PASSES[4] = ALL_PASSES[3]  # a 4D slice renders like 3D

@@ -54,12 +54,10 @@ def following_from_metadata(meta: dict, scene, path: Path):
     return scene_from_dict({**scene.to_dict(), "camera": camera}, Source("", f"{path} (metadata, next camera)"))
 
 
-def still_metadata(scene, kernel_hash: str, times=None, march: dict | None = None) -> dict:
+def still_metadata(scene, kernel_hash: str, times=None) -> dict:
     meta = {"scene": scene.to_dict(), "clbox_version": __version__, "kernel_hash": kernel_hash}
     if times:
         meta["times"] = [t.to_dict() for t in times]
-    if march:  # render.fudge = "auto"'s step, the overstep share (Frame.march)
-        meta["march"] = march
     return meta
 
 
@@ -410,12 +408,11 @@ def _render(scene, output: Path, passes, *, bits, settings, progress, renderer, 
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
-    march = frame.march()
-    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash, times, march), bits=bits,
+    write_image(output, frame.passes, still_metadata(scene, frame.kernel_hash, times), bits=bits,
                 header=exr_header(scene))
     return {"path": output, "seconds": seconds, "width": scene.render.width, "height": scene.render.height,
             "device": renderer.describe() if hasattr(renderer, "describe") else "", "kernel_hash": frame.kernel_hash,
-            "march": march}
+            "march": frame.march()}  # the log's: "auto"'s step, the overstep share (not the file's: strips have none)
 
 
 def _render_tiled(scene, output: Path, passes, tiles: tuple[int, int], *, executor, settings, bits, progress,

@@ -118,7 +118,7 @@ def _check_frame(folder: Path, index: int, entry: dict, settings, renderer) -> F
     frame = {"index": int(meta.get("frame", index)), "scene": scene, "hash": meta["frame_hash"], "times": times,
              "following": following_from_metadata(meta, scene, path)}
     fresh_passes, fresh_meta, header = frame_file(frame, out.passes, out.kernel_hash, meta.get("animation", ""),
-                                                  meta.get("fps"), out.march())
+                                                  meta.get("fps"))
     with tempfile.TemporaryDirectory(prefix="clbox-verify-") as tmp:
         again = Path(tmp) / path.name
         write_image(again, fresh_passes, fresh_meta, header=header)

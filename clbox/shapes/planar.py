@@ -87,12 +87,11 @@ def _polygon_emit(c) -> str:
 
 
 def _polygon_grad(c) -> str:
-    """d rho / dt = rho tan(f - half), times grad t."""
-    sector, half, apothem = c.slot(0), c.slot(1), c.slot(2)
-    return (f"lane_t t = L_ATAN2(q.y, q.x); "
-            f"lane_t f = t - L_FLOOR(t / {sector}) * {sector}; "
-            f"f = L_CLAMP(f, L(0), L({sector})); "
-            f"lane_t cf = L_COS(f - {half}); lane_t rho_ = {apothem} / cf; "
+    """d rho / dt = rho tan(f - half), times grad t (the radius's own statements first)."""
+    half, apothem = c.slot(1), c.slot(2)
+    radius = _polygon_emit(c)
+    return (radius[:radius.rindex("return")]
+            + f"lane_t cf = L_COS(f - {half}); lane_t rho_ = {apothem} / cf; "
             f"*g = v_muls(clbox_dangle(q), rho_ * L_SIN(f - {half}) / cf); return rho_;")
 
 
@@ -129,13 +128,13 @@ def _superellipse_emit(c) -> str:
 
 
 def _superellipse_grad(c) -> str:
-    """G = |w|_p (w = |q| / (a, b)) has the gradient sgn(q_i) / a_i (w_i / G)^(p - 1)."""
+    """G = |w|_p (w = |q| / (a, b)) has the gradient sgn(q_i) / a_i (w_i / G)^(p - 1) (the radius's own
+    statements first)."""
     a, b, p = c.slot(0), c.slot(1), c.slot(2)
-    return (f"const vec_t av = v_make(L({a}), L({b})); "
-            f"vec_t w = v_div(v_abs(q), av); lane_t m = L_MAX(w.x, w.y); "
-            f"vec_t t = v_pow(v_divs(w, m), L({p})); "
-            f"lane_t d = m * L_POW(t.x + t.y, L((real)1 / {p})); "
-            f"vec_t gd = v_mul(v_div(v_sgn(q), av), v_pow(v_divs(w, d), L({p} - (real)1))); "
+    radius = _superellipse_emit(c)
+    return (radius[:radius.rindex("return")]
+            + f"lane_t d = m * L_POW(t.x + t.y, L((real)1 / {p})); "
+            f"vec_t gd = v_mul(v_div(v_sgn(q), v_make(L({a}), L({b}))), v_pow(v_divs(w, d), L({p} - (real)1))); "
             + radial_grad("L(1)", "d", "gd"))
 
 
