@@ -353,6 +353,8 @@ def formula_list(dim):
     for f in FINALS.values():
         args = ", ".join(p.describe() for p in f.params)
         click.echo(f"  {f.name}{f'({args})' if args else ''}: {f.doc}")
+        for one_of, _why in f.needs:
+            click.echo(f"    needs {' or '.join(sorted(one_of))}")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from clbox.cli import cli
 from clbox.engine import reference as ref
 from clbox.errors import DslError
-from clbox.formula import TRANSFORMS, compile_formula, compile_stage
+from clbox.formula import TRANSFORMS, compile_formula, compile_pipeline, compile_stage
 from clbox.formula.presets import scene_formula
 from clbox.formula.reference import _Bound, iterate
 from clbox.formula.transforms import State
@@ -170,6 +170,31 @@ def test_stage_and_final_errors():
     assert f.params() == {"s"}
     with pytest.raises(DslError, match="spherefold: fixed must be > 0, got -2"):
         compile_stage("spherefold(0.5, $f)", 3)[0].values({"f": -2.0})
+
+
+@pytest.mark.parametrize("formula, final, needs", [
+    ("boxfold(1); scale(2); addc()", "mandelbox", "shapefold or spherefold"),
+    ("boxfold(1); spherefold(0.5, 1); addc()", "mandelbox", "scale"),
+    ("wrap(2); scale(2)", "apollonian", "shapefold or shapeinvert or spherefold"),
+    ("boxfold(1); translate(x=1)", "plane", "shapefold or shapeinvert or spherefold"),
+    ("tile(x=2, y=2, z=2); shapeinvert(sphere(1))", "kleinian", "kleinturn"),
+])
+def test_a_final_de_the_family_cannot_use_is_refused(formula, final, needs):
+    with pytest.raises(DslError, match=f"the final DE {final} needs {needs} in the formula"):
+        compile_pipeline(formula, 3, final=final)
+    compile_pipeline(formula, 3, final="linear")  # the linear estimate asks nothing of the family
+
+
+def test_a_scene_with_a_final_de_its_family_cannot_use_points_at_formula_de(tmp_path):
+    from clbox.errors import SceneError
+    from clbox.scene.loader import load_scene
+
+    p = tmp_path / "f.toml"
+    p.write_text('[fractal]\ndim = 3\nkind = "formula"\nformula = "boxfold(1); scale(2); addc()"\n'
+                 'formula_de = "mandelbox(S=2)"\n')
+    with pytest.raises(SceneError) as err:
+        load_scene(p)
+    assert "f.toml:5:1: fractal.formula_de: the final DE mandelbox needs shapefold or spherefold" in str(err.value)
 
 
 def test_formula_check_and_list_on_the_command_line():

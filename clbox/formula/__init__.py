@@ -25,7 +25,8 @@ from ..ir.evaluate import evaluate
 from ..span import Source, Span
 from .transforms import FINALS, TRANSFORMS, Final, Transform
 
-__all__ = ["AppliedTransform", "Formula", "Stage", "compile_formula", "compile_stage", "parse_final", "FINALS",
+__all__ = ["AppliedTransform", "FinalDeError", "Formula", "Stage", "compile_formula", "compile_stage", "parse_final",
+           "FINALS",
            "TRANSFORMS"]
 
 
@@ -396,7 +397,14 @@ def _finish(built: list, dim: int, final: str, final_values, repeat_from: int, c
         values[k] = float(v)
     if not all(math.isfinite(v) for v in values.values()):
         raise DslError(f"the final DE {final}'s values must be finite numbers")
+    problem = spec.problem({t.transform.name for st in built for t in st.transforms})
+    if problem:
+        raise FinalDeError(problem)
     return Formula(tuple(built), spec, values, repeat_from, dim, cycle)
+
+
+class FinalDeError(DslError):
+    """A final DE rule the formula's family cannot use (its scene check points at fractal.formula_de)."""
 
 
 def parse_final(text: str | Source) -> tuple[str, dict[str, float]]:

@@ -350,6 +350,16 @@ class Final:
     doc: str
     de: Callable[[np.ndarray, np.ndarray, Mapping[str, float], int], np.ndarray]  # (z, dr, values, N)
     params: tuple[ParamSpec, ...] = ()
+    # what the family must do for this estimate to mean anything: sets of transform names, one of each
+    # set present (e.g. Rrrola's Mandelbox DE needs a scale and a sphere or shape fold), and why
+    needs: tuple[tuple[frozenset[str], str], ...] = ()
+
+    def problem(self, names: set[str]) -> str | None:
+        """Why a formula made of these transforms cannot use this final DE, or None."""
+        for one_of, why in self.needs:
+            if not names & one_of:
+                return (f"the final DE {self.name} needs {' or '.join(sorted(one_of))} in the formula: {why}")
+        return None
 
 
 FINALS: dict[str, Final] = {}
@@ -366,17 +376,24 @@ def _norm(z):
 
 _final(Final("linear", "(r - C) / |dr|", lambda z, dr, v, n: (_norm(z) - v["C"]) / np.abs(dr),
              (ParamSpec("C", default=0.0, doc="subtracted from r (|S - 1|, or a bounding radius)"),)))
+_INVERTS = frozenset({"spherefold", "shapefold", "shapeinvert"})
 _final(Final("mandelbox", "(r - |S - 1|) / |dr| - |S|^(1 - N) (Rrrola's, the paper's)",
              lambda z, dr, v, n: (_norm(z) - abs(v["S"] - 1)) / np.abs(dr) - abs(v["S"]) ** (1 - n),
-             (ParamSpec("S", default=2.0, doc="the formula's scale"),)))
+             (ParamSpec("S", default=2.0, doc="the formula's scale"),),
+             ((frozenset({"scale"}), "its |S - 1| and |S|^(1 - N) are a Mandelbox's scale's"),
+              (frozenset({"spherefold", "shapefold"}), "it is the estimate of a Mandelbox's fold"))))
 _final(Final("log", "0.5 r ln r / |dr| (0 where r <= 1)",
              lambda z, dr, v, n: np.where(_norm(z) > 1, 0.5 * _norm(z) * np.log(np.maximum(_norm(z), 1.0)), 0.0)
              / np.abs(dr)))
-_final(Final("apollonian", "0.25 |z_y| / |dr| (iq's)", lambda z, dr, v, n: 0.25 * np.abs(z[:, 1]) / np.abs(dr)))
+_final(Final("apollonian", "0.25 |z_y| / |dr| (iq's)", lambda z, dr, v, n: 0.25 * np.abs(z[:, 1]) / np.abs(dr),
+             needs=((_INVERTS, "the gasket is what its inversions leave of a plane's distance"),)))
 _final(Final("plane", "0.5 |z_z - offset| / |dr| (Knighty's pseudo-Kleinian plane)",
              lambda z, dr, v, n: 0.5 * np.abs(z[:, 2] - v["offset"]) / np.abs(dr),
-             (ParamSpec("offset", default=0.0, doc="the plane's height"),)))
+             (ParamSpec("offset", default=0.0, doc="the plane's height"),),
+             ((_INVERTS, "the pseudo-Kleinian's plane is measured through its inversions"),)))
 _final(Final("kleinian", "min(y, a - y, cap) / max(|dr|, 2) (Jos Leys' and Knighty's)",
              lambda z, dr, v, n: np.minimum(np.minimum(z[:, 1], v["a"] - z[:, 1]), v["cap"])
              / np.maximum(np.abs(dr), 2.0),
-             (ParamSpec("a", default=1.9, doc="the Kleinian's a"), ParamSpec("cap", default=0.3, doc="the cap"))))
+             (ParamSpec("a", default=1.9, doc="the Kleinian's a"), ParamSpec("cap", default=0.3, doc="the cap")),
+             ((frozenset({"kleinturn"}), "it measures the slab 0 <= y <= a of Jos Leys' tiling, which kleinturn "
+                                         "keeps"),)))

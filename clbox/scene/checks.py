@@ -95,7 +95,7 @@ def _as_scene_error(err: SourceError, key: str) -> SceneError:
 
 def _check_formula(scene, dim: int, layer: Layer) -> None:
     """kind = "formula": the formula and its final DE compile (located errors in the file), 3D/4D only."""
-    from ..formula import compile_pipeline, parse_final
+    from ..formula import FinalDeError, compile_pipeline, parse_final
 
     f = scene.fractal
     e = layer.entries.get(("fractal", "kind"))
@@ -112,6 +112,9 @@ def _check_formula(scene, dim: int, layer: Layer) -> None:
     try:
         formula = compile_pipeline(_expr_source(("fractal", "formula"), f.formula, layer), dim, final=name,
                                    final_values=values)
+    except FinalDeError as err:  # the final DE the family cannot use: said at the final DE
+        de = layer.entries.get(("fractal", "formula_de"))
+        raise (de.loc if de is not None else loc).error(f"fractal.formula_de: {err.message}") from None
     except DslError as err:
         raise _as_scene_error(err, "fractal.formula") from None
     params = getattr(scene, "params", {}) or {}
