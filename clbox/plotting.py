@@ -65,3 +65,66 @@ def radius_map(checked: CheckedShape, params: Mapping[str, float] | None = None,
     k = idx.astype(int)
     f = (idx - k)[..., None]
     return stops[k] * (1 - f) + stops[k + 1] * f
+
+
+def solid_view(checked: CheckedShape, params: Mapping[str, float] | None = None, size: int = 192,
+               w: float = 0.0, coarse: int = 160, refine: int = 30) -> np.ndarray:
+    """The star solid {|p| <= rho(p/|p|)} itself, ray-cast and lit by the normals its compiled gradient
+    gives (grad(|p| - rho(p)) = p/|p| - grad rho): 3D shapes, and 4D ones as their slice through
+    (x, y, z, w). Each ray is sampled at ``coarse`` depths across the solid's bounding ball and the first
+    crossing bisected ``refine`` times. Display RGB in [0, 1]."""
+    from .sampling import device_gradient, random_directions
+
+    dim = checked.dim
+
+    def lift(p):
+        return p if dim == 3 else np.concatenate([p, np.full((len(p), 1), w)], axis=1)
+
+    def inside(p):
+        n = np.linalg.norm(lift(p), axis=1)
+        return n < device_rho(checked, lift(p), params, double=True)
+
+    extent = float(np.max(device_rho(checked, lift(random_directions(4000, 3, seed=3)), params, double=True)))
+    extent = max(extent, abs(w)) * 1.05
+    eye = np.array([2.2, 1.5, 3.0])
+    eye = eye / np.linalg.norm(eye) * 3.4 * extent
+    fwd = -eye / np.linalg.norm(eye)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    half = np.tan(np.radians(19.0))
+    s = (np.arange(size) + 0.5) / size * 2 - 1
+    sx, sy = np.meshgrid(s * half, -s * half)
+    d = fwd + sx.reshape(-1, 1) * right + sy.reshape(-1, 1) * up
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    dist = float(np.linalg.norm(eye))
+    t0, t1 = dist - extent, dist + extent
+    ts = np.linspace(t0, t1, coarse)
+    first = np.full(len(d), -1)
+    for k, t in enumerate(ts):  # the first sample inside
+        todo = first < 0
+        if not todo.any():
+            break
+        hit = inside(eye + t * d[todo])
+        idx = np.nonzero(todo)[0][hit]
+        first[idx] = k
+    img = np.tile(np.array([0.09, 0.10, 0.12]), (len(d), 1))
+    hit = first > 0
+    if hit.any():
+        lo, hi = ts[first[hit] - 1], ts[first[hit]]
+        dh = d[hit]
+        for _ in range(refine):  # the boundary between the last outside and the first inside sample
+            mid = 0.5 * (lo + hi)
+            ins = inside(eye + mid[:, None] * dh)
+            hi, lo = np.where(ins, mid, hi), np.where(ins, lo, mid)
+        p = eye + hi[:, None] * dh
+        _, g = device_gradient(checked, lift(p), params, double=True)
+        n = p / np.linalg.norm(p, axis=1, keepdims=True) - g[:, :3]
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        light = np.array([0.5, 0.8, 0.6])
+        light /= np.linalg.norm(light)
+        lam = np.clip(n @ light, 0.0, 1.0)
+        rim = np.clip(1.0 + np.sum(n * dh, axis=1), 0.0, 1.0) ** 3
+        base = np.array([0.93, 0.62, 0.28])
+        img[hit] = np.clip(base * (0.18 + 0.82 * lam[:, None]) + 0.25 * rim[:, None], 0.0, 1.0)
+    return img.reshape(size, size, 3)

@@ -5,6 +5,11 @@ file is this script's output.
 
     python scripts/shape_docs.py            # rewrites docs/shapes.md
     python scripts/shape_docs.py --check    # exit 1 if docs/shapes.md is stale
+    python scripts/shape_docs.py --pictures # also draws docs/shapes/NAME.png (a minute or two)
+
+Each shape's picture (PICTURES): a 2D shape's inversion diagram (its boundary, a grid and the grid's image,
+as the paper's Fig. 2b/2c; clbox shape plot), a 3D shape's solid ray-cast and lit by the normals its compiled
+gradient gives, a 4D one's slice through w = 0 (clbox.plotting.solid_view).
 """
 from __future__ import annotations
 
@@ -50,6 +55,47 @@ args    := arg ("," arg)*,   arg := expr | NAME "=" expr
 """
 
 
+# the expression each shape's picture shows (an alias's picture is its shape's)
+PICTURES = {
+    "ball": ("sphere(1)", 3), "cube": ("cube(1)", 3), "cross": ("cross(1)", 3), "pnorm": ("pnorm(1, 4)", 3),
+    "gauge": ("gauge(max(abs(x), sqrt(y^2 + z^2)))", 3),
+    "union": ("rotate(cube(1), y=30) | sphere(1.2)", 3), "intersect": ("cube(1) & sphere(1.3)", 3),
+    "blend": ("blend(sphere(1), cube(1), 0.6)", 3), "scale": ("scale(octahedron(1), 1.5)", 3),
+    "rotate": ("rotate(box(1, 0.4, 0.7), x=20, y=35, z=10)", 3),
+    "ellipse": ("ellipse(1.3, 0.7)", 2), "polygon": ("polygon(5, 1)", 2),
+    "superellipse": ("superellipse(1.2, 0.8, 0.6)", 2), "squircle": ("squircle(1, 0.9)", 2),
+    "supershape": ("supershape(5, 2, 7, 7)", 2),
+    "box": ("box(1, 0.4, 0.7)", 3), "ellipsoid": ("ellipsoid(1, 0.5, 0.8)", 3), "octahedron": ("octahedron(1)", 3),
+    "tetrahedron": ("rotate(tetrahedron(1), y=45)", 3), "dodecahedron": ("dodecahedron(1)", 3),
+    "icosahedron": ("icosahedron(1)", 3), "supershape3": ("supershape3(2.528, 4, 5, 5, 5, 4, 5, 5, 5)", 3),
+    "cell24": ("cell24(1)", 4),
+}
+PICTURE_DIR = ROOT / "docs" / "shapes"
+
+
+def picture_line(name: str) -> str:
+    expr, dim = PICTURES[name]
+    how = {2: "its inversion diagram", 3: "the solid", 4: "its slice through w = 0"}[dim]
+    return f"![{expr}](shapes/{name}.png) `{expr}` in {dim}D: {how}."
+
+
+def draw_pictures() -> None:
+    import numpy as np
+
+    from clbox.dsl import compile_shape
+    from clbox.output import srgb_decode, write_image
+    from clbox.plotting import inversion_diagram, solid_view
+
+    PICTURE_DIR.mkdir(exist_ok=True)
+    for name, (expr, dim) in PICTURES.items():
+        checked = compile_shape(expr, dim)
+        rgb = inversion_diagram(checked, None, 192) if dim == 2 else solid_view(checked, None, 192)
+        rgba = np.concatenate([srgb_decode(rgb.astype(np.float32)), np.ones(rgb.shape[:2] + (1,), np.float32)], -1)
+        write_image(PICTURE_DIR / f"{name}.png", {"RGBA": np.ascontiguousarray(rgba, dtype=np.float32)},
+                    {"shape": expr, "dim": dim})
+        print(f"drew {PICTURE_DIR / name}.png: {expr}", flush=True)
+
+
 def render() -> str:
     from clbox.ir.funcs import CONSTANTS, COORDS, FUNCS
     from clbox.shapes import registry
@@ -80,6 +126,9 @@ def render() -> str:
         alias = f"; also written {', '.join(f'`{a}`' for a in aliases)}" if aliases else ""
         out.append(f"{where}{alias}. {prim.doc[0].upper() + prim.doc[1:]}.")
         out.append("")
+        if name in PICTURES:
+            out.append(picture_line(name))
+            out.append("")
     out.append("## Formulas")
     out.append("")
     out.append("The transforms of a formula (`[fractal] kind = \"formula\"`) use the same call syntax and take "
@@ -98,6 +147,8 @@ def main() -> int:
         return 0
     target.write_text(text)
     print(f"wrote {target}")
+    if "--pictures" in sys.argv:
+        draw_pictures()
     return 0
 
 
