@@ -23,6 +23,7 @@ time the scalar rule with a smaller factor has the smaller step error (docs/dist
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -182,6 +183,7 @@ def measure(scene, renderer, size: tuple[int, int] = AUTO_SIZE) -> Measured:
 
 _MEMO: OrderedDict[str, Measured] = OrderedDict()
 _MEMO_SIZE = 64
+_MEMO_LOCK = threading.Lock()  # the studio's render thread and its caller resolve at once
 
 
 def _key(scene, camera: bool = True) -> str:
@@ -216,14 +218,16 @@ def resolve(scene, renderer):
     if scene.fractal.dim < 3 or scene.render.step > 0:  # no march, or a step given: nothing to measure
         return scene.replace(**{"render.fudge": NOMINAL}), None
     key = _key(scene, getattr(renderer, "auto_camera", True)) + "\0" + _device(renderer)
-    found = _MEMO.get(key)
-    if found is None:
+    with _MEMO_LOCK:
+        found = _MEMO.get(key)
+        if found is not None:
+            _MEMO.move_to_end(key)
+    if found is None:  # measured outside the lock (renders); two threads may both measure: the same result
         found = measure(scene, renderer)
-        _MEMO[key] = found
-        while len(_MEMO) > _MEMO_SIZE:
-            _MEMO.popitem(last=False)
-    else:
-        _MEMO.move_to_end(key)
+        with _MEMO_LOCK:
+            _MEMO[key] = found
+            while len(_MEMO) > _MEMO_SIZE:
+                _MEMO.popitem(last=False)
     return scene.replace(**{"render.fudge": NOMINAL, "render.step": found.step,
                             "render.max_steps": found.max_steps}), found
 
