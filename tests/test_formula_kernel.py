@@ -12,6 +12,7 @@ from click.testing import CliRunner
 from clbox.cli import cli
 from clbox.engine import Renderer
 from clbox.engine import reference as ref
+from clbox.engine.preset import generated
 from clbox.errors import SceneError
 from clbox.scene import Fractal, RenderSettings, Scene, Slice
 from clbox.scene.loader import load_scene, scene_from_text
@@ -64,7 +65,8 @@ def test_the_generated_kernel_is_the_formulas_reference_at_points(renderer, name
     scene = FORMULAS[name]
     rng = np.random.default_rng(5)
     pts = np.concatenate([rng.uniform(-3, 3, size=(1500, 3)), rng.normal(scale=0.6, size=(500, 3))])
-    got = renderer.de_points(scene, pts)
+    with generated():  # the Mandelbox written out is recognised and rendered by its own kernel otherwise
+        got = renderer.de_points(scene, pts)
     want = ref.scene_de(scene)(ref.lift(scene, pts))
     ok = np.isfinite(want) & np.isfinite(got[:, 0])
     assert ok.mean() > 0.95
@@ -74,18 +76,58 @@ def test_the_generated_kernel_is_the_formulas_reference_at_points(renderer, name
 
 
 def test_the_mandelbox_as_a_formula_renders_the_mandelbox_kernels_frame(renderer):
+    """Through the generated loop (within ``generated()``), the Mandelbox's pipeline is its kernel's frame
+    to rounding; recognised (the default) it is that kernel's frame bit for bit."""
     if not renderer.runtime.has_fp64:
         pytest.skip("the OpenCL device has no fp64")
     size = ["render.width=48", "render.height=27", "render.precision=double"]
     base = load_scene(FIG3D, size)
     as_formula = load_scene(FIG3D, size + ['fractal.kind="formula"', f'fractal.formula="{MANDELBOX}"',
                                            'fractal.formula_de="mandelbox(S=1.913828)"'])
-    a, b = renderer.render(base), renderer.render(as_formula)
+    a = renderer.render(base)
+    with generated():
+        b = renderer.render(as_formula)
     assert np.array_equal(np.isfinite(a.passes["Z"]), np.isfinite(b.passes["Z"]))
     hit = np.isfinite(a.passes["Z"])
     assert hit.mean() > 0.5
     assert np.abs(a.passes["Z"][hit] - b.passes["Z"][hit]).max() < 1e-6
     assert np.abs(a.passes["RGBA"] - b.passes["RGBA"]).max() < 1e-5
+    c = renderer.render(as_formula)
+    assert all(np.array_equal(a.passes[p], c.passes[p], equal_nan=True) for p in a.passes)
+
+
+@pytest.mark.parametrize("fig, sets", [("fig3d", []), ("fig4b", []), ("fig4c", []), ("fig5a", []), ("fig5c", []),
+                                       ("fig3d", ["fractal.rotation_angle=30", "fractal.rotation_axis=[1, 0.5, 0.2]"]),
+                                       ("fig3d", ["fractal.kind=juliabox"])])
+def test_every_paper_mandelbox_written_as_its_preset_formula_renders_bit_for_bit(renderer, fig, sets):
+    """kind = "mandelbox" is its pipeline (clbox.formula.presets.scene_formula); that pipeline written as a
+    formula is recognised (clbox.engine.preset) and renders the Mandelbox kind's pixels exactly, the
+    rotation of the fold included; a Julia box (c the constant, which addc() is not) stays a formula."""
+    from clbox.engine.preset import as_mandelbox
+    from clbox.formula.presets import scene_formula
+
+    scene = load_scene(f"animations/paper/{fig}.toml", ["render.width=40", "render.height=24", *sets])
+    formula, julia = scene_formula(scene)
+    text = "; ".join(t.text() for t in formula.stages[0].transforms)
+    as_formula = scene.replace(**{"fractal.kind": "formula", "fractal.formula": text,
+                                  "fractal.formula_de": f"mandelbox(S={scene.fractal.scale!r})"})
+    if julia is not None:
+        assert as_mandelbox(as_formula).fractal.kind == "mandelbox"  # its pipeline adds the point, not c
+        return
+    a, b = renderer.render(scene), renderer.render(as_formula)
+    assert as_mandelbox(as_formula).fractal.kind == "mandelbox"
+    assert all(np.array_equal(a.passes[p], b.passes[p], equal_nan=True) for p in a.passes)
+
+
+@pytest.mark.parametrize("change", ["; translate(x=0.1)", "boxfold(1, x=2); ", "scale(1.5); ", "stage(2); "])
+def test_a_formula_that_is_not_the_preset_stays_a_formula(change):
+    from clbox.engine.preset import as_mandelbox
+
+    text = MANDELBOX + change if change.startswith(";") else change + MANDELBOX
+    scene = _formula(text, "mandelbox(S=1.913828)")
+    assert as_mandelbox(scene) is None
+    assert as_mandelbox(_formula(MANDELBOX, "mandelbox(S=2)")) is None  # another S in the final DE
+    assert as_mandelbox(_formula(MANDELBOX, "linear")) is None
 
 
 def test_packet_and_scalar_kernels_give_a_formulas_frame_bit_for_bit():

@@ -31,6 +31,7 @@ from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
 from .overstep import PASS as OVERSTEP_PASS
 from .overstep import overstep_plane
+from .preset import as_mandelbox
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 from .view import apply_view, scene_view
 
@@ -215,6 +216,9 @@ class Renderer:
         ``shading.bloom``, a whole frame comes finished (denoised, with the raw beauty as ``noisy`` when
         beauty is asked for; the picture bloomed); a region comes with their inputs, to be finished once
         stitched (``finish.finish_passes``)."""
+        scene = as_mandelbox(scene) or scene  # a formula that is the Mandelbox's pipeline: its kernel
+        if times:
+            times = [as_mandelbox(t) or t for t in times]
         scene, auto = fudge.resolve(scene, self)  # render.fudge = "auto": the factor measured for this scene
         if auto is not None and times:  # motion blur: every time stratum marches as the frame's scene does
             times = [fudge.resolved_like(t, scene) for t in times]
@@ -422,6 +426,7 @@ class Renderer:
 
         if scene.fractal.dim == 2:
             raise RenderError("de_points is for 3D and 4D scenes")
+        scene = as_mandelbox(scene) or scene
         ep, built = self.program(scene)
         dtype = self._dtype(scene)
         values = prog_mod.fill_values(ep, scene, dtype)
