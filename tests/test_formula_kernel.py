@@ -201,3 +201,46 @@ def test_the_shipped_morph_animation_lists_its_frames():
     r = CliRunner().invoke(cli, ["animate", str(path), "--dry-run"])
     assert r.exit_code == 0, r.output
     assert "48 frames" in r.output and "64" in r.output
+
+
+def _host_march(scene, width, height):
+    """The scene's rays sphere-traced on the host by the formula's float64 reference DE, with the kernel's
+    march rule (stop where DE x fudge < t' x detail, t' = t + DE x fudge, backed off to t' - (t' x detail -
+    DE x fudge); else step DE x step): camera-space depth, inf where a ray misses."""
+    from clbox.engine.fudge import fudge_value, step_value
+    from clbox.engine.program import camera_frame
+    from clbox.studio.sketch import rays
+
+    fold = ref.scene_de(scene)
+    eye, d = rays(scene, width, height)
+    fwd = camera_frame(scene.camera)[1]
+    fudge, step, detail = fudge_value(scene), step_value(scene), float(scene.render.detail)
+    t, hit, live = np.zeros(len(d)), np.zeros(len(d), bool), np.ones(len(d), bool)
+    for _ in range(int(scene.render.max_steps)):
+        idx = np.nonzero(live)[0]
+        if not len(idx):
+            break
+        de = fold(ref.lift(scene, eye + t[idx, None] * d[idx]))
+        nt = t[idx] + de * fudge
+        ne = nt * detail
+        h = de * fudge < ne
+        t[idx] = np.where(h, nt - (ne - de * fudge), t[idx] + de * step)
+        hit[idx[h]] = True
+        live[idx[h | (t[idx] > scene.render.max_distance)]] = False
+    return np.where(hit, t * (d @ fwd), np.inf).reshape(height, width)
+
+
+@pytest.mark.parametrize("family", ["amazing_surf", "mandalay_kifs", "pseudo_kleinian", "apollonian", "kleinian"])
+def test_each_family_renders_its_float64_reference_hits_and_depths(renderer, family):
+    """Issue 23, item 5: each shipped family's frame (16x9, double) against the same rays marched on the host
+    by the formula's independent float64 reference: the same hits, depths to the Z pass's float32."""
+    if not renderer.runtime.has_fp64:
+        pytest.skip("the OpenCL device has no fp64")
+    scene = load_scene(f"animations/formulas/{family}.toml",
+                       ["render.width=16", "render.height=9", "render.precision=double", "render.aa=1",
+                        "render.noise=0", "render.denoise=false"])
+    z = renderer.render(scene, passes=("Z",)).passes["Z"].astype(np.float64)
+    want = _host_march(scene, 16, 9)
+    assert np.array_equal(np.isfinite(z), np.isfinite(want)) and np.isfinite(z).sum() > 30
+    both = np.isfinite(z)
+    assert np.max(np.abs(z[both] - want[both]) / want[both]) < 3e-7

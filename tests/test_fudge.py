@@ -137,3 +137,11 @@ def test_auto_with_a_step_given_is_not_measured(renderer):
     scene = load_scene(PAPER / "fig3d.toml", ["render.fudge=auto", "render.step=0.2"])
     resolved, measured = resolve(scene, renderer)
     assert measured is None and (resolved.render.fudge, resolved.render.step) == (NOMINAL, 0.2)
+
+
+def test_the_studios_host_sketch_takes_autos_surface():
+    from clbox.studio.sketch import sketch_3d
+
+    scene = load_scene(PAPER / "fig3d.toml", ["render.fudge=auto"])
+    img = sketch_3d(scene, 16, 9, max_steps=40)
+    assert img.shape == (9, 16, 4) and np.isfinite(img).all()

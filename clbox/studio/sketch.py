@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from ..engine.fudge import fudge_value
 from ..engine.program import camera_frame
 from ..engine.reference import iterations_2d, lift, scene_de
 from ..scene.model import Scene
@@ -48,7 +49,7 @@ def sketch_3d(scene: Scene, width: int, height: int, max_steps: int = SKETCH_STE
     eye, d = rays(scene, width, height)
     n = len(d)
     r = scene.render
-    fudge, detail, far = float(r.fudge), float(r.detail), float(r.max_distance)
+    fudge, detail, far = fudge_value(scene), float(r.detail), float(r.max_distance)  # "auto": its surface
     t = np.zeros(n)
     steps = np.zeros(n)
     hit = np.zeros(n, bool)
