@@ -889,9 +889,10 @@ def studio(ctx, file, port, host, open_browser, executor, workers, scheduler):
 @_SCENE_SET
 @click.pass_context
 def check_de_command(ctx, scene, target, size, sets):
-    """Does SCENE's ray march step through its surface? Compares its small frame with a careful march
-    (holes, spurious hits, wrong depths) and finds the largest render.fudge that meets --target. Exits 1
-    when the scene's own fudge does not."""
+    """Does SCENE's ray march step through its surface? Compares its small frame with a march to the same
+    surface in 8x smaller steps (holes, spurious hits, wrong depths) and finds the largest render.step
+    that meets --target. Exits 1 when the scene's own step does not. render.fudge = "auto": checks the
+    step it measures."""
     from .engine import Renderer
     from .jobs.check_de import check_de
     from .scene.loader import load_scene

@@ -44,7 +44,7 @@ def device_gauge2(checked: CheckedShape, points: np.ndarray, params: Mapping[str
 def device_gradient(checked: CheckedShape, points: np.ndarray, params: Mapping[str, float] | None = None,
                     *, double: bool = False, device: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(rho (N,), grad rho (N, dim)) at each row of points (N, dim), by the shape's compiled derivative
-    rules (``Primitive.grad``): the gradient ``render.fudge = "auto"`` folds dr by."""
+    rules (``Primitive.grad``): the gradient ``render.de = "stretch"`` folds dr by."""
     out = _sample(checked, shape_source(checked, gradients=True), points, params, double, device,
                   "clbox_sample_grad", width=checked.dim + 1)
     return out[:, 0], out[:, 1:]

@@ -150,7 +150,7 @@ class Formula:
                              f"blend of maps is not bounded by the blend of their dr rules (the DE is not guaranteed)")
         if unbounded:
             lines.append(f"warning: {', '.join(dict.fromkeys(unbounded))} with a shape other than a sphere: the "
-                         f"scalar dr rule is not a bound (docs/distance-estimate.md): set render.fudge by "
+                         f"scalar dr rule is not a bound (docs/distance-estimate.md): set render.step by "
                          f"clbox check-de")
         return lines
 
