@@ -128,3 +128,29 @@ def solid_view(checked: CheckedShape, params: Mapping[str, float] | None = None,
         base = np.array([0.93, 0.62, 0.28])
         img[hit] = np.clip(base * (0.18 + 0.82 * lam[:, None]) + 0.25 * rim[:, None], 0.0, 1.0)
     return img.reshape(size, size, 3)
+
+
+def transform_diagram(applied, dim: int, params: Mapping[str, float] | None = None, size: int = 192,
+                      extent: float = 2.0) -> np.ndarray:
+    """What one formula transform does to the plane z = 0 (its xy projection in 3D): a grid (grey) and its
+    image under the transform's float64 reference (orange), c the point, as display RGB in [0, 1]."""
+    from .formula.reference import _Bound
+    from .formula.transforms import State
+
+    t = np.linspace(-extent, extent, 3000)
+    lines = []
+    for k in np.linspace(-extent, extent, 17):
+        lines.append(np.stack([t, np.full_like(t, k)], 1))
+        lines.append(np.stack([np.full_like(t, k), t], 1))
+    grid = np.concatenate(lines)
+    img = np.full((size, size, 3), 0.08)
+    _splat(img, grid, extent, (0.35, 0.35, 0.35))
+    z = np.concatenate([grid, np.zeros((len(grid), dim - 2))], axis=1) if dim > 2 else grid.copy()
+    state = State(z.copy(), np.ones(len(z)), z.copy())
+    values = applied.values(dict(params or {}))
+    shapes = tuple(_Bound(s.shape, dict(params or {})) for s in applied.shapes)
+    with np.errstate(all="ignore"):
+        applied.transform.apply(state, values, shapes, dim)
+    image = state.z[:, :2]
+    _splat(img, image[np.all(np.isfinite(image), axis=1)], extent, (0.95, 0.55, 0.2))
+    return img

@@ -71,6 +71,15 @@ PICTURES = {
     "cell24": ("cell24(1)", 4),
 }
 PICTURE_DIR = ROOT / "docs" / "shapes"
+# each formula transform's picture: what it does to the plane z = 0 (clbox.plotting.transform_diagram)
+TRANSFORM_PICTURES = {
+    "boxfold": ("boxfold(1)", 2), "absfold": ("absfold", 2), "sortfold": ("sortfold", 2),
+    "planefold": ("planefold(x=1, y=-1, d=0.2)", 2), "rotate": ("rotate(a=30)", 2), "turn": ("turn(30)", 2),
+    "translate": ("translate(x=0.5, y=-0.3)", 2), "scale": ("scale(1.5)", 2), "addc": ("addc()", 2),
+    "spherefold": ("spherefold(0.5, 1)", 2), "shapefold": ("shapefold(square(1), circle(0.4))", 2),
+    "shapeinvert": ("shapeinvert(square(1))", 2), "wrap": ("wrap(1.5)", 2), "tile": ("tile(x=1.5, y=1)", 2),
+    "kleinturn": ("kleinturn(1.9, 0.5)", 3), "mandalayfold": ("mandalayfold(1, 0.3, -0.2)", 3),
+}
 
 
 def picture_line(name: str) -> str:
@@ -94,6 +103,15 @@ def draw_pictures() -> None:
         write_image(PICTURE_DIR / f"{name}.png", {"RGBA": np.ascontiguousarray(rgba, dtype=np.float32)},
                     {"shape": expr, "dim": dim})
         print(f"drew {PICTURE_DIR / name}.png: {expr}", flush=True)
+    from clbox.formula import compile_stage
+    from clbox.plotting import transform_diagram
+
+    for name, (text, dim) in TRANSFORM_PICTURES.items():
+        rgb = transform_diagram(compile_stage(text, dim)[0], dim)
+        rgba = np.concatenate([srgb_decode(rgb.astype(np.float32)), np.ones(rgb.shape[:2] + (1,), np.float32)], -1)
+        write_image(PICTURE_DIR / f"t-{name}.png", {"RGBA": np.ascontiguousarray(rgba, dtype=np.float32)},
+                    {"transform": text, "dim": dim})
+        print(f"drew {PICTURE_DIR}/t-{name}.png: {text}", flush=True)
 
 
 def render() -> str:
@@ -132,8 +150,15 @@ def render() -> str:
     out.append("## Formulas")
     out.append("")
     out.append("The transforms of a formula (`[fractal] kind = \"formula\"`) use the same call syntax and take "
-               "shapes as arguments; docs/formulas.md lists them with their maps and dr rules.")
+               "shapes as arguments; docs/formulas.md lists them with their maps and dr rules. Each pictured: a "
+               "grid of the plane z = 0 (grey) and its image under the transform (orange), c the point:")
     out.append("")
+    from clbox.formula import TRANSFORMS
+
+    for name, t in TRANSFORMS.items():
+        text, dim = TRANSFORM_PICTURES[name]
+        out.append(f"![{text}](shapes/t-{name}.png) `{text}` ({dim}D): {t.doc}.")
+        out.append("")
     return "\n".join(out)
 
 

@@ -21,8 +21,8 @@ def test_docs_shapes_md_is_the_generators_output():
 
 
 def test_every_shape_has_its_picture_beside_the_page():
-    """docs/shapes.md shows each shape (scripts/shape_docs.py --pictures draws them): the files it names
-    are there, readable, 192 pixels square."""
+    """docs/shapes.md shows each shape and each formula transform (scripts/shape_docs.py --pictures draws
+    them): the files it names are there, readable, 192 pixels square."""
     sys.path.insert(0, str(ROOT / "scripts"))
     import shape_docs
 
@@ -33,6 +33,13 @@ def test_every_shape_has_its_picture_beside_the_page():
     for name in shape_docs.PICTURES:
         assert f"](shapes/{name}.png)" in doc
         info = image_info(ROOT / "docs" / "shapes" / f"{name}.png")
+        assert (info["width"], info["height"]) == (192, 192), name
+    from clbox.formula import TRANSFORMS
+
+    assert set(shape_docs.TRANSFORM_PICTURES) == set(TRANSFORMS)  # and every transform its own
+    for name in TRANSFORMS:
+        assert f"](shapes/t-{name}.png)" in doc
+        info = image_info(ROOT / "docs" / "shapes" / f"t-{name}.png")
         assert (info["width"], info["height"]) == (192, 192), name
 
 
