@@ -157,7 +157,7 @@ def render() -> str:
 
     for name, t in TRANSFORMS.items():
         text, dim = TRANSFORM_PICTURES[name]
-        out.append(f"![{text}](shapes/t-{name}.png) `{text}` ({dim}D): {t.doc}.")
+        out.append(f"![{text}](shapes/t-{name}.png) `{text}` ({dim}D): {t.doc.rstrip('.')}.")
         out.append("")
     return "\n".join(out)
 
