@@ -37,6 +37,11 @@ CLBOX_FN lane_t clbox_sgn(lane_t x) { return L_SEL(x < (real)0, L(-1), L(1)); }
 CLBOX_FN vec_t v_sgn(vec_t a) CLBOX_VMAP(E_)
 #undef E_
 
+/* The tangent of the angle between a ray and the shape's normal, capped: a cusp (pnorm with p < 1 on an
+ * axis plane) has an unbounded one, and a NaN (a kink read exactly) reads as the cap too. */
+#define CLBOX_K_MAX ((real)100)
+CLBOX_FN lane_t clbox_capped_(lane_t k) { return L_SEL(k < CLBOX_K_MAX, k, L(CLBOX_K_MAX)); }
+
 /* grad rho for rho = k |q| / G(q), G positively homogeneous of degree 1 with gradient dG (the gauge form
  * of the norm shapes): rho (q / |q|^2 - dG / G). */
 CLBOX_FN vec_t clbox_rgrad(vec_t q, lane_t rho, lane_t G, vec_t dG) {

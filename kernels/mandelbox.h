@@ -217,9 +217,7 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
  * k = |grad_S ln I| = |grad I(q)| |q| / I; inside the min shape, ratio mode, h (k_h + sqrt(k_h^2 + 4)) / 2
  * with h = I^2 / K^2 and k_h = 2 |grad_S ln I - grad_S ln K| (the two shapes about one centre; apart, the
  * directions differ and this is the same formula at the two points); the constant min scale is conformal.
- * k is capped at CLBOX_K_MAX (a cusp, e.g. pnorm with p < 1 on an axis plane, has an unbounded one). */
-#define CLBOX_K_MAX ((real)100)
-CLBOX_FN lane_t clbox_capped_(lane_t k) { return L_SEL(k < CLBOX_K_MAX, k, L(CLBOX_K_MAX)); }
+ * k is capped (clbox_capped_, clbox_shapes.h). */
 
 CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_t sc, vec_t mc,
                                 __global const real *restrict P, const int centred) {

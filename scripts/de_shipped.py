@@ -7,6 +7,7 @@ the target, and otherwise the largest step that is. JSON to docs/performance/de-
 
     python scripts/de_shipped.py                # 96x54, target 0.5%
     python scripts/de_shipped.py --size 128x72 --target 0.25
+    python scripts/de_shipped.py --match formulas --set render.de=stretch   # the stretch rule, formulas only
 """
 from __future__ import annotations
 
@@ -15,22 +16,31 @@ import datetime
 import json
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def first_scene(path: Path):
-    """The file's scene, or an animation's first frame."""
+def first_scene(path: Path, sets=()):
+    """The file's scene, or an animation's first frame, with ``sets`` (KEY=VALUE) applied."""
     from clbox.api import load_animation, load_scene
     from clbox.errors import ClboxError
 
     try:
         anim = load_animation(path)
     except ClboxError:
-        return load_scene(path), False
-    return anim.scene_at(0), True
+        return load_scene(path, list(sets)), False
+    scene = anim.scene_at(0)
+    for item in sets:  # an animation's frame: the values set on it as --set would (TOML, else a string)
+        key, _, text = item.partition("=")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        scene = scene.replace(**{key.strip(): value})
+    return scene, True
 
 
 def main() -> int:
@@ -41,6 +51,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="96x54")
     ap.add_argument("--target", type=float, default=0.5, help="percent of pixels")
+    ap.add_argument("--match", default="", help="only the files whose path contains this")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.split("x"))
@@ -48,8 +60,10 @@ def main() -> int:
     rows = []
     for path in sorted((ROOT / "animations").rglob("*.toml")):
         rel = path.relative_to(ROOT).as_posix()
+        if a.match not in rel:
+            continue
         try:
-            scene, is_animation = first_scene(path)
+            scene, is_animation = first_scene(path, a.sets)
         except ClboxError as err:  # a partial file another one inherits from
             print(f"{rel}: skipped ({str(err).splitlines()[0]})")
             continue
@@ -71,6 +85,7 @@ def main() -> int:
     print(f"{ok} of {len(rows)} meet {a.target:g}% at their settings")
     out = a.out or ROOT / "docs" / "performance" / f"de-shipped-{datetime.date.today().isoformat()}.json"
     out.write_text(json.dumps({"date": datetime.date.today().isoformat(), "size": list(size), "target": a.target,
+                               "sets": a.sets, "match": a.match,
                                "device": renderer.describe(), "rows": rows}, indent=1) + "\n")
     print(f"wrote {out}")
     return 0

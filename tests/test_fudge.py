@@ -145,3 +145,25 @@ def test_the_studios_host_sketch_takes_autos_surface():
     scene = load_scene(PAPER / "fig3d.toml", ["render.fudge=auto"])
     img = sketch_3d(scene, 16, 9, max_steps=40)
     assert img.shape == (9, 16, 4) and np.isfinite(img).all()
+
+
+def test_a_formulas_shape_folds_take_the_stretch_rule_too():
+    """render.de = "stretch" in the generated loop (shapefold, shapeinvert): a sphere's frame is the scalar
+    rule's bit for bit, a cube's marches more steps; packet = scalar."""
+    from clbox.engine.preset import generated
+
+    base = load_scene(ROOT / "animations" / "formulas" / "amazing_surf_cube.toml",
+                      ["render.width=32", "render.height=18", "render.noise=0", "render.aa=1"])
+    packet, scalar = Renderer(kernel="packet"), Renderer(kernel="scalar")
+    with generated():
+        a = packet.render(base.replace(**{"render.de": "stretch"}), passes=("Z", "steps")).passes
+        b = scalar.render(base.replace(**{"render.de": "stretch"}), passes=("Z", "steps")).passes
+        plain = packet.render(base, passes=("steps",)).passes
+    assert np.array_equal(a["Z"], b["Z"]) and np.array_equal(a["steps"], b["steps"])
+    assert a["steps"].mean() > 1.1 * plain["steps"].mean()
+    for family in ("apollonian", "pseudo_kleinian"):  # shapeinvert of a sphere, plain and inside=1
+        sphere = load_scene(ROOT / "animations" / "formulas" / f"{family}.toml",
+                            ["render.width=32", "render.height=18", "render.noise=0", "render.aa=1"])
+        c = packet.render(sphere, passes=("Z", "steps")).passes
+        d = packet.render(sphere.replace(**{"render.de": "stretch"}), passes=("Z", "steps")).passes
+        assert np.array_equal(c["Z"], d["Z"]) and np.array_equal(c["steps"], d["steps"]), family

@@ -120,7 +120,10 @@ def _sort_network(dim: int) -> list[tuple[int, int]]:
     return {2: [(0, 1)], 3: [(0, 1), (1, 2), (0, 1)], 4: [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)]}[dim]
 
 
-def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str]) -> str:
+def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str],
+          grads: dict[str, str] | None = None) -> str:
+    """One transform's C; ``grads`` (render.de = "stretch"): the shapes' derivative-rule functions, so a
+    shape fold or inversion multiplies dr by its true stretch (docs/distance-estimate.md)."""
     c = AXES[:dim]
     p = lambda i: f"P[{off + i}]"  # noqa: E731
     name = t.transform.name
@@ -155,6 +158,8 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
     if name == "spherefold":
         return (f"{{ const lane_t r2 = v_dot(z, z); const lane_t k = L_SEL(r2 < {p(0)}, L({p(2)}), "
                 f"L_SEL(r2 < {p(1)}, {p(1)} / L_FMAX(r2, L(REAL_TINY)), L(1))); z = v_muls(z, k); dr = dr * k; }} ")
+    if grads and name in ("shapefold", "shapeinvert"):
+        return _emit_stretched(t, j, p, dim, grads)
     if name == "shapefold":
         centre = f"v_make({', '.join(p(i) for i in range(dim))})"
         mcentre = f"v_make({', '.join(p(dim + i) for i in range(dim))})"
@@ -195,6 +200,40 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
     raise ValueError(f"no emitter for transform {name!r}")
 
 
+def _emit_stretched(t: AppliedTransform, j: int, p, dim: int, grads: dict[str, str]) -> str:
+    """shapefold / shapeinvert moving z as ``_emit`` does, dr by the Jacobian's norm: inside the inversion
+    k (ki + sqrt(1 + ki^2)), ki = |grad I| |q| / I; the ratio branch h (kh + sqrt(kh^2 + 4)) / 2 with
+    kh = 2 |grad_S ln I - grad_S ln K|; a constant inner factor is conformal (clbox_capped_ bounds a cusp's)."""
+    if t.transform.name == "shapeinvert":
+        return (f"{{ const lane_t r2 = v_dot(z, z); vec_t gi; const lane_t I = {grads[f'f{j}a']}(z, P, &gi); "
+                f"lane_t k = I * I / L_FMAX(r2, L(REAL_TINY)); "
+                f"const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I); "
+                # inside=1 keeps points outside the sphere: a scalar test chooses the mask (no 0/1 in a mask)
+                f"const mask_t keep = {p(0)} > (real)0.5 ? (k < (real)1) : MASK_FALSE; "
+                "const lane_t s = L_SEL(keep, L(1), k * (ki + L_SQRT((real)1 + ki * ki))); k = L_SEL(keep, L(1), k); "
+                f"z = v_muls(z, k); dr = dr * s; }} ")
+    centre = f"v_make({', '.join(p(i) for i in range(dim))})"
+    mcentre = f"v_make({', '.join(p(dim + i) for i in range(dim))})"
+    ratio = "inner" not in t.scalars
+    inner = "I2 / L_FMAX(K2, L(REAL_TINY))" if ratio else f"L({p(2 * dim)})"
+    if ratio:
+        smin = "kmin * (kh + L_SQRT(kh * kh + (real)4)) * (real)0.5"
+        head = ("const vec_t dl = v_sub(v_muls(gi, L_SQRT(r2) / I), v_muls(gk, L_SQRT(m2) / K)); "
+                "const lane_t kh = clbox_capped_((real)2 * L_SQRT(v_dot(dl, dl))); ")
+    else:
+        smin, head = "kmin", ""
+    return (f"{{ const vec_t C = {centre}; const vec_t q = v_sub(z, C); const vec_t qm = v_sub(z, {mcentre}); "
+            f"const lane_t r2 = v_dot(q, q), m2 = v_dot(qm, qm); vec_t gi, gk; "
+            f"const lane_t I = {grads[f'f{j}a']}(q, P, &gi), K = {grads[f'f{j}b']}(qm, P, &gk); "
+            f"const lane_t I2 = I * I, K2 = K * K; const mask_t in_min = m2 < K2; "
+            f"const mask_t inv = !in_min & (r2 < I2); "
+            f"const lane_t kmin = ({inner}) * {p(2 * dim + 1)}; const lane_t kinv = I2 / L_FMAX(r2, L(REAL_TINY)); "
+            f"const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I); {head}"
+            f"const lane_t k = L_SEL(in_min, kmin, L_SEL(inv, kinv, L(1))); "
+            f"const lane_t s = L_SEL(in_min, {smin}, L_SEL(inv, kinv * (ki + L_SQRT((real)1 + ki * ki)), L(1))); "
+            f"z = v_add(v_muls(q, k), C); dr = dr * s; }} ")
+
+
 def _final_c(formula: Formula, off: int) -> str:
     p = lambda i: f"P[{off + i}]"  # noqa: E731
     r = "L_SQRT(v_dot(z, z))"
@@ -214,9 +253,10 @@ class FormulaProgram:
     slots: FormulaSlots
 
 
-def emit_formula(formula: Formula, layout: SlotLayout) -> FormulaProgram:
+def emit_formula(formula: Formula, layout: SlotLayout, stretch: bool = False) -> FormulaProgram:
     """The C of a formula (before kernels/mandelbox.h, with CLBOX_FORMULA defined), its slots reserved in
-    ``layout`` (the shapes' appended after them)."""
+    ``layout`` (the shapes' appended after them); stretch: shape folds and inversions take dr by their true
+    stretch (render.de = "stretch")."""
     dim = formula.dim
     slots = FormulaSlots(formula)
     shapes: dict[str, CheckedShape] = {}
@@ -229,14 +269,15 @@ def emit_formula(formula: Formula, layout: SlotLayout) -> FormulaProgram:
                 shapes[f"f{k}{letter}"] = s
             k += 1
     slots.final_offset = layout.reserve("FORMULA_FINAL", 2)
-    shape_prog = emit_shapes(shapes, dim, layout) if shapes else None
+    shape_prog = emit_shapes(shapes, dim, layout, gradients=stretch) if shapes else None
     entries = shape_prog.entries if shape_prog else {}
+    grads = shape_prog.grads if (shape_prog and stretch) else None
     out = [shape_prog.source if shape_prog else ""]
     k = 0
     for i, st in enumerate(formula.stages):
         body = []
         for m, t in enumerate(st.transforms):
-            body.append(_emit(t, k, slots.offsets[k], dim, entries))
+            body.append(_emit(t, k, slots.offsets[k], dim, entries, grads))
             if m == 0:
                 body.append("*tp = z; /* the orbit trap's point: after the first transform (a box fold's) */")
             k += 1

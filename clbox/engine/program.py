@@ -313,7 +313,7 @@ class Structure:
     precision: str
     config: KernelConfig = KernelConfig()
     formula: str = ""  # kind = "formula": its structure (transforms, shapes, stages, final DE)
-    stretch: bool = False  # render.de = "stretch" on a Mandelbox kind: dr takes the fold's true stretch
+    stretch: bool = False  # render.de = "stretch": dr takes the shape folds' true stretch
 
 
 @dataclass
@@ -398,7 +398,7 @@ def structure_of(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     return Structure(scene.fractal.dim, _shape_signature(shape.shape), _shape_signature(min_shape.shape),
                      scene.fractal.kind, min_scale_value(scene) is None, scene.render.precision,
                      config or KernelConfig(), formula,
-                     stretch_de(scene) and scene.fractal.dim >= 3 and scene.fractal.kind != "formula")
+                     stretch_de(scene) and scene.fractal.dim >= 3)
 
 
 def scene_formula_of(scene: Scene):
@@ -447,7 +447,7 @@ def build_source(scene: Scene, shapes=None, config: KernelConfig | None = None) 
     if st.kind == "formula":
         from ..codegen.formula import emit_formula
 
-        fprog = emit_formula(scene_formula_of(scene), layout)
+        fprog = emit_formula(scene_formula_of(scene), layout, stretch=st.stretch)
         generated, formula_slots = fprog.source, fprog.slots
         prog = None
     else:
