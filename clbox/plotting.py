@@ -17,6 +17,16 @@ def _splat(img: np.ndarray, pts: np.ndarray, extent: float, colour) -> None:
     img[py[ok], px[ok]] = colour
 
 
+def _grid(extent: float, samples: int) -> np.ndarray:
+    """Points along the 17 x 17 lines of a grid over [-extent, extent]^2, ``samples`` a line."""
+    t = np.linspace(-extent, extent, samples)
+    lines = []
+    for c in np.linspace(-extent, extent, 17):
+        lines.append(np.stack([t, np.full_like(t, c)], 1))
+        lines.append(np.stack([np.full_like(t, c), t], 1))
+    return np.concatenate(lines)
+
+
 def inversion_diagram(checked: CheckedShape, params: Mapping[str, float] | None = None, size: int = 512,
                       extent: float | None = None) -> np.ndarray:
     """A 2D shape's boundary (white), a grid (grey) and the grid's image under the shape inversion
@@ -27,12 +37,7 @@ def inversion_diagram(checked: CheckedShape, params: Mapping[str, float] | None 
     boundary = dirs * rho[:, None]
     extent = extent or float(np.max(rho)) * 2.0
     img = np.full((size, size, 3), 0.08)
-    t = np.linspace(-extent, extent, 4000)
-    lines = []
-    for c in np.linspace(-extent, extent, 17):
-        lines.append(np.stack([t, np.full_like(t, c)], 1))
-        lines.append(np.stack([np.full_like(t, c), t], 1))
-    grid = np.concatenate(lines)
+    grid = _grid(extent, 4000)
     _splat(img, grid, extent, (0.35, 0.35, 0.35))
     r2 = np.sum(grid * grid, axis=1)
     keep = r2 > 1e-12
@@ -137,12 +142,7 @@ def transform_diagram(applied, dim: int, params: Mapping[str, float] | None = No
     from .formula.reference import _Bound
     from .formula.transforms import State
 
-    t = np.linspace(-extent, extent, 3000)
-    lines = []
-    for k in np.linspace(-extent, extent, 17):
-        lines.append(np.stack([t, np.full_like(t, k)], 1))
-        lines.append(np.stack([np.full_like(t, k), t], 1))
-    grid = np.concatenate(lines)
+    grid = _grid(extent, 3000)
     img = np.full((size, size, 3), 0.08)
     _splat(img, grid, extent, (0.35, 0.35, 0.35))
     z = np.concatenate([grid, np.zeros((len(grid), dim - 2))], axis=1) if dim > 2 else grid.copy()
