@@ -167,3 +167,15 @@ def test_a_formulas_shape_folds_take_the_stretch_rule_too():
         c = packet.render(sphere, passes=("Z", "steps")).passes
         d = packet.render(sphere.replace(**{"render.de": "stretch"}), passes=("Z", "steps")).passes
         assert np.array_equal(c["Z"], d["Z"]) and np.array_equal(c["steps"], d["steps"]), family
+
+
+def test_the_logs_overstep_share_is_estimated_from_a_sample_of_the_hits(renderer):
+    from clbox.engine.fudge import small
+    from clbox.engine.overstep import overstep_plane, overstep_share
+
+    scene = stepped(small(load_scene(PAPER / "fig3d.toml"), (96, 54)), 1.5)  # a bold step: many oversteps
+    p = renderer.render(scene, passes=("P", "distance")).passes
+    _, full = overstep_plane(renderer, scene, p["P"], p["distance"])
+    assert full > 0.02
+    assert abs(overstep_share(renderer, scene, p["P"], p["distance"], sample=1000) - full) < 0.02
+    assert overstep_share(renderer, scene, p["P"], p["distance"], sample=10**6) == pytest.approx(full)

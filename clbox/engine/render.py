@@ -30,7 +30,7 @@ from . import program as prog_mod
 from .adaptive import SAMPLES_PASS, render_adaptive
 from .frame import PASS_CHANNELS, Frame
 from .overstep import PASS as OVERSTEP_PASS
-from .overstep import overstep_plane
+from .overstep import overstep_plane, overstep_share
 from .preset import as_mandelbox
 from .program import PASSES_2D, PASSES_3D, EngineProgram, KernelConfig
 from .view import apply_view, scene_view
@@ -266,8 +266,12 @@ class Renderer:
             frame = self._render_grid(scene, ep, built, inner, mask, (rx, ry, rw, rh), times, progress, t_start)
         over = None
         if dim >= 3 and "P" in frame.passes and "distance" in frame.passes:  # the frame's overstep share
-            over, frame.meta["overstep_share"] = overstep_plane(self, scene, frame.passes["P"],
-                                                                frame.passes["distance"])
+            if OVERSTEP_PASS in wanted:
+                over, frame.meta["overstep_share"] = overstep_plane(self, scene, frame.passes["P"],
+                                                                    frame.passes["distance"])
+            else:
+                frame.meta["overstep_share"] = overstep_share(self, scene, frame.passes["P"],
+                                                              frame.passes["distance"])
         if OVERSTEP_PASS in wanted:
             frame.passes = {p: v for p, v in frame.passes.items() if p in wanted or p not in ("P", "distance")}
         if finish and whole:
