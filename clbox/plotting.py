@@ -86,8 +86,8 @@ def solid_view(checked: CheckedShape, params: Mapping[str, float] | None = None,
         return p if dim == 3 else np.concatenate([p, np.full((len(p), 1), w)], axis=1)
 
     def inside(p):
-        n = np.linalg.norm(lift(p), axis=1)
-        return n < device_rho(checked, lift(p), params, double=True)
+        q = lift(p)
+        return np.linalg.norm(q, axis=1) < device_rho(checked, q, params, double=True)
 
     extent = float(np.max(device_rho(checked, lift(random_directions(4000, 3, seed=3)), params, double=True)))
     extent = max(extent, abs(w)) * 1.05

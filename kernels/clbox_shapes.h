@@ -42,6 +42,22 @@ CLBOX_FN vec_t v_sgn(vec_t a) CLBOX_VMAP(E_)
 #define CLBOX_K_MAX ((real)100)
 CLBOX_FN lane_t clbox_capped_(lane_t k) { return L_SEL(k < CLBOX_K_MAX, k, L(CLBOX_K_MAX)); }
 
+/* render.de = "stretch" (docs/distance-estimate.md): how much one inversion in I stretches space beyond its
+ * scalar factor I^2 / r^2, sec a + tan a = k + sqrt(1 + k^2) with k = |grad I(q)| |q| / I (g = grad I at q,
+ * r2 = |q|^2); and the ratio branch's beyond h = I^2 / K^2, (k_h + sqrt(k_h^2 + 4)) / 2 with
+ * k_h = 2 |grad_S ln I - grad_S ln K| (gk = grad K at the point qm, m2 = |qm|^2). The shape fold of
+ * kernels/mandelbox.h and a formula's shapefold / shapeinvert share them. */
+CLBOX_FN lane_t clbox_inversion_stretch(vec_t g, lane_t r2, lane_t I) {
+    const lane_t k = clbox_capped_(L_SQRT(v_dot(g, g) * r2) / I);
+    return k + L_SQRT((real)1 + k * k);
+}
+
+CLBOX_FN lane_t clbox_ratio_stretch(vec_t gi, lane_t r2, lane_t I, vec_t gk, lane_t m2, lane_t K) {
+    const vec_t d = v_sub(v_muls(gi, L_SQRT(r2) / I), v_muls(gk, L_SQRT(m2) / K));
+    const lane_t kh = clbox_capped_((real)2 * L_SQRT(v_dot(d, d)));
+    return (kh + L_SQRT(kh * kh + (real)4)) * (real)0.5;
+}
+
 /* grad rho for rho = k |q| / G(q), G positively homogeneous of degree 1 with gradient dG (the gauge form
  * of the norm shapes): rho (q / |q|^2 - dG / G). */
 CLBOX_FN vec_t clbox_rgrad(vec_t q, lane_t rho, lane_t G, vec_t dG) {

@@ -216,8 +216,8 @@ CLBOX_FN vec_t clbox_box_fold(vec_t p, real fold) CLBOX_VMAP(E_)
  * (clbox_drho_*, the compiler's derivative rules): inside the inversion shape (I^2 / r^2)(k + sqrt(1 + k^2)),
  * k = |grad_S ln I| = |grad I(q)| |q| / I; inside the min shape, ratio mode, h (k_h + sqrt(k_h^2 + 4)) / 2
  * with h = I^2 / K^2 and k_h = 2 |grad_S ln I - grad_S ln K| (the two shapes about one centre; apart, the
- * directions differ and this is the same formula at the two points); the constant min scale is conformal.
- * k is capped (clbox_capped_, clbox_shapes.h). */
+ * directions differ and this is the same formula at the two points); the constant min scale is conformal
+ * (clbox_inversion_stretch, clbox_ratio_stretch: clbox_shapes.h). */
 
 CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_t sc, vec_t mc,
                                 __global const real *restrict P, const int centred) {
@@ -231,17 +231,12 @@ CLBOX_FN vec_t clbox_shape_fold(vec_t p, lane_t *dr, const clbox_frac_t *F, vec_
     const lane_t I2 = I * I, K2 = K * K;
     const mask_t in_min = m2 < K2;
     const mask_t in_max = !in_min & (r2 < I2);
-    const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I);
     lane_t R = I2 / r2;
-    lane_t S = R * (ki + L_SQRT((real)1 + ki * ki));
+    lane_t S = R * clbox_inversion_stretch(gi, r2, I);
 #ifdef CLBOX_MIN_RATIO
-    /* grad_S ln I - grad_S ln K as vectors: grad rho(q) |q| / rho */
-    const lane_t si = L_SQRT(r2) / I, sk = L_SQRT(m2) / K;
-    const vec_t d = v_sub(v_muls(gi, si), v_muls(gk, sk));
-    const lane_t kh = clbox_capped_((real)2 * L_SQRT(v_dot(d, d)));
     const lane_t h = I2 / K2 * F->min_factor;
     R = L_SEL(in_min, h, R);
-    S = L_SEL(in_min, h * (kh + L_SQRT(kh * kh + (real)4)) * (real)0.5, S);
+    S = L_SEL(in_min, h * clbox_ratio_stretch(gi, r2, I, gk, m2, K), S);
 #else
     R = L_SEL(in_min, L(F->min_scale * F->min_factor), R);
     S = L_SEL(in_min, L(F->min_scale * F->min_factor), S);

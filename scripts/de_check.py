@@ -48,8 +48,6 @@ SWEEP_SHAPES = ["box(2.528, 0.632, 2.528)", "octahedron(2.528)", "supershape3(8,
 def sweep(renderer, size, time_size) -> int:
     """Step error and time per step on Fig. 3d's interior, the scalar rule against the stretch rule: which
     buys the smaller error for the time."""
-    import numpy as np
-
     from clbox.engine.fudge import compare, depth, small, stepped
     from clbox.scene.loader import load_scene
 
@@ -59,11 +57,10 @@ def sweep(renderer, size, time_size) -> int:
                                     [f"fractal.shape={shape}", f"render.de={de}"]), size)
             ref = depth(renderer, stepped(base, 0.03))
             for f in (0.15, 0.22, 0.3, 0.373102, 0.5):
-                z = depth(renderer, stepped(base, f))
-                c = compare(z, ref, f)
+                c = compare(depth(renderer, stepped(base, f)), ref, f)
                 _, seconds = _timed(renderer, stepped(small(base, time_size), f), ("Z",))
                 print(f"{shape:36s} {de:7s} step {f:5.3f} mask {100 * c.mask:5.2f}% "
-                      f"deeper {100 * c.deeper / max(np.isfinite(z).sum(), 1):5.2f}% of hits  {seconds:.3f} s",
+                      f"deeper {100 * c.deeper_of_hits:5.2f}% of hits  {seconds:.3f} s",
                       flush=True)
     return 0
 
@@ -72,7 +69,7 @@ def main() -> int:
     from clbox.dsl import compile_shape
     from clbox.engine import Renderer
     from clbox.engine.fudge import compare, depth, resolve, small, step_value, stepped
-    from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_FUDGE, STEP_FACTOR, overstep_share
+    from clbox.jobs.check_de import MARCH_PASSES, REFERENCE_STEP, STEP_FACTOR, overstep_share
     from clbox.scene.loader import load_scene
     from clbox.shapes.stretch import largest_stretch
 
@@ -100,12 +97,11 @@ def main() -> int:
                 scene, measured = resolve(scene, renderer)
                 fudge = step_value(scene)
                 own = small(scene, size)
-                ref = depth(renderer, stepped(own, min(REFERENCE_FUDGE, fudge / STEP_FACTOR)))
-                passes = renderer.render(own, passes=MARCH_PASSES).passes
+                ref = depth(renderer, stepped(own, min(REFERENCE_STEP, fudge / STEP_FACTOR)))
+                frame = renderer.render(own, passes=MARCH_PASSES)
                 _, seconds = _timed(renderer, small(scene, time_size), ("Z",))
-                c = compare(passes["Z"].astype(float), ref, fudge)
-                over = overstep_share(renderer, own, passes)
-                hits = max(int(sum(1 for z in passes["Z"].ravel() if z == z and z != float("inf"))), 1)
+                c = compare(frame.passes["Z"].astype(float), ref, fudge)
+                over = overstep_share(renderer, own, frame)
                 base = base or seconds
                 row = {"view": view, "shape": shape, "mode": mode, "step": round(fudge, 6),
                        "surface_fudge": scene.render.fudge,
@@ -113,7 +109,7 @@ def main() -> int:
                        "largest_stretch": round(stretch, 4),
                        "pixels": c.pixels, "mask_differ": round((c.holes + c.spurious) / c.pixels, 5),
                        "holes": round(c.holes / c.pixels, 5), "spurious": round(c.spurious / c.pixels, 5),
-                       "deeper_of_hits": round(c.deeper / hits, 5), "overstep_of_hits": round(over, 5),
+                       "deeper_of_hits": round(c.deeper_of_hits, 5), "overstep_of_hits": round(over, 5),
                        "seconds": round(seconds, 4), "time_ratio": round(seconds / base, 3)}
                 rows.append(row)
                 print(f"{view:18s} {shape:34s} {stretch:7.3f} {mode:>7s} {fudge:6.3f} "

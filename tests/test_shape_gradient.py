@@ -155,3 +155,10 @@ def test_a_formula_with_numbers_from_params_reads_them_in_order():
     np.testing.assert_allclose(rho, f0, rtol=1e-13)
     box = compile_shape("box(0.7, 1.3, 1.1111111111111112)", 3)
     np.testing.assert_allclose(g, device_gradient(box, q, double=True)[1], rtol=1e-10, atol=1e-13)
+
+
+def test_every_function_of_the_language_has_a_derivative_rule():
+    from clbox.codegen.derivative import DIFFERENTIABLE
+    from clbox.ir.funcs import FUNCS
+
+    assert set(FUNCS) == DIFFERENTIABLE  # a new function needs its rule in codegen.derivative

@@ -9,14 +9,16 @@ on a tie), abs the sign's, and the trigonometry is in degrees (the DSL's), so it
 """
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from .. import ir
-from ..ir.funcs import FUNCS
 from ..ir.funcs import R as _RAD
 
 Partials = list[str | None]  # one C lane expression per coordinate; None: identically zero
+#: the DSL functions ``_Gen.call`` has a rule for (tests/test_shape_gradient.py: every one of clbox.ir.funcs)
+DIFFERENTIABLE = frozenset({"min", "max", "clamp", "mix", "pow", "sin", "cos", "tan", "sqrt", "abs", "exp", "log"})
 
 
 @dataclass
@@ -26,7 +28,7 @@ class _Gen:
     q: str
     lines: list[str] = field(default_factory=list)
     count: int = 0
-    leaves: Iterator[int] = field(default_factory=lambda: iter(range(1 << 30)))
+    leaves: Iterator[int] = field(default_factory=itertools.count)  # the formula's numbers, in slot order
 
     def let(self, text: str) -> str:
         name = f"f{self.count}_"
@@ -128,7 +130,7 @@ class _Gen:
 def formula_gradient(expr: ir.Scalar, dim: int, slot: Callable[[int], str], q: str = "q") -> tuple[str, str, str]:
     """(C statements, the value's lane variable, a ``vec_t`` expression of its gradient) for a formula in
     the coordinates of point ``q``; slot(i) is the C text of the formula's i-th number."""
-    missing = sorted(set(_names(expr)) - set(FUNCS))
+    missing = sorted(set(_names(expr)) - DIFFERENTIABLE)
     if missing:
         raise ValueError(f"no derivative rule for {', '.join(missing)}")
     gen = _Gen(dim, slot, q)

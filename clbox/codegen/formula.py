@@ -161,12 +161,8 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
     if grads and name in ("shapefold", "shapeinvert"):
         return _emit_stretched(t, j, p, dim, grads)
     if name == "shapefold":
-        centre = f"v_make({', '.join(p(i) for i in range(dim))})"
-        mcentre = f"v_make({', '.join(p(dim + i) for i in range(dim))})"
-        ratio = "inner" not in t.scalars  # inner=ratio, or not given (ratio by default)
-        inner = "I2 / L_FMAX(K2, L(REAL_TINY))" if ratio else f"L({p(2 * dim)})"
-        return (f"{{ const vec_t C = {centre}; const vec_t q = v_sub(z, C); const vec_t qm = v_sub(z, {mcentre}); "
-                f"const lane_t r2 = v_dot(q, q), m2 = v_dot(qm, qm); "
+        frame, inner = _shapefold_frame(t, p, dim)
+        return (f"{{ {frame}"
                 f"const lane_t I = {shapes[f'f{j}a']}(q, P), K = {shapes[f'f{j}b']}(qm, P); "
                 f"const lane_t I2 = I * I, K2 = K * K; const mask_t in_min = m2 < K2; "
                 f"const mask_t inv = !in_min & (r2 < I2); "
@@ -200,37 +196,36 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
     raise ValueError(f"no emitter for transform {name!r}")
 
 
+def _shapefold_frame(t: AppliedTransform, p, dim: int) -> tuple[str, str]:
+    """(the C that opens a shapefold: the centres, q and qm and their squared lengths; the inner factor's
+    expression, the ratio I^2/K^2 where inner=ratio or is not given)."""
+    centre = f"v_make({', '.join(p(i) for i in range(dim))})"
+    mcentre = f"v_make({', '.join(p(dim + i) for i in range(dim))})"
+    inner = "I2 / L_FMAX(K2, L(REAL_TINY))" if "inner" not in t.scalars else f"L({p(2 * dim)})"
+    return (f"const vec_t C = {centre}; const vec_t q = v_sub(z, C); const vec_t qm = v_sub(z, {mcentre}); "
+            f"const lane_t r2 = v_dot(q, q), m2 = v_dot(qm, qm); "), inner
+
+
 def _emit_stretched(t: AppliedTransform, j: int, p, dim: int, grads: dict[str, str]) -> str:
-    """shapefold / shapeinvert moving z as ``_emit`` does, dr by the Jacobian's norm: inside the inversion
-    k (ki + sqrt(1 + ki^2)), ki = |grad I| |q| / I; the ratio branch h (kh + sqrt(kh^2 + 4)) / 2 with
-    kh = 2 |grad_S ln I - grad_S ln K|; a constant inner factor is conformal (clbox_capped_ bounds a cusp's)."""
+    """shapefold / shapeinvert moving z as ``_emit`` does, dr by the Jacobian's norm (clbox_shapes.h's
+    clbox_inversion_stretch inside the inversion, clbox_ratio_stretch in the ratio branch; a constant inner
+    factor is conformal)."""
     if t.transform.name == "shapeinvert":
         return (f"{{ const lane_t r2 = v_dot(z, z); vec_t gi; const lane_t I = {grads[f'f{j}a']}(z, P, &gi); "
                 f"lane_t k = I * I / L_FMAX(r2, L(REAL_TINY)); "
-                f"const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I); "
                 # inside=1 keeps points outside the sphere: a scalar test chooses the mask (no 0/1 in a mask)
                 f"const mask_t keep = {p(0)} > (real)0.5 ? (k < (real)1) : MASK_FALSE; "
-                "const lane_t s = L_SEL(keep, L(1), k * (ki + L_SQRT((real)1 + ki * ki))); k = L_SEL(keep, L(1), k); "
-                f"z = v_muls(z, k); dr = dr * s; }} ")
-    centre = f"v_make({', '.join(p(i) for i in range(dim))})"
-    mcentre = f"v_make({', '.join(p(dim + i) for i in range(dim))})"
-    ratio = "inner" not in t.scalars
-    inner = "I2 / L_FMAX(K2, L(REAL_TINY))" if ratio else f"L({p(2 * dim)})"
-    if ratio:
-        smin = "kmin * (kh + L_SQRT(kh * kh + (real)4)) * (real)0.5"
-        head = ("const vec_t dl = v_sub(v_muls(gi, L_SQRT(r2) / I), v_muls(gk, L_SQRT(m2) / K)); "
-                "const lane_t kh = clbox_capped_((real)2 * L_SQRT(v_dot(dl, dl))); ")
-    else:
-        smin, head = "kmin", ""
-    return (f"{{ const vec_t C = {centre}; const vec_t q = v_sub(z, C); const vec_t qm = v_sub(z, {mcentre}); "
-            f"const lane_t r2 = v_dot(q, q), m2 = v_dot(qm, qm); vec_t gi, gk; "
+                "const lane_t s = L_SEL(keep, L(1), k * clbox_inversion_stretch(gi, r2, I)); "
+                "k = L_SEL(keep, L(1), k); z = v_muls(z, k); dr = dr * s; } ")
+    frame, inner = _shapefold_frame(t, p, dim)
+    smin = "kmin * clbox_ratio_stretch(gi, r2, I, gk, m2, K)" if "inner" not in t.scalars else "kmin"
+    return (f"{{ {frame}vec_t gi, gk; "
             f"const lane_t I = {grads[f'f{j}a']}(q, P, &gi), K = {grads[f'f{j}b']}(qm, P, &gk); "
             f"const lane_t I2 = I * I, K2 = K * K; const mask_t in_min = m2 < K2; "
             f"const mask_t inv = !in_min & (r2 < I2); "
             f"const lane_t kmin = ({inner}) * {p(2 * dim + 1)}; const lane_t kinv = I2 / L_FMAX(r2, L(REAL_TINY)); "
-            f"const lane_t ki = clbox_capped_(L_SQRT(v_dot(gi, gi) * r2) / I); {head}"
             f"const lane_t k = L_SEL(in_min, kmin, L_SEL(inv, kinv, L(1))); "
-            f"const lane_t s = L_SEL(in_min, {smin}, L_SEL(inv, kinv * (ki + L_SQRT((real)1 + ki * ki)), L(1))); "
+            f"const lane_t s = L_SEL(in_min, {smin}, L_SEL(inv, kinv * clbox_inversion_stretch(gi, r2, I), L(1))); "
             f"z = v_add(v_muls(q, k), C); dr = dr * s; }} ")
 
 

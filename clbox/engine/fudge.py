@@ -22,6 +22,7 @@ time the scalar rule with a smaller factor has the smaller step error (docs/dist
 """
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -69,11 +70,11 @@ def step_value(scene) -> float:
     return float(scene.render.step) if scene.render.step > 0 else fudge_value(scene)
 
 
-def stepped(scene, step: float, steps_of: int | None = None):
+def stepped(scene, step: float):
     """The scene marched to its own surface with step factor ``step``, with as many more steps as the smaller
     factor needs (never fewer than the scene's)."""
     own = step_value(scene)
-    steps = int(scene.render.max_steps) if steps_of is None else steps_of
+    steps = int(scene.render.max_steps)
     return scene.replace(**{"render.step": float(step),
                             "render.max_steps": int(min(1_000_000, max(steps, math.ceil(steps * own / step))))})
 
@@ -89,7 +90,7 @@ def small(scene, size: tuple[int, int]):
 
 @dataclass
 class Comparison:
-    fudge: float
+    fudge: float  # the step factor the frame marched with (its surface is the careful march's)
     pixels: int
     holes: int  # the careful march hits, this one does not
     spurious: int  # this one hits, the careful one does not
@@ -116,7 +117,7 @@ class Comparison:
         def pct(n: int) -> str:
             return f"{100 * n / max(self.pixels, 1):.2f}%"
 
-        return (f"fudge {self.fudge:.6g}: {100 * self.differ:.2f}% of pixels differ (holes {pct(self.holes)}, "
+        return (f"step {self.fudge:.6g}: {100 * self.differ:.2f}% of pixels differ (holes {pct(self.holes)}, "
                 f"spurious hits {pct(self.spurious)}, > {DEEPER:.0%} deeper {pct(self.deeper)})")
 
 
@@ -177,8 +178,7 @@ def measure(scene, renderer, size: tuple[int, int] = AUTO_SIZE) -> Measured:
                 lo, best = mid, c
             else:
                 hi = mid
-    steps = stepped(scene.replace(**{"render.fudge": NOMINAL, "render.step": 0.0}), lo).render.max_steps
-    return Measured(lo, steps, best, renders, time.perf_counter() - t0)
+    return Measured(lo, stepped(base, lo).render.max_steps, best, renders, time.perf_counter() - t0)
 
 
 _MEMO: OrderedDict[str, Measured] = OrderedDict()
@@ -189,8 +189,6 @@ _MEMO_LOCK = threading.Lock()  # the studio's render thread and its caller resol
 def _key(scene, camera: bool = True) -> str:
     """What the measurement depends on: the scene less its look, size and sampling (the small frame's);
     camera=False: less its camera too (an interactive view measures once per fractal, not per move)."""
-    import json
-
     data = scene.to_dict()
     for section in ("shading", "shading2d", "output") + (() if camera else ("camera",)):
         data.pop(section, None)

@@ -32,7 +32,7 @@ from ..errors import DslError, RenderError, SceneError
 from ..ir.evaluate import evaluate
 from ..scene.model import Scene, focus_depth, vector_for_dim
 from ..span import Source
-from .fudge import fudge_value, stretch_de
+from .fudge import fudge_value, step_value, stretch_de
 
 # The order of the engine's part of P as the first wave laid it out, kept so that the generated
 # source (and the kernel hash every frame records) stays what it was; a slot declared later (a scene
@@ -125,7 +125,7 @@ def _de_tail(scene: Scene) -> float:
 DERIVED_SLOTS: dict[str, tuple[int, Callable[[Scene], Any]]] = {
     "BAIL2": (1, lambda s: s.fractal.bailout * s.fractal.bailout),
     "FUDGE": (1, fudge_value),
-    "STEP": (1, lambda s: float(s.render.step) if s.render.step > 0 else fudge_value(s)),
+    "STEP": (1, step_value),
     "MIN_SCALE": (1, lambda s: _ms if (_ms := min_scale_value(s)) is not None else 1.0),
     "ABS_SM1": (1, lambda s: abs(float(s.fractal.scale) - 1.0)),
     "DE_TAIL": (1, _de_tail),

@@ -31,11 +31,11 @@ from ..engine.fudge import (
     stepped,
 )
 from ..engine.fudge import depth as _depth
-from ..engine.overstep import OVERSTEP, overstep_plane
+from ..engine.overstep import OVERSTEP
 from ..errors import ClboxError
 
-REFERENCE_FUDGE = 0.05
-STEP_FACTOR = CAREFUL  # the careful march: fudge / 8 at most, with detail / 8 (the same surface) and 8x the steps
+REFERENCE_STEP = 0.05
+STEP_FACTOR = CAREFUL  # the careful march: the step / 8 (at most REFERENCE_STEP) and 8x the steps, the same surface
 
 
 @dataclass
@@ -51,7 +51,6 @@ class DeCheck:
     floor: Comparison | None = None  # the careful march against one 25% bolder: its own noise
     fold: list[str] | None = None  # what the fold's shapes say of the DE (fold_report)
     overstep: tuple[float, float] | None = None  # (at the scene's settings, the careful march's): shares of hits
-
     auto: Measured | None = None  # render.fudge = "auto": what it measured (the settings checked)
 
     @property
@@ -92,14 +91,14 @@ class DeCheck:
         return out
 
 
-MARCH_PASSES = ("Z", "P", "distance")  # what a comparison (Z) and the overstep share (P, distance) read
+MARCH_PASSES = ("Z", "overstep")  # what a comparison (Z) and the overstep share (the frame's log) read
 
 
-def overstep_share(renderer, scene, passes=None) -> float:
+def overstep_share(renderer, scene, frame=None) -> float:
     """The share of the frame's hits that went into the surface (clbox.engine.overstep, Mandelbulber2's
-    "missed DE"); ``passes``: the frame's P and distance where they are rendered already."""
-    passes = passes or renderer.render(scene, passes=("P", "distance")).passes
-    return overstep_plane(renderer, scene, passes["P"], passes["distance"])[1]
+    "missed DE"): the overstep pass's, from ``frame`` where it is rendered already."""
+    frame = frame or renderer.render(scene, passes=("overstep",))
+    return float(frame.meta["overstep_share"])
 
 
 def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: float = 0.001,
@@ -114,13 +113,13 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
     scene, auto = resolve(scene, renderer)  # "auto": the step it measures, then checked like a number
     scene = small(scene, size)
     step = step_value(scene)
-    ref_step = min(REFERENCE_FUDGE, step / STEP_FACTOR)
+    ref_step = min(REFERENCE_STEP, step / STEP_FACTOR)
     careful = stepped(scene, ref_step)
     ref_steps = int(careful.render.max_steps)
-    ref_passes = renderer.render(careful, passes=MARCH_PASSES).passes
-    ref = ref_passes["Z"].astype(np.float64)
+    ref_frame = renderer.render(careful, passes=MARCH_PASSES)
+    ref = ref_frame.passes["Z"].astype(np.float64)
     own = scene
-    own_passes = renderer.render(own, passes=MARCH_PASSES).passes
+    own_frame = renderer.render(own, passes=MARCH_PASSES)
     renders = 2
 
     def at(f: float) -> Comparison:
@@ -129,7 +128,7 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
         return compare(_depth(renderer, stepped(scene, f)), ref, f)
 
     floor = at(ref_step * 1.25)  # how much a slightly bolder careful march differs: the measure's noise
-    here = compare(own_passes["Z"].astype(np.float64), ref, step)
+    here = compare(own_frame.passes["Z"].astype(np.float64), ref, step)
     lo, hi = ref_step, max(step, 1.0) if here.differ <= target else step
     best = step if here.differ <= target else None
     if best is not None and hi > step:  # the scene is fine: how much further could it go?
@@ -142,7 +141,7 @@ def check_de(scene, renderer, *, size: tuple[int, int] = (128, 72), target: floa
             lo = best = mid
         else:
             hi, closest = mid, c
-    overstep = (overstep_share(renderer, own, own_passes), overstep_share(renderer, careful, ref_passes))
+    overstep = (overstep_share(renderer, own, own_frame), overstep_share(renderer, careful, ref_frame))
     return DeCheck(name or scene.name, size, (ref_step, ref_steps), here, best, target, renders,
                    None if best is not None else closest, floor, fold_report(scene), overstep, auto)
 
