@@ -1,15 +1,14 @@
 """`clbox check-de`: does the scene's march step through its surface? Measured against a careful march.
 
-The ray marcher trusts the distance estimate times ``render.fudge``. For a sphere of inversion the DE is a
-bound; for other shapes the fold stretches space more than the running derivative says, and a step factor
-that is too large marches through thin structure (holes) or stops too deep. No setting shows it; this
-does: the scene is rendered small at its own settings and with a careful march to the same surface (the
-factor and the detail divided by 8, 8x the steps: clbox.engine.fudge.same_surface; a smaller factor alone
-would also thicken the surface, and every bolder march would read "deeper"), and the two hit masks and
+The ray marcher steps by the distance estimate times ``render.step`` (0: ``render.fudge``) and stops where
+DE x fudge < distance x detail. A step that is too large marches through thin structure (holes) or stops
+too deep. No setting shows it; this does: the scene is rendered small at its own settings and with a
+careful march to the same surface (the step divided by 8, 8x the steps: clbox.engine.fudge.stepped; a
+smaller fudge would also thicken the surface, and every bolder march would read "deeper"), and the two hit masks and
 depths compared (Mandelbulber2 optimises its DE factor against a share of "missed DE" pixels the same way).
 The largest step factor whose frame differs from the careful one in at most ``target`` of its pixels is
 found by bisection on the same small renders. A scene with ``render.fudge = "auto"`` is checked at the
-factor it measures.
+step it measures.
 """
 from __future__ import annotations
 
