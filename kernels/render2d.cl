@@ -18,17 +18,34 @@ static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __glo
 #else
     const vec_t c = c0;
 #endif
+#ifdef CLBOX_FORMULA
+    int walk = 0, used = 0; /* the formula's stage walk (clbox_formula_next) */
+#ifdef CLBOX_FORMULA_CYCLE
+    vec_t p1 = p, p2 = p; /* z one and two iterations before (the 2-cycle stop) */
+#endif
+#else
     const vec_t sc = clbox_centre(F->shape_c), mc = clbox_centre(F->min_c);
+    const real fold = F->fold, scale = F->scale, z1 = F->z1, z2 = F->z2;
+    const int rotate = F->rotate;
+#endif
     const int pre = (int)P[CLBOX_SL_PRE_ITERS];
     const int coloring = (int)P[CLBOX_SL_COLORING];
     const real cfac = P[CLBOX_SL_COLOR_FACTOR];
     const real escape = P[CLBOX_SL_BAILOUT];
-    const real fold = F->fold, scale = F->scale, z1 = F->z1, z2 = F->z2;
-    const int n = F->iters, rotate = F->rotate;
+    const int n = F->iters;
     lane_t m = L(0), dsum = L(0), dist = L(0), it = L(0);
     mask_t act = live;
     for (int i = 0; i < n; i++) {
         if (!L_ANY(act)) break;
+#ifdef CLBOX_FORMULA
+        /* a formula (kind = "formula"): the generated stage of this iteration instead of the fold; its dr
+         * and orbit-trap point are not used by an escape-time picture */
+        const int s = clbox_formula_next(i, &walk, &used);
+        if (s < 0) break;
+        vec_t q = p, tq = p;
+        lane_t dr = L(1);
+        clbox_formula_stage(s, &q, &dr, c, P, &tq);
+#else
         vec_t q = p;
         if (rotate) q = clbox_rotate(q, F->rot);
         q = clbox_box_fold(q, fold);
@@ -55,6 +72,7 @@ static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __glo
         qi = v_muls(qi, R);
         q = v_add(qi, sc);
         q = v_fmas(q, L(scale), c);
+#endif
         lane_t nd = v_len(q);
         p = v_sel(act, q, p);
         dist = L_SEL(act, nd, dist);
@@ -65,8 +83,17 @@ static lane_t clbox_sample2d(vec_t c0, mask_t live, const clbox_frac_t *F, __glo
         if (i > pre) {
             dsum = L_SEL(act, dsum + dist, dsum);
             m = L_SEL(act, L_MIX(m, dist, cfac), m);
+#ifdef CLBOX_FORMULA_CYCLE
+            const vec_t back = v_sub(q, p2); /* Jos Leys' 2-cycle test: the lane stops as if it escaped */
+            act = act & !(dist > escape) & !(v_dot(back, back) < (real)CLBOX_FORMULA_CYCLE);
+#else
             act = act & !(dist > escape);
+#endif
         }
+#ifdef CLBOX_FORMULA_CYCLE
+        p2 = p1;
+        p1 = p;
+#endif
         it += L_SEL(act, L(1), L(0));
     }
     const real C = P[CLBOX_SL_COLOR_C];

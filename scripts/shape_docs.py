@@ -74,11 +74,12 @@ PICTURE_DIR = ROOT / "docs" / "shapes"
 # each formula transform's picture: what it does to the plane z = 0 (clbox.plotting.transform_diagram)
 TRANSFORM_PICTURES = {
     "boxfold": ("boxfold(1)", 2), "absfold": ("absfold", 2), "sortfold": ("sortfold", 2),
-    "planefold": ("planefold(x=1, y=-1, d=0.2)", 2), "rotate": ("rotate(a=30)", 2), "turn": ("turn(30)", 2),
+    "planefold": ("planefold(x=1, y=-1, d=0.2)", 2), "mirror": ("mirror(x=1, y=2)", 2),
+    "rotate": ("rotate(a=30)", 2), "turn": ("turn(30)", 2),
     "translate": ("translate(x=0.5, y=-0.3)", 2), "scale": ("scale(1.5)", 2), "addc": ("addc()", 2),
     "spherefold": ("spherefold(0.5, 1)", 2), "shapefold": ("shapefold(square(1), circle(0.4))", 2),
     "shapeinvert": ("shapeinvert(square(1))", 2), "wrap": ("wrap(1.5)", 2), "tile": ("tile(x=1.5, y=1)", 2),
-    "kleinturn": ("kleinturn(1.9, 0.5)", 3), "mandalayfold": ("mandalayfold(1, 0.3, -0.2)", 3),
+    "kleinturn": ("kleinturn(1.9, 0.5)", 2), "mandalayfold": ("mandalayfold(1, 0.3, -0.2)", 3),
 }
 
 

@@ -40,6 +40,24 @@ def test_the_paper_kinds_as_formulas_iterate_to_the_references_bits(path):
     assert np.array_equal(de0, de1)
 
 
+@pytest.mark.parametrize("path", [p for p in PAPER if load_scene(p).fractal.dim == 2], ids=lambda p: Path(p).stem)
+def test_the_2d_paper_kinds_as_formulas_escape_as_the_reference_does(path):
+    """Without the z terms (which only the Mandelbox kind's 2D fold has), a 2D paper scene is its pipeline:
+    the same escape iteration at every point, with the picture's pre-iterations; a rotated fold too."""
+    for changes in ({}, {"fractal.rotation_angle": 17.0}):
+        scene = load_scene(path).replace(**{"fractal.z1": 0.0, "fractal.z2": 0.0, **changes})
+        formula, julia = scene_formula(scene)
+        rng = np.random.default_rng(7)
+        pts = rng.uniform(-2.5, 2.5, size=(3000, 2))
+        pre = int(scene.shading2d.pre_iterations)
+        want = ref.Fold(scene).escape_2d(pts, pre)
+        _, got, _, _ = iterate(formula, pts, int(scene.fractal.iterations), float(scene.fractal.bailout),
+                               dict(scene.params), julia, test_after=pre)
+        assert len(np.unique(want)) > 2 and np.array_equal(got, want), (changes, np.mean(got == want))
+    with pytest.raises(ValueError, match="z1 or z2"):
+        scene_formula(load_scene(path).replace(**{"fractal.z1": 0.3}))
+
+
 def _one(text: str, dim: int, z: np.ndarray, c: np.ndarray | None = None):
     (t,) = compile_stage(text, dim)
     s = State(np.array(z, float), np.ones(len(z)), np.zeros_like(z) if c is None else np.array(c, float))
@@ -90,7 +108,8 @@ CASES = [("boxfold(1)", 3), ("absfold", 3), ("sortfold", 3), ("planefold(x=1, y=
          ("shapefold(cube(1), sphere(0.4), inner=4)", 3), ("shapeinvert(sphere(1.1))", 3),
          ("shapeinvert(cube(1))", 3), ("boxfold(1)", 4), ("rotate(xw=30)", 4), ("shapefold(hypercube(1), hypersphere(0.3))", 4),
          ("turn(30)", 2), ("boxfold(0.7)", 2), ("tile(x=2, y=1.9, z=2, oy=0)", 3), ("kleinturn(1.9, 0.073043)", 3),
-         ("mandalayfold(1, 0.3, -0.2)", 3)]
+         ("mandalayfold(1, 0.3, -0.2)", 3), ("mirror(x=1, y=-2, z=0.5)", 3), ("mirror(y=1)", 2),
+         ("kleinturn(1.9, 0.073043)", 2), ("tile(x=2, y=1.9, oy=0)", 2)]
 
 
 @pytest.mark.parametrize("text, dim", CASES)

@@ -152,7 +152,7 @@ formula_de = "linear(C=1)"
     (('scale(2)', 'scael(2)'), "fractal.formula: unknown transform 'scael' (did you mean scale?)", "x.toml:4:"),
     (('linear(C=1)', 'linaer'), "fractal.formula_de: unknown final DE 'linaer' (did you mean linear?)", "x.toml:5:"),
     (('scale(2)', 'scale($s)'), "unbound $s", "x.toml:4:"),
-    (('dim = 3', 'dim = 2'), 'fractal.kind = "formula" is for 3D and 4D scenes', "x.toml:3:"),
+    (('dim = 3', 'dim = 2'), 'fractal.formula_de: a 2D formula is an escape-time picture', "x.toml:5:"),
 ])
 def test_a_scenes_formula_mistakes_are_located_in_its_file(edit, message, where):
     with pytest.raises(SceneError) as info:

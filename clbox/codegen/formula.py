@@ -41,6 +41,9 @@ def pack(t: AppliedTransform, values, dim: int) -> list[float]:
     if name == "planefold":
         n = np.array(_vec(values, dim, 0.0))
         return [*(n / np.linalg.norm(n)).tolist(), float(values["d"])]
+    if name == "mirror":
+        n = np.array(_vec(values, dim, 0.0))
+        return (n / np.linalg.norm(n)).tolist()
     if name in ("rotate", "turn"):
         return _matrix(t, values, dim)
     if name == "translate":
@@ -110,7 +113,7 @@ def final_values(formula: Formula, iterations: int) -> list[float]:
 
 
 def _size(t: AppliedTransform, dim: int) -> int:
-    sizes = {"boxfold": dim, "absfold": 0, "sortfold": 0, "planefold": dim + 1, "rotate": dim * dim,
+    sizes = {"boxfold": dim, "absfold": 0, "sortfold": 0, "planefold": dim + 1, "mirror": dim, "rotate": dim * dim,
              "turn": dim * dim, "translate": dim, "scale": 2 + dim, "addc": 2, "spherefold": 3,
              "shapefold": 2 * dim + 2, "shapeinvert": 1, "wrap": 1, "tile": 2 * dim, "kleinturn": 4, "mandalayfold": 3}
     return sizes[t.transform.name]
@@ -143,6 +146,10 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
         dot = " + ".join(f"z.{a} * {p(i)}" for i, a in enumerate(c))
         moved = "".join(f"z.{a} = L_SEL(m, z.{a} - (real)2 * t * {p(i)}, z.{a}); " for i, a in enumerate(c))
         return f"{{ const lane_t t = ({dot}) - {p(dim)}; const mask_t m = t < (real)0; {moved}}} "
+    if name == "mirror":
+        dot = " + ".join(f"z.{a} * {p(i)}" for i, a in enumerate(c))
+        return (f"{{ const lane_t t = {dot}; "
+                + "".join(f"z.{a} = z.{a} - (real)2 * t * {p(i)}; " for i, a in enumerate(c)) + "} ")
     if name in ("rotate", "turn"):
         rows = [" + ".join(f"{p(i * dim + k)} * z.{c[k]}" for k in range(dim)) for i in range(dim)]
         return f"z = v_make({', '.join(rows)}); "
@@ -182,8 +189,9 @@ def _emit(t: AppliedTransform, j: int, off: int, dim: int, shapes: dict[str, str
     if name == "kleinturn":
         return (f"{{ const lane_t line = {p(0)} * ((real)0.5 + (real)0.2 * L_SIN({p(3)} * ((real)0.5 * {p(1)} + z.x) "
                 f"/ {p(2)})); const mask_t m = z.y >= line; "
-                f"const lane_t nx = -{p(1)} - z.x, ny = {p(0)} - z.y, nz = -z.z; "
-                f"z.x = L_SEL(m, nx, z.x); z.y = L_SEL(m, ny, z.y); z.z = L_SEL(m, nz, z.z); }} ")
+                f"const lane_t nx = -{p(1)} - z.x, ny = {p(0)} - z.y{', nz = -z.z' if dim == 3 else ''}; "
+                f"z.x = L_SEL(m, nx, z.x); z.y = L_SEL(m, ny, z.y); "
+                + ("z.z = L_SEL(m, nz, z.z); " if dim == 3 else "") + "} ")
     if name == "mandalayfold":
         fo, g, zt = p(0), p(1), p(2)
         return (f"{{ const lane_t fx = z.x - (real)2 * {fo}; "
@@ -305,10 +313,10 @@ CLBOX_FN int clbox_formula_next(int i, int *k, int *used) {{
     }}
     return -1;
 }}
-CLBOX_FN lane_t clbox_formula_final(vec_t z, lane_t dr, __global const real *restrict P) {{
-    return {_final_c(formula, slots.final_offset)};
-}}
 """)
+    if dim >= 3:  # a 2D formula is an escape-time picture (kernels/render2d.cl): no distance estimate
+        out.append(f"CLBOX_FN lane_t clbox_formula_final(vec_t z, lane_t dr, __global const real *restrict P) {{\n"
+                   f"    return {_final_c(formula, slots.final_offset)};\n}}\n")
     if formula.cycle:
         out.insert(0, f"#define CLBOX_FORMULA_CYCLE {float(formula.cycle)!r}\n")
     return FormulaProgram("".join(out) + "#line 1 \"clbox-kernel\"\n", slots)

@@ -189,7 +189,16 @@ def pixel_centres_2d(scene) -> np.ndarray:
 
 
 def iterations_2d(scene) -> np.ndarray:
-    """The (H, W) "iterations" pass of a 2D render with aa = 1, in float64."""
+    """The (H, W) "iterations" pass of a 2D render with aa = 1, in float64 (a formula scene by the formula's
+    own float64 iteration, clbox.formula.reference)."""
     pts = pixel_centres_2d(scene)
+    if scene.fractal.kind == "formula":
+        from ..formula.reference import iterate
+        from .program import scene_formula_of
+
+        _, iters, _, _ = iterate(scene_formula_of(scene), pts.reshape(-1, 2), int(scene.fractal.iterations),
+                                 float(scene.fractal.bailout), dict(scene.params),
+                                 test_after=int(scene.shading2d.pre_iterations))
+        return iters.reshape(pts.shape[:2])
     fold = Fold(scene)
     return fold.escape_2d(pts.reshape(-1, 2), scene.shading2d.pre_iterations).reshape(pts.shape[:2])

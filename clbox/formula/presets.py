@@ -14,16 +14,19 @@ def _num(x: float) -> str:
 
 
 def scene_formula(scene) -> tuple[Formula, np.ndarray | None]:
-    """The scene's fractal (3D or 4D; a clbox.scene.model.Scene) as a formula, and its Julia constant
-    (None: c is the point)."""
+    """The scene's fractal (a clbox.scene.model.Scene) as a formula, and its Julia constant (None: c is the
+    point). 2D: the escape-time fold without the reference's z1, z2 terms (a shapefold has none)."""
     f = scene.fractal
     dim = int(f.dim)
-    if dim == 2:
-        raise ValueError("2D scenes iterate the escape-time fold with the z1, z2 terms; not a formula yet")
+    if dim == 2 and (f.z1 != 0 or f.z2 != 0):
+        raise ValueError("a 2D scene with z1 or z2 (the reference's figure_3b terms) is not a formula: a "
+                         "shapefold has no z terms")
     parts = []
     if dim == 3 and f.rotation_angle % 360 != 0:
         ax, ay, az = (float(v) for v in f.rotation_axis)
         parts.append(f"turn({_num(f.rotation_angle)}, x={_num(ax)}, y={_num(ay)}, z={_num(az)})")
+    elif dim == 2 and f.rotation_angle % 360 != 0:
+        parts.append(f"turn({_num(f.rotation_angle)})")
     parts.append(f"boxfold({_num(f.fold)})")
     ms = f.min_scale
     inner = "ratio" if str(ms).strip() == "ratio" else f"({ms})"

@@ -21,10 +21,12 @@ class _Bound:
 
 
 def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: float,
-            params: Mapping[str, float] | None = None, julia: np.ndarray | None = None):
+            params: Mapping[str, float] | None = None, julia: np.ndarray | None = None,
+            test_after: int = -1):
     """(de, escape iteration, z, dr) at points (N, dim): ``iterations`` iterations of the formula's
     sequence, a point stopping once |z| > bailout (its iteration: the 0-based one that escaped, else
-    ``iterations``); c is the point, or ``julia``."""
+    ``iterations``); c is the point, or ``julia``. ``test_after``: the bailout (and 2-cycle) tests start
+    after this iteration (a 2D picture's pre-iterations); de is None for a 2D formula (escape time only)."""
     params = dict(params or {})
     z = np.array(points, dtype=np.float64).reshape(-1, formula.dim)
     n = len(z)
@@ -53,7 +55,9 @@ def iterate(formula: Formula, points: np.ndarray, iterations: int, bailout: floa
                 back = s.z - before[1][idx]
                 out |= np.sum(back * back, axis=1) < formula.cycle
                 before = [z.copy(), before[0]]
+            if i <= test_after:
+                continue
             iters[idx[out]] = i
             alive[idx[out]] = False
-        de = formula.final.de(z, dr, formula.final_values, iterations)
+        de = formula.final.de(z, dr, formula.final_values, iterations) if formula.dim >= 3 else None
     return de, iters, z, dr

@@ -138,10 +138,35 @@ def _needs_axes(what: str, example: str):
     return check
 
 
+def _normal_check(name: str, example: str):
+    """A plane's normal: at least one axis keyword, and not a constant zero vector (it is normalised)."""
+    needs = _needs_axes(f"{name} needs the plane's normal", example)
+
+    def check(scalars, dim):
+        given = [scalars[a] for a in AXES[:dim] if a in scalars]
+        if given and all(isinstance(e, ir.Const) and e.value == 0 for e in given):
+            return f"{name}: the plane's normal is zero (give a direction, e.g. {example})"
+        return needs(scalars, dim)
+    return check
+
+
 register(Transform(
     "planefold", "if z . n < d, z reflected in the plane z . n = d (n the axis keywords, normalised)",
     "dr unchanged (1)", "exact", _planefold, params=(ParamSpec("d", default=0.0, doc="the plane's offset"),),
-    axis_params=True, check=_needs_axes("planefold needs the plane's normal", "planefold(x=1, y=-1)")))
+    axis_params=True, check=_normal_check("planefold", "planefold(x=1, y=-1)")))
+
+
+def _mirror(s: State, v, shapes, dim):
+    n = axis_vector(v, dim, 0.0)
+    n = n / np.linalg.norm(n)
+    s.z = s.z - 2 * (s.z @ n)[:, None] * n
+
+
+register(Transform(
+    "mirror", "z reflected in the plane through the origin normal to n (n the axis keywords, normalised), "
+              "unconditionally: mirror(y=1) is (x, y) <- (x, -y), the 2D Kleinian's conjugation",
+    "dr unchanged (a reflection: 1)", "exact", _mirror, axis_params=True,
+    check=_normal_check("mirror", "mirror(y=1)")))
 
 
 def _rotate(s: State, v, shapes, dim):
@@ -308,14 +333,15 @@ def _kleinturn(s: State, v, shapes, dim):
     a, b, sx = v["a"], v["b"], v["s"]
     x, y = s.z[:, 0], s.z[:, 1]
     line = a * (0.5 + 0.2 * np.sin(math.copysign(math.pi, b) * (0.5 * b + x) / sx))
-    turned = np.column_stack([-b - x, a - y, -s.z[:, 2]])
+    turned = np.column_stack([-b - x, a - y, *([-s.z[:, 2]] if dim == 3 else [])])
     s.z = np.where((y >= line)[:, None], turned, s.z)
 
 
 register(Transform(
     "kleinturn", "Jos Leys' Kleinian step: above the line y = a (0.5 + 0.2 sin(pi sign(b) (b/2 + x) / s)) the half "
-                 "turn about (-b/2, a/2) (x, y, z) <- (-b - x, a - y, -z)",
-    "dr unchanged (an isometry: 1)", "exact", _kleinturn, dims=frozenset({3}),
+                 "turn about (-b/2, a/2) (x, y, z) <- (-b - x, a - y, -z); in 2D (x, y) <- (-b - x, a - y), the "
+                 "3D map's plane z = 0",
+    "dr unchanged (an isometry: 1)", "exact", _kleinturn, dims=frozenset({2, 3}),
     params=(ParamSpec("a", default=1.9, doc="the Kleinian's a (folding value)"),
             ParamSpec("b", default=0.073043, doc="its b (offset)"),
             ParamSpec("s", default=1.0, lo=0.0, lo_open=True, doc="the x box size"))))

@@ -94,14 +94,18 @@ def _as_scene_error(err: SourceError, key: str) -> SceneError:
 
 
 def _check_formula(scene, dim: int, layer: Layer) -> None:
-    """kind = "formula": the formula and its final DE compile (located errors in the file), 3D/4D only."""
+    """kind = "formula": the formula and its final DE compile (located errors in the file). A 2D formula is
+    an escape-time picture (coloured as the 2D Mandelbox is, by shading2d): it has no final DE to name."""
     from ..formula import FinalDeError, compile_pipeline, parse_final
 
     f = scene.fractal
     e = layer.entries.get(("fractal", "kind"))
     loc = e.loc if e is not None else Loc()
-    if dim == 2:
-        raise loc.error('fractal.kind = "formula" is for 3D and 4D scenes (a 2D frame is the escape-time fold)')
+    de_entry = layer.entries.get(("fractal", "formula_de"))
+    if dim == 2 and f.formula_de.strip() != "linear":
+        raise (de_entry.loc if de_entry is not None else loc).error(
+            "fractal.formula_de: a 2D formula is an escape-time picture, coloured by [shading2d]: it has no "
+            "distance estimate, so no final DE rule (remove fractal.formula_de)")
     if not f.formula.strip():
         raise loc.error('fractal.kind = "formula" needs fractal.formula, its transforms, e.g. formula = '
                         '"boxfold(1); shapefold(cube(2), sphere(0.5)); scale(2); addc()"')
@@ -113,8 +117,7 @@ def _check_formula(scene, dim: int, layer: Layer) -> None:
         formula = compile_pipeline(_expr_source(("fractal", "formula"), f.formula, layer), dim, final=name,
                                    final_values=values)
     except FinalDeError as err:  # the final DE the family cannot use: said at the final DE
-        de = layer.entries.get(("fractal", "formula_de"))
-        raise (de.loc if de is not None else loc).error(f"fractal.formula_de: {err.message}") from None
+        raise (de_entry.loc if de_entry is not None else loc).error(f"fractal.formula_de: {err.message}") from None
     except DslError as err:
         raise _as_scene_error(err, "fractal.formula") from None
     params = getattr(scene, "params", {}) or {}
