@@ -124,8 +124,12 @@ def test_no_rebuild_across_frames(packet):
     assert packet.builds == builds + 1
 
 
-def test_buffers_are_reused(packet):
-    s = S3.replace(**{"render.width": 10, "render.height": 6})
+def test_buffers_are_reused():
+    # a Renderer of its own: the session's packet renderer holds other tests' buffers, and past 8 of them
+    # it starts again from none (a bounded cache), which would move the count; a fixed step: fudge = "auto"
+    # measures it on a frame of its own once per scene in the process, whether here or in an earlier test
+    packet = Renderer(kernel="packet")
+    s = S3.replace(**{"render.width": 10, "render.height": 6, "render.fudge": 0.373102})
     packet.render(s)
     n = len(packet._bufs)
     for _ in range(3):
