@@ -91,9 +91,13 @@ SCENES = (
     BenchScene("3d-full", "3D Fig 3d full, 2x2 AA", "fig3d.toml", (640, 360), full=True, fold="fig3d"),
     BenchScene("5a-full", "4D Fig 5a full, 2x2 AA", "fig5a.toml", (640, 360), full=True, fold="fig5a"),
     BenchScene("3b-full", "2D Fig 3b, 2x2 AA", "fig3b.toml", (1024, 1024), full=True, fold="fig3b"),
-    # formulas (kind = "formula", the generated fold loop): two families of animations/formulas/
+    # formulas (kind = "formula", the generated fold loop): each family of animations/formulas/, and 2D
     BenchScene("pk", "3D pseudo-Kleinian formula", "../formulas/pseudo_kleinian.toml", (640, 360)),
     BenchScene("apo", "3D Apollonian formula", "../formulas/apollonian.toml", (640, 360)),
+    BenchScene("surf", "3D Amazing Surf formula", "../formulas/amazing_surf.toml", (640, 360)),
+    BenchScene("kifs", "3D Mandalay KIFS formula", "../formulas/mandalay_kifs.toml", (640, 360)),
+    BenchScene("klein", "3D Kleinian formula", "../formulas/kleinian.toml", (640, 360)),
+    BenchScene("klein2d", "2D Kleinian formula", "../formulas/kleinian_2d.toml", (1024, 512)),
 )
 
 PEER_DETAIL = 2.22e-3  # Mandelbulber2's default surface threshold (x distance), performance notes
