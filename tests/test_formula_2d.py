@@ -161,3 +161,5 @@ def test_formula_check_in_2d_names_each_rule():
                                  "mirror(y=1); translate(x=-0.073043, y=1.9)"])
     assert r.exit_code == 0, r.output
     assert "mirror" in r.output and "a reflection: 1" in r.output and "kleinturn" in r.output
+    assert "2D: an escape-time picture" in r.output and "final DE:" not in r.output and "warning" not in r.output
+    assert "y=1.9," in r.output  # numbers as written (the shortest text that reads back exactly)

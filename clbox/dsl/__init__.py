@@ -130,7 +130,7 @@ def scalar_to_text(e: ir.Scalar) -> str:
         v = e.value
         if v == 0:
             return "-0" if math.copysign(1.0, v) < 0 else "0"
-        return f"{v:.17g}" if v != int(v) or abs(v) > 1e15 else f"{int(v)}"
+        return repr(v) if v != int(v) or abs(v) > 1e15 else f"{int(v)}"  # repr: the shortest that reads back exactly
     if isinstance(e, ir.Param):
         return f"${e.name}"
     if isinstance(e, ir.Coord):

@@ -141,6 +141,9 @@ class Formula:
         if self.cycle:
             lines.append(f"a point stops where z comes back within sqrt({self.cycle:g}) of itself two iterations "
                          f"before (a 2-cycle)")
+        if self.dim == 2:  # kernels/render2d.cl: the orbit's escape time, coloured by [shading2d]
+            lines.append("2D: an escape-time picture, no distance estimate (the dr rules and a final DE are not used)")
+            return lines
         lines.append(f"final DE: {self.final.name}: {self.final.doc}")
         unbounded = [t.transform.name for st in self.stages for t in st.transforms if t.transform.bound == "scalar"
                      and not all(_is_sphere(s) for s in t.shapes)]
