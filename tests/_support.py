@@ -73,3 +73,17 @@ keys = [[0, {vec(a)}], [{frames - 1}, {vec(b)}]]
     path.write_text(f'name = "{name}"\nscene = "{scene.as_posix()}"\nfps = 24\nframes = {frames}\n'
                     f'[set]\n{body}\n{tracks}')
     return path
+
+
+def assert_2d_iterations_match(renderer, scene, bands: int = 3, share: float = 0.995, what: str = "") -> None:
+    """A 2D render's "iterations" pass against the float64 escape iteration (clbox.engine.reference, which
+    iterates a formula scene by its own reference): at least ``bands`` escape bands, ``share`` of pixels equal."""
+    import numpy as np
+
+    from clbox.engine import reference as ref
+
+    got = renderer.render(scene, passes=("iterations",)).passes["iterations"]
+    want = ref.iterations_2d(scene)
+    assert len(np.unique(want)) >= bands, "the view should show several escape bands"
+    agree = np.mean(got == want)
+    assert agree >= share, f"{what}: only {agree:.4f} of pixels agree"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _support import assert_2d_iterations_match
 
 from clbox.engine import reference as ref
 from clbox.scene import Fractal, RenderSettings, Scene, Slice, View
@@ -33,11 +34,7 @@ JULIA2D = FIG3A.replace(**{"fractal.kind": "juliabox", "fractal.julia": (0.31, -
 @pytest.mark.parametrize("scene", [FIG3A, FIG3B, JULIA2D], ids=["fig3a", "fig3b", "julia"])
 def test_2d_iterations_match_numpy(renderer, scene):
     _need_fp64(renderer)
-    got = renderer.render(scene, passes=("iterations",)).passes["iterations"]
-    want = ref.iterations_2d(scene)
-    assert len(np.unique(want)) >= 3, "the view should show several escape bands"
-    agree = np.mean(got == want)
-    assert agree >= 0.995, f"only {agree:.4f} of pixels agree"
+    assert_2d_iterations_match(renderer, scene)
 
 
 def test_2d_float_mostly_matches(renderer):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _support import assert_2d_iterations_match
 from click.testing import CliRunner
 
 from clbox.cli import cli
@@ -58,12 +59,7 @@ def _need_fp64(renderer):
 @pytest.mark.parametrize("name", list(CASES))
 def test_a_2d_formulas_escape_time_is_its_float64_reference(renderer, name):
     _need_fp64(renderer)
-    scene = CASES[name]
-    got = renderer.render(scene, passes=("iterations",)).passes["iterations"]
-    want = ref.iterations_2d(scene)
-    assert len(np.unique(want)) >= 4, "the view should show several escape bands"
-    agree = np.mean(got == want)
-    assert agree >= 0.995, f"{name}: only {agree:.4f} of pixels agree"
+    assert_2d_iterations_match(renderer, CASES[name], bands=4, what=name)
 
 
 def test_a_2d_formula_in_float_mostly_matches(renderer):
