@@ -105,7 +105,10 @@ def test_a_2d_scene_shows_view_and_2d_shading_and_its_params(files):
     scene = load_scene(files / "paper" / "fig3a.toml", ["spin=3"])
     keys = [c["key"] for c in controls(scene)]
     assert "view.width" in keys and "shading2d.coloring" in keys and "camera.eye" not in keys
-    assert "render.fudge" not in keys and "$spin" in keys
+    assert "render.fudge" not in keys and "render.step" not in keys and "$spin" in keys
+    formula = load_scene(ROOT / "animations" / "formulas" / "kleinian_2d.toml")  # a 2D formula: no final DE
+    keys = [c["key"] for c in controls(formula)]
+    assert "fractal.formula" in keys and "fractal.formula_de" not in keys and "$a" in keys
 
 
 def test_a_new_model_field_gets_a_control_with_no_studio_code():

@@ -20,10 +20,10 @@ SECTIONS_FOR_DIM = {
     3: ("fractal", "camera", "render", "shading", "output"),
     4: ("fractal", "slice", "camera", "render", "shading", "output"),
 }
-# Keys a 2D scene does not use (it has no camera, lens or ray march).
-_NOT_2D = {"render.precision", "render.max_steps", "render.detail", "render.fudge", "render.max_distance",
-           "render.shutter", "render.shutter_offset", "render.time_samples", "render.noise", "render.min_samples",
-           "render.max_samples", "render.denoise"}
+# Keys a 2D scene does not use (it has no camera, lens, ray march or distance estimate).
+_NOT_2D = {"render.precision", "render.max_steps", "render.detail", "render.fudge", "render.step", "render.de",
+           "render.max_distance", "render.shutter", "render.shutter_offset", "render.time_samples", "render.noise",
+           "render.min_samples", "render.max_samples", "render.denoise", "fractal.formula_de"}
 # A lower bound this small means "strictly positive": such a value spans decades (detail, bailout).
 _POSITIVE = 1e-9
 
