@@ -20,9 +20,7 @@ where the gap is. For a scene at a size it renders, against quality.py's converg
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
 
-from quality import display, reference  # noqa: E402
+from quality import display, reference, timed  # noqa: E402
 
 from clbox.engine import Renderer  # noqa: E402
 from clbox.scene.loader import load_scene  # noqa: E402
@@ -40,14 +38,10 @@ LEVELS = (1, 2, 4, 8, 16, 32, 64)
 COST_STEP = 4.0  # clbox.engine.adaptive.COST_STEP: a sample's cost beyond its march steps
 
 
-def timed(r: Renderer, scene, repeats: int, passes=("RGBA",)):
+def warm_timed(r: Renderer, scene, repeats: int, passes=("RGBA",)):
+    """quality.timed after one render outside the timing (the program built)."""
     r.render(scene, passes=passes)
-    times, frame = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        frame = r.render(scene, passes=passes)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), frame
+    return timed(r, scene, repeats, passes)
 
 
 def monotone_oracle(errors: np.ndarray, cost: np.ndarray, target: float) -> tuple[float, float]:
@@ -93,7 +87,7 @@ def main() -> int:
         cost = (steps + COST_STEP).ravel()
         grids = {}
         for aa in (3, 4):
-            t, f = timed(r, base.replace(**{"render.aa": aa}), args.repeats)
+            t, f = warm_timed(r, base.replace(**{"render.aa": aa}), args.repeats)
             grids[aa] = (float(np.mean((display(f) - ref) ** 2)), t, aa * aa * cost.sum())
         errors = np.stack([np.mean((display(r.render(base.replace(**{
             "render.noise": 0.001, "render.min_samples": n, "render.max_samples": n}), passes=("RGBA",))) - ref) ** 2,
@@ -106,7 +100,7 @@ def main() -> int:
                   f"{oc / c:.2f} of its step-weighted cost ({ospp:.2f} spp)")
         print("  shipped rule:  noise   RMSE    spp   step-weighted cost / 3x3   time / 3x3")
         for noise in (float(v) for v in args.noise.split(",")):
-            t, f = timed(r, base.replace(**{"render.noise": noise}), args.repeats, ("RGBA", "samples"))
+            t, f = warm_timed(r, base.replace(**{"render.noise": noise}), args.repeats, ("RGBA", "samples"))
             n = f.passes["samples"].ravel()
             rmse = float(np.sqrt(np.mean((display(f) - ref) ** 2)))
             print(f"               {noise:6.3f}  {rmse:.4f}  {n.mean():5.2f}   {(n * cost).sum() / grids[3][2]:22.2f}"

@@ -55,11 +55,11 @@ def psnr(e: float) -> float:
     return 20 * math.log10(1.0 / e) if e > 0 else float("inf")
 
 
-def timed(r: Renderer, scene, repeats: int, **kw):
+def timed(r: Renderer, scene, repeats: int, passes=("RGBA",), **kw):
     times, frame = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        frame = r.render(scene, passes=("RGBA",), **kw)
+        frame = r.render(scene, passes=passes, **kw)
         times.append(time.perf_counter() - t0)
     return statistics.median(times), frame
 

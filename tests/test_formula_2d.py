@@ -84,10 +84,7 @@ def test_the_2d_mandelbox_written_as_a_formula_is_the_mandelbox_kinds_picture(re
 
 
 @pytest.mark.parametrize("name", ["folds", "hybrid", "kleinian"])
-def test_a_2d_formula_packet_equals_scalar(renderer, packet, name):
-    from clbox.engine import Renderer
-
-    scalar = Renderer(kernel="scalar")
+def test_a_2d_formula_packet_equals_scalar(scalar, packet, name):
     scene = CASES[name].replace(**{"render.precision": "float", "render.aa": 2, "render.width": 13,
                                    "render.height": 11})
     a, b = scalar.render(scene), packet.render(scene)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..dsl import CheckedShape
 from ..formula import AppliedTransform, Formula
-from ..formula.transforms import AXES, State
+from ..formula.transforms import AXES, State, unit_normal
 from .shapes import SlotLayout, emit_shapes
 
 
@@ -39,11 +39,9 @@ def pack(t: AppliedTransform, values, dim: int) -> list[float]:
     if name in ("absfold", "sortfold"):
         return []
     if name == "planefold":
-        n = np.array(_vec(values, dim, 0.0))
-        return [*(n / np.linalg.norm(n)).tolist(), float(values["d"])]
+        return [*unit_normal(values, dim).tolist(), float(values["d"])]
     if name == "mirror":
-        n = np.array(_vec(values, dim, 0.0))
-        return (n / np.linalg.norm(n)).tolist()
+        return unit_normal(values, dim).tolist()
     if name in ("rotate", "turn"):
         return _matrix(t, values, dim)
     if name == "translate":

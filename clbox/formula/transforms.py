@@ -89,6 +89,12 @@ def axis_vector(values: Mapping[str, float], dim: int, fill: float) -> np.ndarra
     return np.array([values.get(a, fill) for a in AXES[:dim]], dtype=np.float64)
 
 
+def unit_normal(values: Mapping[str, float], dim: int) -> np.ndarray:
+    """A plane's normal from the axis keywords, normalised (planefold, mirror; their packing in P too)."""
+    n = axis_vector(values, dim, 0.0)
+    return n / np.linalg.norm(n)
+
+
 def _rho(shape, dim: int, q: np.ndarray) -> np.ndarray:
     r = rho_reference(shape.shape, dim, q, shape.params_values)
     return np.where(np.isfinite(r) & (r > 0), r, 1.0)
@@ -123,9 +129,7 @@ register(Transform("sortfold", "the coordinates sorted, largest first (x >= y >=
 
 
 def _planefold(s: State, v, shapes, dim):
-    n = axis_vector(v, dim, 0.0)
-    length = np.linalg.norm(n)
-    n = n / length
+    n = unit_normal(v, dim)
     t = s.z @ n - v["d"]
     s.z = np.where((t < 0)[:, None], s.z - 2 * t[:, None] * n, s.z)
 
@@ -157,8 +161,7 @@ register(Transform(
 
 
 def _mirror(s: State, v, shapes, dim):
-    n = axis_vector(v, dim, 0.0)
-    n = n / np.linalg.norm(n)
+    n = unit_normal(v, dim)
     s.z = s.z - 2 * (s.z @ n)[:, None] * n
 
 
