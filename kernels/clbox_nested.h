@@ -92,14 +92,17 @@ CLBOX_FN clbox_nested_seeds_t clbox_nested_seeds(ulane_t px, ulane_t py) {
     return s;
 }
 
-/* Sample j (< 2^bits) of each lane's pixel: sub-pixel offset (ox, oy) and lens point (uk, vk) in [0, 1). The
- * lens index is shuffled by an Owen scramble of the index bits, which maps every aligned block of 2^m
- * indices onto another aligned block of 2^m. */
-CLBOX_FN void clbox_nested_point(ulane_t j, int bits, const clbox_nested_seeds_t *s, lane_t *ox, lane_t *oy,
+/* Sample j (< 2^bits) of each lane's pixel: sub-pixel offset (ox, oy) and, if `lens`, lens point (uk, vk) in
+ * [0, 1) (else 0: a pinhole camera has no use for it, and it is half the work). The lens index is shuffled
+ * by an Owen scramble of the index bits, which maps every aligned block of 2^m indices onto another
+ * aligned block of 2^m. */
+CLBOX_FN void clbox_nested_point(ulane_t j, int bits, const clbox_nested_seeds_t *s, int lens, lane_t *ox, lane_t *oy,
                                  lane_t *uk, lane_t *vk) {
     /* dimension 0 is reverse(j): its scramble is reverse(scramble_up(j)) */
     *ox = clbox_unit24(clbox_reverse_bits(clbox_scramble_up(j, s->x)));
     *oy = clbox_unit24(clbox_owen(clbox_sobol1(j, bits), s->y));
+    *uk = *vk = L(0);
+    if (!lens) return;
     const ulane_t jl = clbox_owen(j, s->lens);
     *uk = clbox_unit24(clbox_reverse_bits(clbox_scramble_up(jl, s->lu)));
     *vk = clbox_unit24(clbox_owen(clbox_sobol1(jl, 32), s->lv));

@@ -48,4 +48,13 @@ CLBOX_FN col_t clbox_display(col_t c, int tone, real exposure, real brightness, 
     c = c_clamp01(clbox_csb(c, brightness, saturation, contrast));
     return c_pow(c, (real)1 / gamma);
 }
+
+/* The display value of a grey of linear luminance y (Rec. 709 weights of the colour): the transform above
+ * on one channel instead of three (saturation leaves a grey alone), one pow instead of three. Adaptive
+ * sampling's stop rule reads it per sample: the scale a viewer sees, at a third of the cost. */
+CLBOX_FN lane_t clbox_display_lum(col_t c, int tone, real exposure, real brightness, real contrast, real gamma) {
+    const lane_t y = (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z;
+    const lane_t t = clbox_tone1(y, tone, exposure) * brightness;
+    return L_POW(L_CLAMP(L_MIX(L(0.5), t, L(contrast)), L(0), L(1)), L((real)1 / gamma));
+}
 #endif

@@ -126,21 +126,21 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
 #define CLBOX_SAMPLE_VALUES 6  /* per sample: pre-tone-map colour (3), display luminance, hit (0 or 1), march steps */
 
 /* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of the nested pattern
- * (clbox_nested.h) of each listed pixel, for the host to add up in sample order and to decide which
- * pixels go on. A work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots consecutive
- * listed pixels (neighbours, in packet order), so a round's rays are near each other however few pixels
- * it has left; lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens, CLBOX_REFILL of
- * them at a time with refill). Every sample is traced by itself, from its image tile's cone reach where
- * the view is coned (clbox_tile_cones: a cone of the tile's whole footprint, so any sample position of its
- * pixels may take it), and written on its own (index
- * i * count + q: colour, display luminance, hit; the passes of `passmask` but colour), so the values
+ * (clbox_nested.h) of each of the npix listed pixels pixels[p0 ..], for clbox_nested_sums (clbox_rounds.h)
+ * to add up in sample order. A work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots
+ * consecutive listed pixels (neighbours, in packet order), so a round's rays are near each other however
+ * few pixels it has left; lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens,
+ * CLBOX_REFILL of them at a time with refill). Every sample is traced by itself, from its image tile's cone
+ * reach where the view is coned (clbox_tile_cones: a cone of the tile's whole footprint, so any sample
+ * position of its pixels may take it), and written on its own (index i * count + q: colour, the display
+ * value of its luminance (clbox_display_lum), hit; the passes of `passmask` but colour), so the values
  * depend on nothing but the pixel and the sample: any packet shape, lane count, tile, region or farm
  * task gives the same bits. With motion blur (nt > 1) the host gives one slot (a work-item's lanes take
  * the same sample, so they share its time stratum's parameter set). */
 __kernel void clbox_render3d_nested(__global const real *restrict P, const int nt, const int stride,
                                     const int x0, const int y0, const int tw, const int W, const int H,
                                     const int passmask, const int j0, const int count, const int slots,
-                                    __global const int *restrict pixels, const int npix,
+                                    __global const int *restrict pixels, const int p0, const int npix,
                                     __global const real *restrict cones, const int ctx0, const int cty0,
                                     const int cntx,
                                     __global float *restrict samples, __global float *restrict zbuf,
@@ -155,7 +155,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     for (int k = 0; k < CLBOX_W; k++) {
         item[k] = base + k / S;
         slot[k] = k % S;
-        const int o = pixels[min(item[k], npix - 1)];
+        const int o = pixels[p0 + min(item[k], npix - 1)];
         L_SETLANE(px, k, (real)(o % tw + x0));
         L_SETLANE(py, k, (real)(o / tw + y0));
         L_SETLANE(slots_l, k, (real)slot[k]);
@@ -181,9 +181,11 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     clbox_load_cam(&cam, P);
     const int tone = (int)P[CLBOX_SL_TONE];
     const real exposure = P[CLBOX_SL_EXPOSURE], brightness = P[CLBOX_SL_BRIGHTNESS];
-    const real saturation = P[CLBOX_SL_SATURATION], contrast = P[CLBOX_SL_CONTRAST], gamma = P[CLBOX_SL_GAMMA];
+    const real contrast = P[CLBOX_SL_CONTRAST], gamma = P[CLBOX_SL_GAMMA];
     const int refill = CLBOX_W > 1 && nt == 1 && cam.aperture > (real)0;
     const int per = refill ? CLBOX_REFILL : 1;  /* a lane's samples begun together */
+    int lens = 0;  /* a lens in any of the shutter's parameter sets: the samples need their lens points */
+    for (int t = 0; t < nt; t++) lens |= P[t * stride + CLBOX_SL_APERTURE] > (real)0;
     clbox_begun_t begun;
     clbox_sample3d_t s;
     for (int q0 = 0; q0 < count; q0 += per * S) {
@@ -193,7 +195,8 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
         for (int r = 0; r < n; r++) {
             /* lane (g, q): sample j0 + q0 + r S + q of its pixel (the last one repeated past the count) */
             const ulane_t j = (ulane_t)((uint)(j0 + q0 + r * S)) + slot_u;
-            clbox_nested_point(CLBOX_UMIN(j, (uint)(j0 + count - 1)), bits, &seeds, &fx[r], &fy[r], &uk[r], &vk[r]);
+            clbox_nested_point(CLBOX_UMIN(j, (uint)(j0 + count - 1)), bits, &seeds, lens, &fx[r], &fy[r], &uk[r],
+                               &vk[r]);
             fx[r] = (px + fx[r]) / (real)W;
             fy[r] = (py + fy[r]) / (real)H;
             lane_t q = L(0);
@@ -218,8 +221,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                 clbox_shade_begun(&begun, r, &cam, &F, Pt, &s, &work);
             else
                 clbox_sample3d_lanes(&cam, aspect, fx[r], fy[r], uk[r], vk[r], live[r], start, &F, Pt, &s, &work);
-            const col_t d = clbox_display(s.colour, tone, exposure, brightness, saturation, contrast, gamma);
-            const lane_t lum = (real)0.2126 * d.x + (real)0.7152 * d.y + (real)0.0722 * d.z;
+            const lane_t lum = clbox_display_lum(s.colour, tone, exposure, brightness, contrast, gamma);
             for (int k = 0; k < CLBOX_W; k++) {
                 const int qk = q0 + r * S + slot[k];
                 if (item[k] >= npix || qk >= count) continue;
@@ -261,54 +263,7 @@ __kernel void clbox_tile_cones(__global const real *restrict P, const int W, con
     reach[i] = out;
 }
 
-/* A round's samples added to each listed pixel's running sums `acc` (CLBOX_SUMS a pixel of the region,
- * zero before the first round: colour, display luminance and its square, hit colour, hits, march
- * steps), in sample order, so a pixel's sums are the same bits however its samples were split into
- * rounds: plain float arithmetic, one work-item a pixel, the same in every build. out, what the stop rule reads, in CLBOX_ROUND_VALUES planes of npix floats (value c of listed pixel i
- * at c * npix + i): its running luminance sum, sum of squares and steps, the index of the first of this
- * round's nearest samples by ray distance (`dist`, if given; 0 if every sample missed), and the luminance
- * sums of this round's blocks of `block` samples (at most 8; none if block is 0). */
-typedef float clbox_acc_t;  /* as the grid kernel's sums of up to aa x aa samples in real */
-#define CLBOX_SUMS 10
-#define CLBOX_ROUND_VALUES 12
-__kernel void clbox_nested_sums(__global const float *restrict samples, __global const int *restrict pixels,
-                                const int npix, const int count, const int block,
-                                __global const float *restrict dist, const int use_dist,
-                                __global clbox_acc_t *restrict acc, __global float *restrict out) {
-#pragma OPENCL FP_CONTRACT OFF
-    const int i = get_global_id(0);
-    if (i >= npix) return;
-    __global clbox_acc_t *a = acc + CLBOX_SUMS * pixels[i];
-    clbox_acc_t sum[CLBOX_SUMS], blocks[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    for (int c = 0; c < CLBOX_SUMS; c++) sum[c] = a[c];
-    float nearest = INFINITY;
-    int first = 0;
-    for (int q = 0; q < count; q++) {
-        __global const float *v = samples + CLBOX_SAMPLE_VALUES * (i * count + q);
-        const clbox_acc_t r = v[0], g = v[1], b = v[2], lum = v[3], hit = v[4];
-        sum[0] += r;
-        sum[1] += g;
-        sum[2] += b;
-        sum[3] += lum;
-        sum[4] += lum * lum;
-        sum[5] += hit * r;
-        sum[6] += hit * g;
-        sum[7] += hit * b;
-        sum[8] += hit;
-        sum[9] += v[5];
-        if (block > 0) blocks[min(q / block, 7)] += lum;
-        if (use_dist && dist[i * count + q] < nearest) {
-            nearest = dist[i * count + q];
-            first = q;
-        }
-    }
-    for (int c = 0; c < CLBOX_SUMS; c++) a[c] = sum[c];
-    out[i] = (float)sum[3];
-    out[npix + i] = (float)sum[4];
-    out[2 * npix + i] = (float)sum[9];
-    out[3 * npix + i] = (float)first;
-    for (int c = 0; c < 8; c++) out[(4 + c) * npix + i] = (float)blocks[c];
-}
+#include "clbox_rounds.h"  /* adaptive rounds on the device: sums, stop rule, the next list, the picture */
 
 /* Test entry: samples [0, count) of the nested pattern of `n` pixels (x, y pairs): (ox, oy, uk, vk,
  * time stratum of nt) each, as the adaptive kernel takes them. */
@@ -321,7 +276,7 @@ __kernel void clbox_nested_points(__global const int *restrict xy, const int n, 
         lane_t jl = L(0);
         for (int k = 0; k < CLBOX_W; k++) L_SETLANE(jl, k, (real)min(j0 + k, count - 1));
         lane_t ox, oy, uk, vk;
-        clbox_nested_point(CLBOX_TO_U(jl), 32, &seeds, &ox, &oy, &uk, &vk);
+        clbox_nested_point(CLBOX_TO_U(jl), 32, &seeds, 1, &ox, &oy, &uk, &vk);
         for (int k = 0; k < CLBOX_W && j0 + k < count; k++) {
             __global real *o = out + 5 * (i * count + j0 + k);
             o[0] = L_LANE(ox, k);

@@ -11,7 +11,6 @@ from click.testing import CliRunner
 
 from clbox.cli import cli
 from clbox.engine import Renderer
-from clbox.engine.adaptive import error_estimate
 from clbox.output import read_image
 from clbox.scene.loader import load_scene
 
@@ -26,15 +25,6 @@ def _scene(name, **changes):
 
 def _same(a, b):
     return set(a) == set(b) and all(np.array_equal(a[p], b[p], equal_nan=True) for p in a)
-
-
-def test_the_error_estimate_is_the_standard_error_of_the_mean():
-    rng = np.random.default_rng(1)
-    x = rng.normal(0.5, 0.1, size=(3, 400))
-    taken = np.array([400, 400, 1])
-    err = error_estimate(x.sum(1), (x * x).sum(1), taken)
-    assert err[0] == pytest.approx(x[0].std(ddof=1) / 20) and err[1] == pytest.approx(x[1].std(ddof=1) / 20)
-    assert err[2] == np.inf
 
 
 @pytest.mark.parametrize("name, changes", [("fig3c", {}), ("fig5a", {}), ("fig3d", {"camera.aperture": 0.003}),

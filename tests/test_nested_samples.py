@@ -95,28 +95,6 @@ def test_round_totals_stop_at_stratified_counts():
         assert block_size(n) == b, n
 
 
-def test_the_error_is_the_spread_of_the_block_means():
-    rng = np.random.default_rng(3)
-    lum = rng.random((5, 16))
-    s1, s2 = lum.sum(1), (lum * lum).sum(1)
-    blocks = np.full((adaptive.MAX_BLOCKS, 5), np.nan, np.float32)
-    fresh = np.zeros((8, 5))
-    fresh[:4] = lum[:, :4].T  # a first round of 4: blocks of one sample
-    adaptive._round_error(blocks, s1, s2, fresh, 0, 4, 1)
-    # rounds 4 -> 8 (blocks of 2: the 4 old ones merge pairwise) and 8 -> 16 (blocks of 4)
-    fresh[:2] = lum[:, 4:8].reshape(5, 2, 2).sum(2).T
-    adaptive._round_error(blocks, s1, s2, fresh, 4, 8, 2)
-    fresh[:2] = lum[:, 8:16].reshape(5, 2, 4).sum(2).T
-    err = adaptive._round_error(blocks, s1, s2, fresh, 8, 16, 4)
-    means = lum.reshape(5, 4, 4).mean(2)
-    assert np.allclose(err, means.std(1, ddof=1) / 2, rtol=1e-5)
-    assert np.allclose(blocks[:4].T, lum.reshape(5, 4, 4).sum(2), rtol=1e-6)
-    # a round whose samples do not tile the blocks (as one cut short by max_samples): the samples'
-    # standard error, and no usable blocks after it
-    assert np.allclose(adaptive._round_error(blocks, s1, s2, fresh, 8, 16, 0), lum.std(1, ddof=1) / 4)
-    assert np.isnan(blocks[0]).all()
-
-
 def _scene(name, **changes):
     return load_scene(PAPER / f"{name}.toml").replace(
         **{"render.width": 40, "render.height": 24, "render.noise": 0.02, "render.max_samples": 16, **changes})

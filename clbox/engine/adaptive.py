@@ -8,7 +8,8 @@ up to ``max_samples``. The nested grid (min_samples = max_samples: every pixel t
 the special case where no pixel stops, and a pixel stopped at n samples is exactly that grid's pixel at
 n: the device adds a pixel's samples to its running sums in sample order, however they came in rounds.
 
-The error of a pixel's mean (display luminance, the scale a viewer sees) is estimated from its strata:
+The error of a pixel's mean (the display value of its samples' luminance, the scale a viewer sees) is
+estimated from its strata:
 its n samples fall in 4 aligned blocks (``block_size``), each a stratified estimate of its own, and the
 spread of the block means over sqrt(4) is the error of their mean (blocks of one scrambled net are
 negatively correlated, so this overstates it a little). A spread from a few blocks lets a noisy pixel
@@ -33,8 +34,15 @@ per 8x4 tile over the tile's whole footprint, so any sample position may take it
 per tile and sample), and written on its own. A pixel's samples and decisions depend on nothing but the
 pixel and its first-round neighbours (a region's first round also samples a one-pixel apron around
 it), so the result is deterministic and a tile, region, lane count, kernel or farm task gives the whole
-frame's bits. The mean pre-tone-map colour then gets the display transform on the device
-(``clbox_display3d``).
+frame's bits.
+
+The rounds run on the device (kernels/clbox_rounds.h): after the samples, one kernel adds them to the
+pixels' sums and blocks and finds each one's error and nearest sample, one applies the stop rule, one
+lists the pixels that go on; the host reads how many (one number a round: the next launch's size) and,
+at the end, the display of the mean colours (``clbox_nested_display``) and the passes asked for. The
+rule in float on the device is checked against a float64 replay from the same samples
+(tests/_adaptive_reference.py). (Host work of a 640x360 Fig. 1a frame: 30-40 ms when the host made the
+decisions from the kernels' planes, ~10 ms now, the grid's ~6.)
 """
 from __future__ import annotations
 
@@ -66,8 +74,6 @@ MAX_BLOCKS = 8  # a pixel's block sums kept (B < 8 by block_size)
 CONE_TILE = (8, 4)  # the kernels' cone tiles (CLBOX_CONE_TW, CLBOX_CONE_TH)
 SLOTS_CAP = 1 << 30  # the most samples of one pixel a work-item's lanes take (tests set 1: one per lane)
 CHUNK_SAMPLES = 1 << 20  # samples a launch writes at most (6 floats each, and the passes asked for)
-ROUND_VALUES = 12  # planes from the sum kernel: luminance sum, its squares, steps, the nearest sample, 8 block
-# sums (CLBOX_ROUND_VALUES)
 
 
 def round_totals(lo: int, hi: int) -> list[int]:
@@ -92,43 +98,6 @@ def block_size(n: int) -> int:
     while n % (2 * b) == 0 and n // (2 * b) >= 4:
         b *= 2
     return b if n // b < MAX_BLOCKS else 0
-
-
-def sample_spread(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
-    """The sample standard deviation of each pixel's samples (0 below 2 samples)."""
-    n = np.maximum(taken, 2).astype(np.float64)
-    return np.where(taken >= 2, np.sqrt(np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1)), 0.0)
-
-
-def error_estimate(s1: np.ndarray, s2: np.ndarray, taken: np.ndarray) -> np.ndarray:
-    """The standard error of the mean from the sum and the sum of squares of n samples (inf below 2)."""
-    return np.where(taken >= 2, sample_spread(s1, s2, taken) / np.sqrt(np.maximum(taken, 2)), np.inf)
-
-
-def _shifted(values: np.ndarray):
-    """Each pixel's 3x3 neighbourhood, as nine views of the edge-padded image (edges repeated)."""
-    h, w = values.shape
-    p = np.pad(values, 1, mode="edge")
-    return (p[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3))
-
-
-def neighbourhood_max(values: np.ndarray) -> np.ndarray:
-    """The maximum over each pixel's 3x3 neighbourhood."""
-    out = np.array(values, dtype=np.float64)
-    for v in _shifted(values):
-        np.maximum(out, v, out=out)
-    return out
-
-
-def neighbourhood_spread(values: np.ndarray) -> np.ndarray:
-    """The standard deviation of the values in each pixel's 3x3 neighbourhood: what a pixel with one
-    sample assumes its own spread to be (open sky: 0; an edge: the jump across it)."""
-    s1 = np.zeros(values.shape)
-    s2 = np.zeros(values.shape)
-    for v in _shifted(np.asarray(values, dtype=np.float64)):
-        s1 += v
-        s2 += v * v
-    return np.sqrt(np.maximum(s2 - s1 * s1 / 9, 0.0) / 8)
 
 
 def apron(region: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
@@ -162,12 +131,10 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     t_start = time.perf_counter()
     W, H = int(r.width), int(r.height)
     # the first round also samples a one-pixel apron around the region (its neighbours), later rounds
-    # only the region: every array below covers the apron and the result is cut out of it
+    # only the region: every buffer below covers the apron and the result is cut out of it
     inner = region
     rx, ry, rw, rh = apron(region, W, H)
-    cut = (slice(inner[1] - ry, inner[1] - ry + inner[3]), slice(inner[0] - rx, inner[0] - rx + inner[2]))
-    in_region = np.zeros((rh, rw), bool)
-    in_region[cut] = True
+    ix0, iy0 = inner[0] - rx, inner[1] - ry
     dtype = renderer._dtype(scene)
     values, nt, stride = renderer._values(ep, scene, times, dtype, any_strata=True)
     rt = renderer.runtime
@@ -177,23 +144,29 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
     data = [p for p in _DATA if p in wanted]
     if data and "distance" not in data:  # the nearest hit across rounds is chosen by ray distance: read it
-        data.insert(0, "distance")
+        data.append("distance")
         mask |= 128
-    else:
-        data.sort(key=lambda p: p != "distance")
     mask &= ~(1 | 32 | 64)  # the colours come as samples
-    dummy = cl.Buffer(ctx, mf.WRITE_ONLY, 16)
+    dummy = cl.Buffer(ctx, mf.READ_WRITE, 16)
+    passes = sum(1 << i for i, p in enumerate(_DATA) if p in data)
 
     npx = rh * rw
-    taken = np.zeros(npx, np.int32)
-    best = {p: np.full((npx, PASS_CHANNELS[p]), np.inf if p in ("Z", "distance") else 0.0, np.float32)
-            for p in data}
-    listed = packet_order(rw, rh, cfg.pw, cfg.ph)  # the pixels still going on, in packet order
-    blocks = np.full((MAX_BLOCKS, len(listed)), np.nan, np.float32)  # their block sums
-    spread = np.zeros(len(listed))  # and their neighbours' first-round error, times NEIGHBOUR_SHARE
-    region_flat = in_region.ravel()
-    seconds, rounds, launches, j0 = 0.0, 0, 0, 0
-    log: list[tuple[int, int, float]] = []  # per round: pixels sampled, samples each, kernel seconds
+    order = packet_order(rw, rh, cfg.pw, cfg.ph)  # the first round's list: every pixel, in packet order
+    lists = [cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(order)),
+             cl.Buffer(ctx, mf.READ_WRITE, npx * 4)]  # this round's list and the next one's
+    acc_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * SUMS * 4)  # the running sums (float: clbox_acc_t; the first
+    # round, which takes every pixel, starts them)
+    blk_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * MAX_BLOCKS * 4)
+    err_buf, spread_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * 4), cl.Buffer(ctx, mf.READ_WRITE, npx * 4)
+    keep_buf, taken_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * 4), cl.Buffer(ctx, mf.READ_WRITE, npx * 4)
+    count_buf = cl.Buffer(ctx, mf.READ_WRITE, 4)
+    best = {p: cl.Buffer(ctx, mf.READ_WRITE, npx * PASS_CHANNELS[p] * 4) for p in data}
+    sum_kernel = rt.kernel(built, "clbox_nested_sums")
+    decide = rt.kernel(built, "clbox_nested_decide")
+    compact = rt.kernel(built, "clbox_nested_compact")
+    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh)) if nt == 1 else None
+    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
+                                                                              np.int32(0))
     buffers: dict[str, tuple[int, object]] = {}
 
     def buffer(name: str, nbytes: int):
@@ -202,97 +175,83 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
             held = buffers[name] = (nbytes, cl.Buffer(ctx, mf.READ_WRITE, max(nbytes, 16)))
         return held[1]
 
-    sum_kernel = rt.kernel(built, "clbox_nested_sums")
-    acc_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * SUMS * 4)  # the running sums (float: clbox_acc_t)
-    cl.enqueue_fill_buffer(queue, acc_buf, np.float32(0), 0, npx * SUMS * 4)
-    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh)) if nt == 1 else None
-    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
-                                                                              np.int32(0))
+    seconds, rounds, launches, j0, listed = 0.0, 0, 0, 0, npx
+    log: list[tuple[int, int, float]] = []  # per round: pixels sampled, samples each, kernel seconds
+    count_out = np.zeros(1, np.int32)
     for total in round_totals(lo, hi):
         count = total - j0
-        if count <= 0 or not len(listed):
+        if count <= 0 or not listed:
             break
         rounds += 1
-        round_s = seconds
+        t0 = time.perf_counter()
         # lanes: `slots` samples of each of lanes / slots pixels (one with motion blur: a work-item's
         # lanes then take the same sample, of one time stratum)
         slots = 1 if nt > 1 else min(count & -count, cfg.lanes, SLOTS_CAP)  # a power of two that divides count
         per_item = cfg.lanes // min(slots, cfg.lanes)
         step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
-        b = block_size(total)
-        rb = b if b and count % b == 0 else 0  # this round's blocks
-        got = np.empty((ROUND_VALUES, len(listed)), np.float32)  # the sum kernel's planes
-        for c0 in range(0, len(listed), step):
-            pixels = np.ascontiguousarray(listed[c0:c0 + step], dtype=np.int32)
-            n = len(pixels)
-            list_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pixels)
+        blocking = _round_blocks(j0, total)
+        cur = lists[0]
+        for c0 in range(0, listed, step):
+            n = min(step, listed - c0)
             out_buf = buffer("samples", n * count * SAMPLE_VALUES * 4)
             dev = {p: buffer(p, n * count * PASS_CHANNELS[p] * 4) for p in data}
-            round_buf = buffer("round", n * ROUND_VALUES * 4)
-            t0 = time.perf_counter()
             kernel(queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride),
                    np.int32(rx), np.int32(ry), np.int32(rw), np.int32(W), np.int32(H), np.int32(mask),
-                   np.int32(j0), np.int32(count), np.int32(slots), list_buf, np.int32(n), *cone_args, out_buf,
-                   *(dev.get(p, dummy) for p in _DATA))
-            sum_kernel(queue, (-(-n // 64) * 64,), (64,), out_buf, list_buf, np.int32(n), np.int32(count),
-                       np.int32(rb), dev.get("distance", dummy), np.int32("distance" in dev), acc_buf,
-                       round_buf).wait()
-            seconds += time.perf_counter() - t0
+                   np.int32(j0), np.int32(count), np.int32(slots), cur, np.int32(c0), np.int32(n), *cone_args,
+                   out_buf, *(dev.get(p, dummy) for p in _DATA))
+            sum_kernel(queue, (-(-n // 64) * 64,), (64,), out_buf, cur, np.int32(c0), np.int32(n), np.int32(j0),
+                       np.int32(count), *(np.int32(v) for v in blocking), acc_buf, blk_buf, err_buf,
+                       np.int32(passes), *(dev.get(p, dummy) for p in _DATA), *(best.get(p, dummy) for p in _DATA))
             launches += 1
-            planes = np.empty((ROUND_VALUES, n), np.float32)
-            cl.enqueue_copy(queue, planes, round_buf, is_blocking=True)
-            got[:, c0:c0 + n] = planes
-            if data:  # each pixel's nearest sample's passes (the first of the nearest), if nearer than before
-                at = np.arange(n) * count + planes[3].astype(np.int64)
-                nearer = None
-                for p in data:  # distance first
-                    v = np.empty((n * count, PASS_CHANNELS[p]), np.float32)
-                    cl.enqueue_copy(queue, v, dev[p], is_blocking=True)
-                    v = v[at]
-                    if nearer is None:
-                        nearer = (v[:, 0] < best[p][pixels, 0]) if j0 else np.ones(n, bool)
-                    best[p][pixels[nearer]] = v[nearer]
-        log.append((len(listed), count, seconds - round_s))
-        lum, lum2 = got[0].astype(np.float64), got[1].astype(np.float64)
-        err = _round_error(blocks, lum, lum2, got[4:], j0, total, rb)
-        if rounds == 1:  # the first round's error of the noisiest neighbour, or of the pixel itself
-            first = np.zeros(npx)
-            if lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
-                first[listed] = lum
-                first = neighbourhood_spread(first.reshape(rh, rw)).ravel()
-                err = first[listed]
-            else:
-                first[listed] = err
-            spread = NEIGHBOUR_SHARE * neighbourhood_max(first.reshape(rh, rw)).ravel()[listed]
-        # the stop rule (module docstring): the error, with the neighbours' share, weighed by what a
-        # further sample of the pixel buys per unit of time
-        err = np.maximum(err, spread * (lo / total) ** EDGE_RATE)
-        cost = got[2] / total + COST_STEP
-        err = err * np.sqrt(lo / total * COST_REF / cost)
-        keep = (err > noise) & (total < hi) & region_flat[listed]
-        taken[listed] = total
-        listed, blocks, spread = listed[keep], blocks[:, keep], spread[keep]
+        if rounds == 1 and lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
+            rt.kernel(built, "clbox_nested_neighbour_spread")(queue, (-(-npx // 64) * 64,), (64,), acc_buf,
+                                                              np.int32(rw), np.int32(rh), err_buf)
+        carry = (lo / total) ** EDGE_RATE
+        decide(queue, (-(-listed // 64) * 64,), (64,), cur, np.int32(listed), np.int32(total),
+               np.int32(rounds == 1), np.int32(rw), np.int32(rh), np.int32(ix0), np.int32(iy0),
+               np.int32(inner[2]), np.int32(inner[3]), np.float32(NEIGHBOUR_SHARE ** 2), np.float32(carry * carry),
+               np.float32(lo / total * COST_REF), np.float32(noise * noise), np.float32(COST_STEP),
+               np.int32(total < hi), acc_buf, err_buf, spread_buf, keep_buf, taken_buf)
+        compact(queue, (1,), (1,), cur, np.int32(listed), keep_buf, lists[1], count_buf)
+        cl.enqueue_copy(queue, count_out, count_buf, is_blocking=True)
+        seconds += time.perf_counter() - t0
+        log.append((listed, count, time.perf_counter() - t0))
+        listed = int(count_out[0])
+        lists.reverse()
         j0 = total
         if progress is not None:
-            progress(rounds, rounds + int(len(listed) > 0))
-    flat_sums = np.empty((npx, SUMS), np.float32)
-    cl.enqueue_copy(queue, flat_sums, acc_buf, is_blocking=True)
-    sums, counts = flat_sums.reshape(rh, rw, SUMS)[cut], taken.reshape(rh, rw)[cut]
-    best = {p: v.reshape((rh, rw, v.shape[1]) if v.shape[1] > 1 else (rh, rw))[cut] for p, v in best.items()}
-    rh, rw = counts.shape
-    per = np.maximum(counts, 1)[..., None]
-    mean = (sums[..., :3] / per).astype(np.float32)
+            progress(rounds, rounds + int(listed > 0))
+    cw, ch = inner[2], inner[3]
+    counts = np.empty(npx, np.int32)
+    cl.enqueue_copy(queue, counts, taken_buf, is_blocking=True)
+    cut = (slice(iy0, iy0 + ch), slice(ix0, ix0 + cw))
+    counts = counts.reshape(rh, rw)[cut]
     out: dict[str, np.ndarray] = {}
-    if "RGBA" in wanted:
-        display = _display(rt, built, p_buf, mean.reshape(-1, 3), cfg.lanes)
-        rgba = np.ones((rh, rw, 4), np.float32)
-        srgb_decode(display.reshape(rh, rw, 3), out=rgba[..., :3])
+    if "RGBA" in wanted:  # the display of the mean colour, on the device
+        display = np.empty(cw * ch * 3, np.float32)
+        d_buf = buffer("display", display.nbytes)
+        rt.kernel(built, "clbox_nested_display")(queue, (max(-(-(cw * ch) // cfg.lanes), 1),), None, p_buf,
+                                                 acc_buf, taken_buf, np.int32(rw), np.int32(ix0), np.int32(iy0),
+                                                 np.int32(cw), np.int32(ch), d_buf)
+        cl.enqueue_copy(queue, display, d_buf, is_blocking=True)
+        rgba = np.ones((ch, cw, 4), np.float32)
+        srgb_decode(display.reshape(ch, cw, 3), out=rgba[..., :3])
         out["RGBA"] = rgba
-    if "beauty" in wanted:  # scene-linear, premultiplied by the coverage (the share of samples that hit)
-        out["beauty"] = (sums[..., 5:9] / per).astype(np.float32)
-    if "background" in wanted:
-        out["background"] = ((sums[..., :3] - sums[..., 5:8]) / per).astype(np.float32)
-    out.update({p: best[p] for p in data if p in wanted})
+    if "beauty" in wanted or "background" in wanted:  # scene-linear, premultiplied by the coverage
+        flat_sums = np.empty((npx, SUMS), np.float32)
+        cl.enqueue_copy(queue, flat_sums, acc_buf, is_blocking=True)
+        sums = flat_sums.reshape(rh, rw, SUMS)[cut]
+        per = np.maximum(counts, 1)[..., None]
+        if "beauty" in wanted:
+            out["beauty"] = (sums[..., 5:9] / per).astype(np.float32)
+        if "background" in wanted:
+            out["background"] = ((sums[..., :3] - sums[..., 5:8]) / per).astype(np.float32)
+    for p in data:
+        if p in wanted:
+            v = np.empty((npx, PASS_CHANNELS[p]), np.float32)
+            cl.enqueue_copy(queue, v, best[p], is_blocking=True)
+            v = v.reshape(rh, rw, PASS_CHANNELS[p])[cut]
+            out[p] = np.ascontiguousarray(v if PASS_CHANNELS[p] > 1 else v[..., 0])
     if SAMPLES_PASS in wanted:
         out[SAMPLES_PASS] = counts.astype(np.float32)
     meta = {"structure": ep.structure, "passes": wanted, "kernel": cfg.mode, "lanes": cfg.lanes,
@@ -301,32 +260,15 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     return Frame(out, ep.kernel_hash, seconds, scene, launches, rt.describe(), meta)
 
 
-def _round_error(blocks: np.ndarray, lum: np.ndarray, lum2: np.ndarray, fresh: np.ndarray, j0: int, total: int,
-                 rb: int) -> np.ndarray:
-    """The pixels' estimated errors at ``total`` samples (their running luminance sums and sums of
-    squares), after folding this round's block sums ``fresh`` (blocks of ``rb`` samples x pixels) into
-    ``blocks`` (MAX_BLOCKS x pixels: their blocks of block_size(total) samples, the earlier ones merged to
-    it): the spread of the block means where the blocks tile every sample, else the standard error of
-    the samples (inf below 2). A round that does not tile (a last round cut short by max_samples) leaves
-    no usable blocks (NaN)."""
+def _round_blocks(j0: int, total: int) -> tuple[int, int, int, int]:
+    """How a round from ``j0`` to ``total`` samples brings a pixel's blocks to block_size(total), as
+    clbox_nested_sums takes it: (block, merge, k0, k): blocks of ``block`` samples (0: this round's samples
+    do not tile them, as a last round cut short by max_samples, and the pixel's blocks are unusable from
+    then on), the earlier blocks merged ``merge`` at a time into the first k0, k blocks in all."""
     b, b0 = block_size(total), block_size(j0)
-    n = len(lum)
-    if not (b and rb == b and (j0 == 0 or (b0 and b % b0 == 0 and j0 % b == 0))):
-        blocks[0] = np.nan
-        return error_estimate(lum, lum2, np.full(n, total))
-    k0, k, m = j0 // b, total // b, b // max(b0, 1)  # blocks before this round, in all, merged into one
-    if j0 and m > 1:
-        for i in range(k0):
-            blocks[i] = blocks[i * m:(i + 1) * m].sum(axis=0)
-    blocks[k0:k] = fresh[:k - k0]
-    kept = blocks[:k].astype(np.float64)
-    s1 = kept.sum(axis=0) / b
-    s2 = np.einsum("ij,ij->j", kept, kept) / (b * b)
-    err = np.sqrt(np.maximum(s2 - s1 * s1 / k, 0.0) / ((k - 1) * k))
-    bad = ~np.isfinite(err)  # blocks an earlier round left unusable
-    if bad.any():
-        err[bad] = error_estimate(lum[bad], lum2[bad], np.full(int(bad.sum()), total))
-    return err
+    if not (b and (total - j0) % b == 0 and (j0 == 0 or (b0 and b % b0 == 0 and j0 % b == 0))):
+        return 0, 1, 0, 0
+    return b, b // max(b0, 1), j0 // b, total // b
 
 
 def _tile_cones(rt, built, p_buf, dtype, W: int, H: int, region: tuple[int, int, int, int]):
@@ -364,15 +306,37 @@ def nested_points(renderer, scene, pixels: np.ndarray, count: int, nt: int = 1) 
     return out
 
 
-def _display(rt, built, p_buf, mean: np.ndarray, lanes: int) -> np.ndarray:
-    """The display transform of mean colours, by the kernel the grid render applies it with."""
+def nested_samples(renderer, scene, count: int) -> np.ndarray:
+    """Samples 0 .. count - 1 of every pixel of ``scene`` as the adaptive kernel traces them, (height,
+    width, count, SAMPLE_VALUES) float32: pre-tone-map colour (3), the display value of its luminance (what
+    the stop rule reads), hit, march steps. For tests (a float64 replay of the stop rule) and for
+    scripts/adaptive_oracle.py (the error and cost of every count without rendering each)."""
     import pyopencl as cl
 
-    n = len(mean)
-    mf = cl.mem_flags
-    src = cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(mean))
-    dst = cl.Buffer(rt.context, mf.WRITE_ONLY, max(n, 1) * 3 * 4)
-    rt.kernel(built, "clbox_display3d")(rt.queue, (max(-(-n // lanes), 1),), None, p_buf, src, dst, np.int32(n))
-    out = np.empty(n * 3, np.float32)
-    cl.enqueue_copy(rt.queue, out, dst, is_blocking=True)
-    return out
+    ep, built = renderer.program(scene)
+    rt = renderer.runtime
+    ctx, queue, mf = rt.context, rt.queue, cl.mem_flags
+    W, H = int(scene.render.width), int(scene.render.height)
+    dtype = renderer._dtype(scene)
+    values, nt, stride = renderer._values(ep, scene, None, dtype, any_strata=True)
+    cfg = ep.structure.config
+    p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
+    dummy = cl.Buffer(ctx, mf.READ_WRITE, 16)
+    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (0, 0, W, H)) if nt == 1 else None
+    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
+                                                                              np.int32(0))
+    slots = 1 if nt > 1 else min(count & -count, cfg.lanes, SLOTS_CAP)
+    per_item = cfg.lanes // slots
+    pixels = np.arange(W * H, dtype=np.int32)
+    out = np.empty((W * H, count, SAMPLE_VALUES), np.float32)
+    step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
+    list_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pixels)
+    for c0 in range(0, len(pixels), step):
+        n = min(step, len(pixels) - c0)
+        o_buf = cl.Buffer(ctx, mf.WRITE_ONLY, n * count * SAMPLE_VALUES * 4)
+        rt.kernel(built, "clbox_render3d_nested")(
+            queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride), np.int32(0), np.int32(0),
+            np.int32(W), np.int32(W), np.int32(H), np.int32(0), np.int32(0), np.int32(count), np.int32(slots),
+            list_buf, np.int32(c0), np.int32(n), *cone_args, o_buf, *([dummy] * len(_DATA)))
+        cl.enqueue_copy(queue, out[c0:c0 + n], o_buf, is_blocking=True)
+    return out.reshape(H, W, count, SAMPLE_VALUES)
