@@ -1,7 +1,9 @@
 /* Adaptive sampling's rounds on the device (clbox/engine/adaptive.py launches them): a round's samples
- * added to the pixels' running sums, each pixel's error from its strata, the stop rule, and the next
- * round's list of pixels, so the host reads one number a round (how many pixels go on) and the picture
- * once at the end. Every kernel here is plain scalar code (no lanes) in float with contraction off, so
+ * added to the pixels' running sums and each pixel's error from its strata (by the render kernel, which
+ * holds all of a pixel's samples of the round: clbox_nested_add, clbox_nested_error), the nearest sample's
+ * passes, the stop rule and the next round's list of pixels, so the host reads one number a round (how
+ * many pixels go on) and the picture once at the end. Everything here is plain scalar code (no lanes) in
+ * float with contraction off, so
  * every build (scalar, packet, any lane width, float or double `real`) gives the same bits, and a pixel's
  * numbers depend on nothing but its own samples and its first-round neighbours.
  *
@@ -18,64 +20,37 @@ typedef float clbox_acc_t;  /* as the grid kernel's sums of up to aa x aa sample
 
 /* The squared standard error of the mean of n samples from their sum and sum of squares (inf below 2). */
 CLBOX_FN float clbox_sample_err2(const float s1, const float s2, const int n) {
+#pragma OPENCL FP_CONTRACT OFF
     if (n < 2) return INFINITY;
     return fmax(s2 - s1 * s1 / (float)n, 0.0f) / (float)(n - 1) / (float)n;
 }
 
-/* The data passes a sample may carry (clbox/engine/adaptive.py _DATA, in its order): channels each. */
-#define CLBOX_DATA_PASSES 7
-__constant int clbox_data_channels[CLBOX_DATA_PASSES] = {1, 3, 1, 4, 1, 3, 3};  /* Z N steps trap distance P albedo */
-#define CLBOX_DATA_DISTANCE 4
-
-/* A round's `count` samples of each listed pixel (pixels[p0 ..], npix of them) added to its sums in sample
- * order, so a pixel's sums are the same bits however its samples were split into rounds; its blocks
- * brought to this round's block size (`block` samples: merge earlier blocks `merge` at a time, the
- * first k0 of them, then this round's blocks up to k in all; block 0: the round does not tile the
- * blocks, which are then unusable for good) and its squared error: the spread of the block means over
- * sqrt(k) where every block is usable, else the samples' standard error. Where data passes are asked
- * for (`passes`, a bit per CLBOX_DATA_PASSES), the round's nearest sample by ray distance (the first of
- * them) replaces the pixel's kept passes if it is nearer than what the earlier rounds kept (any, in the
- * first round: j0 0). */
-__kernel void clbox_nested_sums(__global const float *restrict samples, __global const int *restrict pixels,
-                                const int p0, const int npix, const int j0, const int count, const int block,
-                                const int merge, const int k0, const int k, __global clbox_acc_t *restrict acc,
-                                __global float *restrict blk, __global float *restrict err2, const int passes,
-                                __global const float *s_z, __global const float *s_n, __global const float *s_st,
-                                __global const float *s_tr, __global const float *s_d, __global const float *s_p,
-                                __global const float *s_al, __global float *d_z, __global float *d_n,
-                                __global float *d_st, __global float *d_tr, __global float *d_d,
-                                __global float *d_p, __global float *d_al) {
+/* One sample's values (CLBOX_SAMPLE_VALUES, as float) added to a pixel's running sums, and its luminance to
+ * this round's block of it (sample q of the round, blocks of `block`; 0: none). */
+CLBOX_FN void clbox_nested_add(clbox_acc_t *sum, clbox_acc_t *fresh, const float *v, const int q, const int block) {
 #pragma OPENCL FP_CONTRACT OFF
-    const int i = get_global_id(0);
-    if (i >= npix) return;
-    const int o = pixels[p0 + i];
-    __global clbox_acc_t *a = acc + CLBOX_SUMS * o;
-    clbox_acc_t sum[CLBOX_SUMS], fresh[CLBOX_MAX_BLOCKS] = {0, 0, 0, 0, 0, 0, 0, 0};
-    for (int c = 0; c < CLBOX_SUMS; c++) sum[c] = j0 > 0 ? a[c] : 0;  /* the first round starts them */
-    float nearest = INFINITY;
-    int first = 0;
-    for (int q = 0; q < count; q++) {
-        __global const float *v = samples + CLBOX_SAMPLE_VALUES * (i * count + q);
-        const clbox_acc_t r = v[0], g = v[1], b = v[2], lum = v[3], hit = v[4];
-        sum[0] += r;
-        sum[1] += g;
-        sum[2] += b;
-        sum[3] += lum;
-        sum[4] += lum * lum;
-        sum[5] += hit * r;
-        sum[6] += hit * g;
-        sum[7] += hit * b;
-        sum[8] += hit;
-        sum[9] += v[5];
-        if (block > 0) fresh[min(q / block, CLBOX_MAX_BLOCKS - 1)] += lum;
-        if (passes && s_d[i * count + q] < nearest) {
-            nearest = s_d[i * count + q];
-            first = q;
-        }
-    }
-    for (int c = 0; c < CLBOX_SUMS; c++) a[c] = sum[c];
-    const int total = j0 + count;
-    __global float *B = blk + CLBOX_MAX_BLOCKS * o;
+    const clbox_acc_t r = v[0], g = v[1], b = v[2], lum = v[3], hit = v[4];
+    sum[0] += r;
+    sum[1] += g;
+    sum[2] += b;
+    sum[3] += lum;
+    sum[4] += lum * lum;
+    sum[5] += hit * r;
+    sum[6] += hit * g;
+    sum[7] += hit * b;
+    sum[8] += hit;
+    sum[9] += v[5];
+    if (block > 0) fresh[min(q / block, CLBOX_MAX_BLOCKS - 1)] += lum;
+}
+
+/* After a round from j0 to j0 + count samples: a pixel's blocks B brought to this round's block size
+ * (`block` samples: merge earlier blocks `merge` at a time, the first k0 of them, then this round's
+ * `fresh` blocks up to k in all; block 0: the round does not tile the blocks, which are then unusable
+ * for good), and its squared error: the spread of the block means over sqrt(k) where every block is
+ * usable, else the samples' standard error (from its sums). */
+CLBOX_FN float clbox_nested_error(__global float *B, const clbox_acc_t *fresh, const clbox_acc_t *sum, const int j0,
+                                  const int count, const int block, const int merge, const int k0, const int k) {
+#pragma OPENCL FP_CONTRACT OFF
     float e2 = NAN;
     if (block > 0) {
         if (j0 > 0 && merge > 1)
@@ -97,8 +72,33 @@ __kernel void clbox_nested_sums(__global const float *restrict samples, __global
     } else {
         B[0] = NAN;
     }
-    err2[o] = isfinite(e2) ? e2 : clbox_sample_err2(sum[3], sum[4], total);
-    if (!passes) return;
+    return isfinite(e2) ? e2 : clbox_sample_err2(sum[3], sum[4], j0 + count);
+}
+
+/* The data passes a sample may carry (clbox/engine/adaptive.py _DATA, in its order): channels each. */
+#define CLBOX_DATA_PASSES 7
+__constant int clbox_data_channels[CLBOX_DATA_PASSES] = {1, 3, 1, 4, 1, 3, 3};  /* Z N steps trap distance P albedo */
+
+/* Where data passes are asked for (`passes`, a bit per CLBOX_DATA_PASSES): each listed pixel's nearest
+ * sample of the round by ray distance (the first of them; the first sample if all missed) replaces the
+ * pixel's kept passes if it is nearer than what the earlier rounds kept (any, in the first round: j0 0). */
+__kernel void clbox_nested_nearest(__global const int *restrict pixels, const int p0, const int npix, const int j0,
+                                   const int count, const int passes,
+                                   __global const float *s_z, __global const float *s_n, __global const float *s_st,
+                                   __global const float *s_tr, __global const float *s_d, __global const float *s_p,
+                                   __global const float *s_al, __global float *d_z, __global float *d_n,
+                                   __global float *d_st, __global float *d_tr, __global float *d_d,
+                                   __global float *d_p, __global float *d_al) {
+    const int i = get_global_id(0);
+    if (i >= npix) return;
+    const int o = pixels[p0 + i];
+    float nearest = INFINITY;
+    int first = 0;
+    for (int q = 0; q < count; q++)
+        if (s_d[i * count + q] < nearest) {
+            nearest = s_d[i * count + q];
+            first = q;
+        }
     const int src = i * count + first;
     if (j0 > 0 && !(s_d[src] < d_d[o])) return;  /* what the earlier rounds kept is as near */
     __global const float *s[CLBOX_DATA_PASSES] = {s_z, s_n, s_st, s_tr, s_d, s_p, s_al};
@@ -132,12 +132,14 @@ __kernel void clbox_nested_neighbour_spread(__global const clbox_acc_t *restrict
  * it to `total` samples: its squared error, at least its neighbours' share carried to `total` (spread2
  * times carry2; in the first round spread2 is set to share2 times the largest first-round squared error
  * in its 3x3 neighbourhood), weighed by what a sample of it buys per unit of time; it goes on (keep[i]) if
- * err2 * weight > noise2 * (its mean march steps + cost_step), more is set (total < max_samples) and it
- * is inside the region (ix0, iy0, iw, ih of the apron's rw x rh). */
+ * err2 * weight > noise2 * cost, its samples' mean cost in march steps (their steps, cost_hit for each
+ * hit's shading, and cost_step), more is set (total < max_samples) and it is inside the region (ix0,
+ * iy0, iw, ih of the apron's rw x rh). */
 __kernel void clbox_nested_decide(__global const int *restrict pixels, const int npix, const int total,
                                   const int first, const int rw, const int rh, const int ix0, const int iy0,
                                   const int iw, const int ih, const float share2, const float carry2,
-                                  const float weight, const float noise2, const float cost_step, const int more,
+                                  const float weight, const float noise2, const float cost_hit,
+                                  const float cost_step, const int more,
                                   __global const clbox_acc_t *restrict acc, __global const float *restrict err2,
                                   __global float *restrict spread2, __global int *restrict keep,
                                   __global int *restrict taken) {
@@ -153,7 +155,7 @@ __kernel void clbox_nested_decide(__global const int *restrict pixels, const int
         spread2[o] = share2 * m;
     }
     const float e2 = fmax(err2[o], spread2[o] * carry2);
-    const float cost = acc[CLBOX_SUMS * o + 9] / (float)total + cost_step;
+    const float cost = (acc[CLBOX_SUMS * o + 9] + cost_hit * acc[CLBOX_SUMS * o + 8]) / (float)total + cost_step;
     const int inside = x >= ix0 && x < ix0 + iw && y >= iy0 && y < iy0 + ih;
     keep[i] = more && inside && e2 * weight > noise2 * cost;
     taken[o] = total;

@@ -124,25 +124,31 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
 }
 
 #define CLBOX_SAMPLE_VALUES 6  /* per sample: pre-tone-map colour (3), display luminance, hit (0 or 1), march steps */
+#include "clbox_rounds.h"  /* adaptive rounds on the device: sums, stop rule, the next list, the picture */
 
 /* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of the nested pattern
- * (clbox_nested.h) of each of the npix listed pixels pixels[p0 ..], for clbox_nested_sums (clbox_rounds.h)
- * to add up in sample order. A work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots
- * consecutive listed pixels (neighbours, in packet order), so a round's rays are near each other however
- * few pixels it has left; lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens,
- * CLBOX_REFILL of them at a time with refill). Every sample is traced by itself, from its image tile's cone
- * reach where the view is coned (clbox_tile_cones: a cone of the tile's whole footprint, so any sample
- * position of its pixels may take it), and written on its own (index i * count + q: colour, the display
- * value of its luminance (clbox_display_lum), hit; the passes of `passmask` but colour), so the values
- * depend on nothing but the pixel and the sample: any packet shape, lane count, tile, region or farm
- * task gives the same bits. With motion blur (nt > 1) the host gives one slot (a work-item's lanes take
- * the same sample, so they share its time stratum's parameter set). */
+ * (clbox_nested.h) of each of the npix listed pixels pixels[p0 ..], added to the pixels' running sums in
+ * sample order (clbox_nested_add; their blocks and error after the round: clbox_nested_error). A
+ * work-item's CLBOX_W lanes take `slots` samples of each of CLBOX_W / slots consecutive listed pixels
+ * (neighbours, in packet order), so a round's rays are near each other however few pixels it has left;
+ * lane (g, q) marches samples q, q + slots, ... of its pixel (with a lens, CLBOX_REFILL of them at a time
+ * with refill), and a pixel's samples are all in one work-item. Every sample is traced by itself, from its
+ * image tile's cone reach where the view is coned (clbox_tile_cones: a cone of the tile's whole footprint,
+ * so any sample position of its pixels may take it), and the values depend on nothing but the pixel and
+ * the sample: any packet shape, lane count, tile, region or farm task gives the same bits. The passes of
+ * `passmask` but colour are written for each sample (index i * count + q) for clbox_nested_nearest to
+ * choose from; with `write_samples`, each sample's colour, the display value of its luminance
+ * (clbox_display_lum), hit and steps too (tests and scripts: clbox.engine.adaptive.nested_samples). With
+ * motion blur (nt > 1) the host gives one slot (a work-item's lanes take the same sample, so they share
+ * its time stratum's parameter set). */
 __kernel void clbox_render3d_nested(__global const real *restrict P, const int nt, const int stride,
                                     const int x0, const int y0, const int tw, const int W, const int H,
                                     const int passmask, const int j0, const int count, const int slots,
                                     __global const int *restrict pixels, const int p0, const int npix,
                                     __global const real *restrict cones, const int ctx0, const int cty0,
-                                    const int cntx,
+                                    const int cntx, const int block, const int merge, const int k0, const int k1,
+                                    __global clbox_acc_t *restrict acc, __global float *restrict blk,
+                                    __global float *restrict err2, const int write_samples,
                                     __global float *restrict samples, __global float *restrict zbuf,
                                     __global float *restrict nbuf, __global float *restrict stepbuf,
                                     __global float *restrict trapbuf, __global float *restrict distbuf,
@@ -186,6 +192,13 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     const int per = refill ? CLBOX_REFILL : 1;  /* a lane's samples begun together */
     int lens = 0;  /* a lens in any of the shutter's parameter sets: the samples need their lens points */
     for (int t = 0; t < nt; t++) lens |= P[t * stride + CLBOX_SL_APERTURE] > (real)0;
+    /* each pixel's running sums from the earlier rounds (none before the first), and this round's blocks */
+    clbox_acc_t sum[CLBOX_W][CLBOX_SUMS], fresh[CLBOX_W][CLBOX_MAX_BLOCKS];
+    for (int g = 0; g < G; g++) {
+        const int o = pixels[p0 + min(base + g, npix - 1)];
+        for (int c = 0; c < CLBOX_SUMS; c++) sum[g][c] = j0 > 0 ? acc[CLBOX_SUMS * o + c] : 0;
+        for (int c = 0; c < CLBOX_MAX_BLOCKS; c++) fresh[g][c] = 0;
+    }
     clbox_begun_t begun;
     clbox_sample3d_t s;
     for (int q0 = 0; q0 < count; q0 += per * S) {
@@ -226,15 +239,20 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                 const int qk = q0 + r * S + slot[k];
                 if (item[k] >= npix || qk >= count) continue;
                 const int o = item[k] * count + qk;
-                samples[CLBOX_SAMPLE_VALUES * o] = (float)L_LANE(s.colour.x, k);
-                samples[CLBOX_SAMPLE_VALUES * o + 1] = (float)L_LANE(s.colour.y, k);
-                samples[CLBOX_SAMPLE_VALUES * o + 2] = (float)L_LANE(s.colour.z, k);
-                samples[CLBOX_SAMPLE_VALUES * o + 3] = (float)L_LANE(lum, k);
-                samples[CLBOX_SAMPLE_VALUES * o + 4] = L_LANE(s.z, k) < INFINITY ? 1.0f : 0.0f;
-                samples[CLBOX_SAMPLE_VALUES * o + 5] = (float)L_LANE(s.steps, k);
+                const float v[CLBOX_SAMPLE_VALUES] = {(float)L_LANE(s.colour.x, k), (float)L_LANE(s.colour.y, k),
+                                                      (float)L_LANE(s.colour.z, k), (float)L_LANE(lum, k),
+                                                      L_LANE(s.z, k) < INFINITY ? 1.0f : 0.0f, (float)L_LANE(s.steps, k)};
+                clbox_nested_add(sum[k / S], fresh[k / S], v, qk, block);
+                if (write_samples)
+                    for (int c = 0; c < CLBOX_SAMPLE_VALUES; c++) samples[CLBOX_SAMPLE_VALUES * o + c] = v[c];
                 clbox_store_passes(&s, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);
             }
         }
+    }
+    for (int g = 0; g < G && base + g < npix; g++) {
+        const int o = pixels[p0 + base + g];
+        for (int c = 0; c < CLBOX_SUMS; c++) acc[CLBOX_SUMS * o + c] = sum[g][c];
+        err2[o] = clbox_nested_error(blk + CLBOX_MAX_BLOCKS * o, fresh[g], sum[g], j0, count, block, merge, k0, k1);
     }
 }
 
@@ -262,8 +280,6 @@ __kernel void clbox_tile_cones(__global const real *restrict P, const int W, con
         out = clbox_cone_reach(o, a, (real)0, chord, &F, P, &seen_fold, &seen_de, &work);
     reach[i] = out;
 }
-
-#include "clbox_rounds.h"  /* adaptive rounds on the device: sums, stop rule, the next list, the picture */
 
 /* Test entry: samples [0, count) of the nested pattern of `n` pixels (x, y pairs): (ox, oy, uk, vk,
  * time stratum of nt) each, as the adaptive kernel takes them. */

@@ -34,6 +34,7 @@ def stop_counts(samples: np.ndarray, lo: int, hi: int, noise: float) -> np.ndarr
     h, w = samples.shape[:2]
     lum = samples[..., 3].reshape(h * w, -1).astype(np.float64)
     steps = samples[..., 5].reshape(h * w, -1).astype(np.float64)
+    hits = samples[..., 4].reshape(h * w, -1).astype(np.float64)
     taken = np.zeros(h * w, int)
     listed = np.arange(h * w)
     usable = np.ones(h * w, bool)  # blocks every round so far has tiled
@@ -57,7 +58,7 @@ def stop_counts(samples: np.ndarray, lo: int, hi: int, noise: float) -> np.ndarr
                 err2 = first[listed]
             spread2 = A.NEIGHBOUR_SHARE ** 2 * _neighbours(first.reshape(h, w)).max(axis=0).ravel()
         e2 = np.maximum(err2, spread2[listed] * (lo / total) ** (2 * A.EDGE_RATE))
-        cost = steps[listed, :total].sum(axis=1) / total + A.COST_STEP
+        cost = (steps[listed, :total].sum(axis=1) + A.COST_HIT * hits[listed, :total].sum(axis=1)) / total + A.COST_STEP
         keep = (e2 * (lo / total * A.COST_REF) > noise * noise * cost) & (total < hi)
         taken[listed] = total
         listed = listed[keep]

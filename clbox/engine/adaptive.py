@@ -19,13 +19,16 @@ the rate a stratified pattern converges on an edge, n^-3/4 (``EDGE_RATE``). With
 (min_samples = 1) the 3x3 neighbourhood's spread serves as the pixel's own.
 
 The stop rule spends samples where they remove the most squared error per unit of time, the split that
-minimises the frame's error for the time it takes: doubling a pixel's n samples removes about
-err^2 of its squared error and costs n samples of c march steps each (its own mean, plus COST_STEP),
-so a pixel goes on while err^2 (min_samples / n) (COST_REF / c) > noise^2. At min_samples and a cost
-of COST_REF that is "its error is above noise"; a pixel that has taken 4x as many, or whose samples
-cost 4x as much, may keep twice the error. (Measured with scripts/quality.py at 640x360, equal RMSE
-against the grid: the error alone, the rule of the last version, took 1.66x 3x3's time on Fig. 1a and
-0.77x on Fig. 3d; weighed by samples taken 1.29-1.45x and 0.72-0.73x; and by cost 1.42x and 0.72x.)
+minimises the frame's error for the time it takes: doubling a pixel's n samples removes about err^2 of
+its squared error and costs n samples of c march steps each (its own mean, COST_HIT for each hit's
+shading, and COST_STEP), so a pixel goes on while err^2 (min_samples / n) (COST_REF / c) > noise^2. At
+min_samples and a cost of COST_REF that is "its error is above noise"; a pixel that has taken 4x as
+many, or whose samples cost 4x as much, may keep twice the error. (Measured with scripts/quality.py at
+640x360, equal RMSE against the grid: the error alone, the rule of the last version, took 1.66x 3x3's
+time on Fig. 1a and 0.77x on Fig. 3d; weighed by samples taken 1.29-1.45x and 0.72-0.73x; and by cost
+1.42x and 0.72x. With the shading in the cost, an offline replay of the rule on Fig. 1a's traced samples
+in scripts/adaptive_oracle.py's fitted cost model: 1.00 -> 0.98 of 3x3's cost at its RMSE, 0.95 -> 0.92
+of 4x4's; Fig. 3d and 5a the same within 0.01.)
 
 A round's samples are marched in coherent packets: lanes are several samples of few neighbouring pixels
 (the kernel's ``slots``), so a round's rays stay together however scattered its pixels; every sample is
@@ -36,11 +39,12 @@ pixel and its first-round neighbours (a region's first round also samples a one-
 it), so the result is deterministic and a tile, region, lane count, kernel or farm task gives the whole
 frame's bits.
 
-The rounds run on the device (kernels/clbox_rounds.h): after the samples, one kernel adds them to the
-pixels' sums and blocks and finds each one's error and nearest sample, one applies the stop rule, one
-lists the pixels that go on; the host reads how many (one number a round: the next launch's size) and,
-at the end, the display of the mean colours (``clbox_nested_display``) and the passes asked for. The
-rule in float on the device is checked against a float64 replay from the same samples
+The rounds run on the device (kernels/clbox_rounds.h): the render kernel, which holds all of a pixel's
+samples of a round, adds them to its sums and blocks and finds its error; where data passes are asked
+for, a second kernel keeps each pixel's nearest sample's; one kernel applies the stop rule and one lists
+the pixels that go on. The host reads how many (one number a round: the next launch's size) and, at the
+end, the display of the mean colours (``clbox_nested_display``) and the passes asked for. The rule in
+float on the device is checked against a float64 replay from the same samples
 (tests/_adaptive_reference.py). (Host work of a 640x360 Fig. 1a frame: 30-40 ms when the host made the
 decisions from the kernels' planes, ~10 ms now, the grid's ~6.)
 """
@@ -66,10 +70,13 @@ _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 # docstring), and the rate that error is carried to more samples at (an edge under a stratified pattern).
 NEIGHBOUR_SHARE = 0.5
 EDGE_RATE = 0.75
-# The cost of a pixel's sample in march steps: its own mean steps and COST_STEP more (the eye ray, the
-# shading); COST_REF the cost at which the stop rule is the error alone (see the module docstring).
+# The cost of a pixel's sample in march steps: its own mean steps, COST_HIT for a hit's shading (the normal,
+# AO and lights: scripts/adaptive_oracle.py fits a step and a hit to measured times, ~57 steps a hit on
+# Fig. 1a at 640x360) and COST_STEP more (the eye ray); COST_REF the cost at which the stop rule is the
+# error alone (about a surface pixel's: 37 steps + a hit + 4 on Fig. 1a).
 COST_STEP = 4.0
-COST_REF = 40.0
+COST_HIT = 50.0
+COST_REF = 90.0
 MAX_BLOCKS = 8  # a pixel's block sums kept (B < 8 by block_size)
 CONE_TILE = (8, 4)  # the kernels' cone tiles (CLBOX_CONE_TW, CLBOX_CONE_TH)
 SLOTS_CAP = 1 << 30  # the most samples of one pixel a work-item's lanes take (tests set 1: one per lane)
@@ -161,7 +168,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     keep_buf, taken_buf = cl.Buffer(ctx, mf.READ_WRITE, npx * 4), cl.Buffer(ctx, mf.READ_WRITE, npx * 4)
     count_buf = cl.Buffer(ctx, mf.READ_WRITE, 4)
     best = {p: cl.Buffer(ctx, mf.READ_WRITE, npx * PASS_CHANNELS[p] * 4) for p in data}
-    sum_kernel = rt.kernel(built, "clbox_nested_sums")
+    nearest = rt.kernel(built, "clbox_nested_nearest")
     decide = rt.kernel(built, "clbox_nested_decide")
     compact = rt.kernel(built, "clbox_nested_compact")
     cones = _tile_cones(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh)) if nt == 1 else None
@@ -193,15 +200,16 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         cur = lists[0]
         for c0 in range(0, listed, step):
             n = min(step, listed - c0)
-            out_buf = buffer("samples", n * count * SAMPLE_VALUES * 4)
             dev = {p: buffer(p, n * count * PASS_CHANNELS[p] * 4) for p in data}
             kernel(queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride),
                    np.int32(rx), np.int32(ry), np.int32(rw), np.int32(W), np.int32(H), np.int32(mask),
                    np.int32(j0), np.int32(count), np.int32(slots), cur, np.int32(c0), np.int32(n), *cone_args,
-                   out_buf, *(dev.get(p, dummy) for p in _DATA))
-            sum_kernel(queue, (-(-n // 64) * 64,), (64,), out_buf, cur, np.int32(c0), np.int32(n), np.int32(j0),
-                       np.int32(count), *(np.int32(v) for v in blocking), acc_buf, blk_buf, err_buf,
-                       np.int32(passes), *(dev.get(p, dummy) for p in _DATA), *(best.get(p, dummy) for p in _DATA))
+                   *(np.int32(v) for v in blocking), acc_buf, blk_buf, err_buf, np.int32(0), dummy,
+                   *(dev.get(p, dummy) for p in _DATA))
+            if data:
+                nearest(queue, (-(-n // 64) * 64,), (64,), cur, np.int32(c0), np.int32(n), np.int32(j0),
+                        np.int32(count), np.int32(passes), *(dev.get(p, dummy) for p in _DATA),
+                        *(best.get(p, dummy) for p in _DATA))
             launches += 1
         if rounds == 1 and lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
             rt.kernel(built, "clbox_nested_neighbour_spread")(queue, (-(-npx // 64) * 64,), (64,), acc_buf,
@@ -210,7 +218,8 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
         decide(queue, (-(-listed // 64) * 64,), (64,), cur, np.int32(listed), np.int32(total),
                np.int32(rounds == 1), np.int32(rw), np.int32(rh), np.int32(ix0), np.int32(iy0),
                np.int32(inner[2]), np.int32(inner[3]), np.float32(NEIGHBOUR_SHARE ** 2), np.float32(carry * carry),
-               np.float32(lo / total * COST_REF), np.float32(noise * noise), np.float32(COST_STEP),
+               np.float32(lo / total * COST_REF), np.float32(noise * noise), np.float32(COST_HIT),
+               np.float32(COST_STEP),
                np.int32(total < hi), acc_buf, err_buf, spread_buf, keep_buf, taken_buf)
         compact(queue, (1,), (1,), cur, np.int32(listed), keep_buf, lists[1], count_buf)
         cl.enqueue_copy(queue, count_out, count_buf, is_blocking=True)
@@ -331,12 +340,15 @@ def nested_samples(renderer, scene, count: int) -> np.ndarray:
     out = np.empty((W * H, count, SAMPLE_VALUES), np.float32)
     step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
     list_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pixels)
+    acc_buf, blk_buf = (cl.Buffer(ctx, mf.READ_WRITE, W * H * v * 4) for v in (SUMS, MAX_BLOCKS))  # scratch
+    err_buf = cl.Buffer(ctx, mf.READ_WRITE, W * H * 4)
     for c0 in range(0, len(pixels), step):
         n = min(step, len(pixels) - c0)
         o_buf = cl.Buffer(ctx, mf.WRITE_ONLY, n * count * SAMPLE_VALUES * 4)
         rt.kernel(built, "clbox_render3d_nested")(
             queue, (-(-n // per_item),), (1,), p_buf, np.int32(nt), np.int32(stride), np.int32(0), np.int32(0),
             np.int32(W), np.int32(W), np.int32(H), np.int32(0), np.int32(0), np.int32(count), np.int32(slots),
-            list_buf, np.int32(c0), np.int32(n), *cone_args, o_buf, *([dummy] * len(_DATA)))
+            list_buf, np.int32(c0), np.int32(n), *cone_args, *(np.int32(v) for v in _round_blocks(0, count)),
+            acc_buf, blk_buf, err_buf, np.int32(1), o_buf, *([dummy] * len(_DATA)))
         cl.enqueue_copy(queue, out[c0:c0 + n], o_buf, is_blocking=True)
     return out.reshape(H, W, count, SAMPLE_VALUES)
