@@ -304,29 +304,6 @@ __kernel void clbox_nested_points(__global const int *restrict xy, const int n, 
     }
 }
 
-/* The display colour (tone map, CSB, 1/gamma) of n mean colours (x, y, z per pixel), as the render
- * kernels apply it: the last step of an adaptive render. */
-__kernel void clbox_display3d(__global const real *restrict P, __global const float *restrict mean,
-                              __global float *restrict out, const int count) {
-    const int i0 = get_global_id(0) * CLBOX_W;
-    if (i0 >= count) return;
-    lane_t x = L(0), y = L(0), z = L(0);
-    for (int k = 0; k < CLBOX_W; k++) {
-        const int i = min(i0 + k, count - 1);
-        L_SETLANE(x, k, mean[3 * i]);
-        L_SETLANE(y, k, mean[3 * i + 1]);
-        L_SETLANE(z, k, mean[3 * i + 2]);
-    }
-    const col_t c = clbox_display(c_make(x, y, z), (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE],
-                                  P[CLBOX_SL_BRIGHTNESS], P[CLBOX_SL_SATURATION], P[CLBOX_SL_CONTRAST],
-                                  P[CLBOX_SL_GAMMA]);
-    for (int k = 0; k < CLBOX_W && i0 + k < count; k++) {
-        out[3 * (i0 + k)] = (float)L_LANE(c.x, k);
-        out[3 * (i0 + k) + 1] = (float)L_LANE(c.y, k);
-        out[3 * (i0 + k) + 2] = (float)L_LANE(c.z, k);
-    }
-}
-
 /* Debug/test entry: the raw DE (no fudge), escape iteration and trap at N points of the 3D view space
  * (lifted through the slice in 4D), CLBOX_W points per work-item. out: N x 6 reals =
  * (de, iterations, trap.x, trap.y, trap.z, trap.w). */
