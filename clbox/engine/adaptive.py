@@ -22,22 +22,22 @@ The stop rule spends samples where they remove the most squared error per unit o
 minimises the frame's error for the time it takes: doubling a pixel's n samples removes about err^2 of
 its squared error and costs n samples of c march steps each (its own mean, COST_HIT for each hit's
 shading, and COST_STEP), so a pixel goes on while err^2 (min_samples / n) (COST_REF / c) > noise^2. At
-min_samples and a cost of COST_REF that is "its error is above noise"; a pixel that has taken 4x as
-many, or whose samples cost 4x as much, may keep twice the error. (Measured with scripts/quality.py at
-640x360, equal RMSE against the grid: the error alone, the rule of the last version, took 1.66x 3x3's
-time on Fig. 1a and 0.77x on Fig. 3d; weighed by samples taken 1.29-1.45x and 0.72-0.73x; and by cost
-1.42x and 0.72x. With the shading in the cost, an offline replay of the rule on Fig. 1a's traced samples
-in scripts/adaptive_oracle.py's fitted cost model: 1.00 -> 0.98 of 3x3's cost at its RMSE, 0.95 -> 0.92
+min_samples and a cost of COST_REF that is "its error is above noise"; a pixel that has taken 4x as many,
+or whose samples cost 4x as much, may keep twice the error. (Measured with scripts/quality.py at 640x360,
+equal RMSE against the grid: the error alone, the rule of the last version, took 1.66x 3x3's time on Fig.
+1a and 0.77x on Fig. 3d; weighed by samples taken 1.29-1.45x and 0.72-0.73x; and by cost 1.42x and 0.72x.
+With the shading in the cost, an offline replay of the rule on Fig. 1a's traced samples in a fitted step-
+and-hit cost model, as scripts/adaptive_oracle.py's: 1.00 -> 0.98 of 3x3's cost at its RMSE, 0.95 -> 0.92
 of 4x4's; Fig. 3d and 5a the same within 0.01.)
 
 A round's samples are marched in coherent packets: lanes are several samples of few neighbouring pixels
 (the kernel's ``slots``), so a round's rays stay together however scattered its pixels; every sample is
-traced by itself, from its image tile's cone reach where the view is coned (``_tile_cones``: one cone
-per 8x4 tile over the tile's whole footprint, so any sample position may take it; the grid marches one
-per tile and sample), and written on its own. A pixel's samples and decisions depend on nothing but the
-pixel and its first-round neighbours (a region's first round also samples a one-pixel apron around
-it), so the result is deterministic and a tile, region, lane count, kernel or farm task gives the whole
-frame's bits.
+traced by itself, from its image tile's cone reach where the view is coned (``_tile_cones``: one cone per
+8x4 tile over the tile's whole footprint, so any sample position may take it; the grid marches one per
+tile and sample), and added to its pixel's sums in sample order. A pixel's samples and decisions depend
+on nothing but the pixel and its first-round neighbours (a region's first round also samples a one-pixel
+apron around it), so the result is deterministic and a tile, region, lane count, kernel or farm task
+gives the whole frame's bits.
 
 The rounds run on the device (kernels/clbox_rounds.h): the render kernel, which holds all of a pixel's
 samples of a round, adds them to its sums and blocks and finds its error; where data passes are asked
@@ -71,16 +71,16 @@ _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 NEIGHBOUR_SHARE = 0.5
 EDGE_RATE = 0.75
 # The cost of a pixel's sample in march steps: its own mean steps, COST_HIT for a hit's shading (the normal,
-# AO and lights: scripts/adaptive_oracle.py fits a step and a hit to measured times, ~57 steps a hit on
-# Fig. 1a at 640x360) and COST_STEP more (the eye ray); COST_REF the cost at which the stop rule is the
-# error alone (about a surface pixel's: 37 steps + a hit + 4 on Fig. 1a).
+# AO and lights: scripts/adaptive_oracle.py fits a step and a hit to measured times: a hit ~41 steps on
+# Fig. 1a, ~73 on Fig. 3d at 640x360) and COST_STEP more (the eye ray); COST_REF the cost at which the stop
+# rule is the error alone (about a surface pixel's: 37 steps + a hit + 4 on Fig. 1a).
 COST_STEP = 4.0
 COST_HIT = 50.0
 COST_REF = 90.0
 MAX_BLOCKS = 8  # a pixel's block sums kept (B < 8 by block_size)
 CONE_TILE = (8, 4)  # the kernels' cone tiles (CLBOX_CONE_TW, CLBOX_CONE_TH)
 SLOTS_CAP = 1 << 30  # the most samples of one pixel a work-item's lanes take (tests set 1: one per lane)
-CHUNK_SAMPLES = 1 << 20  # samples a launch writes at most (6 floats each, and the passes asked for)
+CHUNK_SAMPLES = 1 << 20  # samples a launch takes at most (each writes the data passes asked for)
 
 
 def round_totals(lo: int, hi: int) -> list[int]:
@@ -270,10 +270,11 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
 
 
 def _round_blocks(j0: int, total: int) -> tuple[int, int, int, int]:
-    """How a round from ``j0`` to ``total`` samples brings a pixel's blocks to block_size(total), as
-    clbox_nested_sums takes it: (block, merge, k0, k): blocks of ``block`` samples (0: this round's samples
-    do not tile them, as a last round cut short by max_samples, and the pixel's blocks are unusable from
-    then on), the earlier blocks merged ``merge`` at a time into the first k0, k blocks in all."""
+    """How a round from ``j0`` to ``total`` samples brings a pixel's blocks to block_size(total), as the
+    render kernel takes it (clbox_nested_error): (block, merge, k0, k): blocks of ``block`` samples (0: this
+    round's samples do not tile them, as a last round cut short by max_samples, and the pixel's blocks are
+    unusable from then on), the earlier blocks merged ``merge`` at a time into the first k0, k blocks in
+    all."""
     b, b0 = block_size(total), block_size(j0)
     if not (b and (total - j0) % b == 0 and (j0 == 0 or (b0 and b % b0 == 0 and j0 % b == 0))):
         return 0, 1, 0, 0
