@@ -2,10 +2,10 @@
  * added to the pixels' running sums and each pixel's error from its strata (by the render kernel, which
  * holds all of a pixel's samples of the round: clbox_nested_add, clbox_nested_error), the nearest sample's
  * passes, the stop rule and the next round's list of pixels, so the host reads one number a round (how
- * many pixels go on) and the picture once at the end. Everything here is plain scalar code (no lanes) in
- * float with contraction off, so
- * every build (scalar, packet, any lane width, float or double `real`) gives the same bits, and a pixel's
- * numbers depend on nothing but its own samples and its first-round neighbours.
+ * many pixels go on) and the picture once at the end. Everything here but the display is plain scalar
+ * code (no lanes) in float with contraction off, so every build (scalar, packet, any lane width, float or
+ * double `real`) gives the same bits, and a pixel's numbers depend on nothing but its own samples and its
+ * first-round neighbours.
  *
  * Per pixel of the region's apron (index o = y * rw + x), kept across rounds: `acc` (CLBOX_SUMS sums:
  * colour, display luminance and its square, hit colour, hits, march steps), `blk` (the luminance sums of

@@ -88,10 +88,10 @@ def at_target(choose_from: np.ndarray, actual: np.ndarray, costs: np.ndarray, ta
     return float(costs[k, cols].sum())
 
 
-def expected_errors(lum: np.ndarray, ref_lum_err: np.ndarray) -> np.ndarray:
+def expected_errors(lum: np.ndarray, actual_mse: np.ndarray) -> np.ndarray:
     """Each pixel's expected squared error at every level from its 64 samples' luminances (pixels x 64):
     the variance of the means of its 64 / n disjoint aligned blocks of n (at 64 itself, half the 32's);
-    scaled per level so their mean is the actual mean squared error at that level (``ref_lum_err``: the
+    scaled per level so their mean is the actual mean squared error at that level (``actual_mse``: the
     estimate is of the luminance, the error is of the display colour)."""
     out = []
     for n in LEVELS:
@@ -99,7 +99,7 @@ def expected_errors(lum: np.ndarray, ref_lum_err: np.ndarray) -> np.ndarray:
         v = lum.reshape(len(lum), SAMPLES // m, m).mean(axis=2).var(axis=1, ddof=1) * (m / n)
         out.append(v)
     e = np.array(out)
-    return e * (ref_lum_err / np.maximum(e.mean(axis=1), 1e-30))[:, None]
+    return e * (actual_mse / np.maximum(e.mean(axis=1), 1e-30))[:, None]
 
 
 def main() -> int:

@@ -2,6 +2,7 @@
 replay of the stop rule, from the same traced samples, says it should (tests/_adaptive_reference.py)."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -39,3 +40,15 @@ def test_the_device_stops_where_the_float64_rule_does(renderer, name, lo, hi, no
     assert same.mean() >= 0.99, (same.mean(), np.unique(want, return_counts=True))
     apart = np.abs(np.searchsorted(totals, got[~same]) - np.searchsorted(totals, want[~same]))
     assert (apart == 1).all()
+
+
+def test_the_kernels_pass_channels_are_the_frames():
+    """clbox_nested_nearest copies each data pass by the channel counts of its own table: they must be the
+    host's, in adaptive._DATA's order."""
+    from clbox.engine import adaptive
+    from clbox.engine.frame import PASS_CHANNELS
+    from clbox.runtime import kernels_dir
+
+    text = (kernels_dir() / "clbox_rounds.h").read_text()
+    table = re.search(r"clbox_data_channels\[CLBOX_DATA_PASSES\] = \{([^}]*)\}", text).group(1)
+    assert [int(v) for v in table.split(",")] == [PASS_CHANNELS[p] for p in adaptive._DATA]

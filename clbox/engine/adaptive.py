@@ -32,7 +32,7 @@ of 4x4's; Fig. 3d and 5a the same within 0.01.)
 
 A round's samples are marched in coherent packets: lanes are several samples of few neighbouring pixels
 (the kernel's ``slots``), so a round's rays stay together however scattered its pixels; every sample is
-traced by itself, from its image tile's cone reach where the view is coned (``_tile_cones``: one cone per
+traced by itself, from its image tile's cone reach where the view is coned (``_cone_args``: one cone per
 8x4 tile over the tile's whole footprint, so any sample position may take it; the grid marches one per
 tile and sample), and added to its pixel's sums in sample order. A pixel's samples and decisions depend
 on nothing but the pixel and its first-round neighbours (a region's first round also samples a one-pixel
@@ -46,7 +46,7 @@ the pixels that go on. The host reads how many (one number a round: the next lau
 end, the display of the mean colours (``clbox_nested_display``) and the passes asked for. The rule in
 float on the device is checked against a float64 replay from the same samples
 (tests/_adaptive_reference.py). (Host work of a 640x360 Fig. 1a frame: 30-40 ms when the host made the
-decisions from the kernels' planes, ~10 ms now, the grid's ~6.)
+decisions from the kernels' planes, ~8 ms now, the grid's ~6.)
 """
 from __future__ import annotations
 
@@ -171,9 +171,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
     nearest = rt.kernel(built, "clbox_nested_nearest")
     decide = rt.kernel(built, "clbox_nested_decide")
     compact = rt.kernel(built, "clbox_nested_compact")
-    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh)) if nt == 1 else None
-    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
-                                                                              np.int32(0))
+    cone_args = _cone_args(rt, built, p_buf, dtype, W, H, (rx, ry, rw, rh), nt, dummy)
     buffers: dict[str, tuple[int, object]] = {}
 
     def buffer(name: str, nbytes: int):
@@ -191,11 +189,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
             break
         rounds += 1
         t0 = time.perf_counter()
-        # lanes: `slots` samples of each of lanes / slots pixels (one with motion blur: a work-item's
-        # lanes then take the same sample, of one time stratum)
-        slots = 1 if nt > 1 else min(count & -count, cfg.lanes, SLOTS_CAP)  # a power of two that divides count
-        per_item = cfg.lanes // min(slots, cfg.lanes)
-        step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
+        slots, per_item, step = _lanes(count, nt, cfg.lanes)
         blocking = _round_blocks(j0, total)
         cur = lists[0]
         for c0 in range(0, listed, step):
@@ -223,8 +217,9 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                np.int32(total < hi), acc_buf, err_buf, spread_buf, keep_buf, taken_buf)
         compact(queue, (1,), (1,), cur, np.int32(listed), keep_buf, lists[1], count_buf)
         cl.enqueue_copy(queue, count_out, count_buf, is_blocking=True)
-        seconds += time.perf_counter() - t0
-        log.append((listed, count, time.perf_counter() - t0))
+        took = time.perf_counter() - t0
+        seconds += took
+        log.append((listed, count, took))
         listed = int(count_out[0])
         lists.reverse()
         j0 = total
@@ -281,11 +276,14 @@ def _round_blocks(j0: int, total: int) -> tuple[int, int, int, int]:
     return b, b // max(b0, 1), j0 // b, total // b
 
 
-def _tile_cones(rt, built, p_buf, dtype, W: int, H: int, region: tuple[int, int, int, int]):
-    """The cone reach of every image tile (CONE_TILE pixels) the region touches, on the device, and where
-    that grid starts and how wide it is (kernel ``clbox_tile_cones``: 0 where the view is not coned)."""
+def _cone_args(rt, built, p_buf, dtype, W: int, H: int, region: tuple[int, int, int, int], nt: int, dummy):
+    """The adaptive kernel's cone arguments: the cone reach of every image tile (CONE_TILE pixels) the
+    region touches, on the device (kernel ``clbox_tile_cones``: 0 where the view is not coned), where that
+    grid starts and how wide it is; none (width 0) with motion blur."""
     import pyopencl as cl
 
+    if nt > 1:
+        return dummy, np.int32(0), np.int32(0), np.int32(0)
     rx, ry, rw, rh = region
     tw, th = CONE_TILE
     tx0, ty0 = rx // tw, ry // th
@@ -293,7 +291,17 @@ def _tile_cones(rt, built, p_buf, dtype, W: int, H: int, region: tuple[int, int,
     buf = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, ntx * nty * np.dtype(dtype).itemsize)
     rt.kernel(built, "clbox_tile_cones")(rt.queue, (ntx * nty,), (1,), p_buf, np.int32(W), np.int32(H),
                                          np.int32(tx0), np.int32(ty0), np.int32(ntx), np.int32(ntx * nty), buf)
-    return buf, tx0, ty0, ntx
+    return buf, np.int32(tx0), np.int32(ty0), np.int32(ntx)
+
+
+def _lanes(count: int, nt: int, lanes: int) -> tuple[int, int, int]:
+    """How a round of ``count`` samples a pixel is laid on the lanes: (slots, pixels a work-item, pixels a
+    launch). Lanes take ``slots`` samples of each of lanes / slots pixels, a power of two that divides
+    count (one with motion blur: a work-item's lanes then take the same sample, of one time stratum); a
+    launch takes at most CHUNK_SAMPLES samples."""
+    slots = 1 if nt > 1 else min(count & -count, lanes, SLOTS_CAP)
+    per_item = lanes // slots
+    return slots, per_item, max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
 
 
 def nested_points(renderer, scene, pixels: np.ndarray, count: int, nt: int = 1) -> np.ndarray:
@@ -332,14 +340,10 @@ def nested_samples(renderer, scene, count: int) -> np.ndarray:
     cfg = ep.structure.config
     p_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=values)
     dummy = cl.Buffer(ctx, mf.READ_WRITE, 16)
-    cones = _tile_cones(rt, built, p_buf, dtype, W, H, (0, 0, W, H)) if nt == 1 else None
-    cone_args = (cones[0], *(np.int32(v) for v in cones[1:])) if cones else (dummy, np.int32(0), np.int32(0),
-                                                                              np.int32(0))
-    slots = 1 if nt > 1 else min(count & -count, cfg.lanes, SLOTS_CAP)
-    per_item = cfg.lanes // slots
+    cone_args = _cone_args(rt, built, p_buf, dtype, W, H, (0, 0, W, H), nt, dummy)
+    slots, per_item, step = _lanes(count, nt, cfg.lanes)
     pixels = np.arange(W * H, dtype=np.int32)
     out = np.empty((W * H, count, SAMPLE_VALUES), np.float32)
-    step = max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
     list_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pixels)
     acc_buf, blk_buf = (cl.Buffer(ctx, mf.READ_WRITE, W * H * v * 4) for v in (SUMS, MAX_BLOCKS))  # scratch
     err_buf = cl.Buffer(ctx, mf.READ_WRITE, W * H * 4)
