@@ -49,11 +49,13 @@ CLBOX_FN col_t clbox_display(col_t c, int tone, real exposure, real brightness, 
     return c_pow(c, (real)1 / gamma);
 }
 
-/* The display value of a grey of linear luminance y (Rec. 709 weights of the colour): the transform above
- * on one channel instead of three (saturation leaves a grey alone), one pow instead of three. Adaptive
- * sampling's stop rule reads it per sample: the scale a viewer sees, at a third of the cost. */
-CLBOX_FN lane_t clbox_display_lum(col_t c, int tone, real exposure, real brightness, real contrast, real gamma) {
-    const lane_t y = (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z;
+/* The linear (Rec. 709) luminance of a colour: what adaptive sampling's stop rule averages per sample. */
+CLBOX_FN lane_t clbox_lum(col_t c) { return (real)0.2126 * c.x + (real)0.7152 * c.y + (real)0.0722 * c.z; }
+
+/* The display value of a grey of linear luminance y: the transform above on one channel instead of three
+ * (saturation leaves a grey alone), one pow instead of three. The stop rule carries a pixel's error of
+ * its linear mean through it (clbox_rounds.h, clbox_display_error2). */
+CLBOX_FN lane_t clbox_display_grey(lane_t y, int tone, real exposure, real brightness, real contrast, real gamma) {
     const lane_t t = clbox_tone1(y, tone, exposure) * brightness;
     return L_POW(L_CLAMP(L_MIX(L(0.5), t, L(contrast)), L(0), L(1)), L((real)1 / gamma));
 }

@@ -2,14 +2,15 @@
  * added to the pixels' running sums and each pixel's error from its strata (by the render kernel, which
  * holds all of a pixel's samples of the round: clbox_nested_add, clbox_nested_error), the nearest sample's
  * passes, the stop rule and the next round's list of pixels, so the host reads one number a round (how
- * many pixels go on) and the picture once at the end. Everything here but the display is plain scalar
- * code (no lanes) in float with contraction off, so every build (scalar, packet, any lane width, float or
- * double `real`) gives the same bits, and a pixel's numbers depend on nothing but its own samples and its
- * first-round neighbours.
+ * many pixels go on) and the picture once at the end. Everything here but the display (of the picture,
+ * and of a pixel's error: clbox_display_error2, lane-wise in `real` like the samples) is plain scalar code
+ * (no lanes) in float with contraction off, so every build (scalar, packet, any lane width) gives the same
+ * bits, and a pixel's numbers depend on nothing but its own samples and its first-round neighbours.
  *
  * Per pixel of the region's apron (index o = y * rw + x), kept across rounds: `acc` (CLBOX_SUMS sums:
- * colour, display luminance and its square, hit colour, hits, march steps), `blk` (the luminance sums of
- * its CLBOX_MAX_BLOCKS aligned blocks of samples), `err2` (its squared error after the last round),
+ * colour, linear luminance and its square, hit colour, hits, march steps), `blk` (the luminance sums of
+ * its CLBOX_MAX_BLOCKS aligned blocks of samples), `err2` (the squared error of the display of its mean
+ * after the last round: clbox_display_error2),
  * `spread2` (its share of the noisiest first-round neighbour's squared error), `taken` (samples). */
 #ifndef CLBOX_ROUNDS_H
 #define CLBOX_ROUNDS_H
@@ -23,6 +24,34 @@ CLBOX_FN float clbox_sample_err2(const float s1, const float s2, const int n) {
 #pragma OPENCL FP_CONTRACT OFF
     if (n < 2) return INFINITY;
     return fmax(s2 - s1 * s1 / (float)n, 0.0f) / (float)(n - 1) / (float)n;
+}
+
+/* The squared error of the display value of a pixel's mean (what a viewer sees and the RMSE against a
+ * reference measures) from its linear mean luminance and that mean's squared standard error: half the
+ * display's range over the mean +- one standard error (clbox_display_grey; below 0 it is cut at 0),
+ * squared; inf where the standard error is. The display is taken of the mean of linear colours, so the
+ * error is carried through it rather than estimated from per-sample display values, which overstate it
+ * where the display compresses (bright surface against dark sky). For n <= CLBOX_W pixels (float arrays
+ * mean, se2, out e2): both ends of every pixel's range in one display call where 2n lanes fit (the first
+ * round's work-items hold 8 pixels on 32 lanes), else two; every lane's value is its own, so how they are
+ * packed changes no bits. */
+CLBOX_FN void clbox_display_error2(const float *mean, const float *se2, const int n, int tone, real exposure,
+                                   real brightness, real contrast, real gamma, float *e2) {
+#pragma OPENCL FP_CONTRACT OFF
+    const int one = 2 * n <= CLBOX_W;  /* lanes [0, n): mean + se, [n, 2n): mean - se */
+    lane_t up = L(0), down = L(0);
+    for (int k = 0; k < CLBOX_W; k++) {
+        const int g = min(one ? k % n : k, n - 1), below = one && k >= n;
+        const float se = isfinite(se2[g]) ? sqrt(fmax(se2[g], 0.0f)) : 0.0f;
+        L_SETLANE(up, k, below ? fmax(mean[g] - se, 0.0f) : mean[g] + se);
+        L_SETLANE(down, k, fmax(mean[g] - se, 0.0f));
+    }
+    const lane_t hi = clbox_display_grey(up, tone, exposure, brightness, contrast, gamma);
+    const lane_t lo = one ? hi : clbox_display_grey(down, tone, exposure, brightness, contrast, gamma);
+    for (int g = 0; g < n; g++) {
+        const float e = ((float)L_LANE(hi, g) - (float)L_LANE(lo, one ? g + n : g)) * 0.5f;
+        e2[g] = isfinite(se2[g]) ? e * e : INFINITY;
+    }
 }
 
 /* One sample's values (CLBOX_SAMPLE_VALUES, as float) added to a pixel's running sums, and its luminance to
@@ -46,8 +75,8 @@ CLBOX_FN void clbox_nested_add(clbox_acc_t *sum, clbox_acc_t *fresh, const float
 /* After a round from j0 to j0 + count samples: a pixel's blocks B brought to this round's block size
  * (`block` samples: merge earlier blocks `merge` at a time, the first k0 of them, then this round's
  * `fresh` blocks up to k in all; block 0: the round does not tile the blocks, which are then unusable
- * for good), and its squared error: the spread of the block means over sqrt(k) where every block is
- * usable, else the samples' standard error (from its sums). */
+ * for good), and the squared error of its mean luminance: the spread of the block means over sqrt(k)
+ * where every block is usable, else the samples' standard error (from its sums). */
 CLBOX_FN float clbox_nested_error(__global float *B, const clbox_acc_t *fresh, const clbox_acc_t *sum, const int j0,
                                   const int count, const int block, const int merge, const int k0, const int k) {
 #pragma OPENCL FP_CONTRACT OFF
@@ -110,22 +139,31 @@ __kernel void clbox_nested_nearest(__global const int *restrict pixels, const in
     }
 }
 
-/* With one first sample (min_samples 1) a pixel has no spread of its own: its squared error after the
- * first round is the variance of the luminances in its 3x3 neighbourhood (edges repeated). */
-__kernel void clbox_nested_neighbour_spread(__global const clbox_acc_t *restrict acc, const int rw, const int rh,
-                                            __global float *restrict err2) {
+/* With one first sample (min_samples 1) a pixel has no spread of its own: the linear luminances of its 3x3
+ * neighbourhood (edges repeated) stand for its sample's, their mean and variance carried through the
+ * display (clbox_display_error2) give its squared error after the first round. CLBOX_W pixels a
+ * work-item (the display runs in lanes). */
+__kernel void clbox_nested_neighbour_spread(__global const real *restrict P, __global const clbox_acc_t *restrict acc,
+                                            const int rw, const int rh, __global float *restrict err2) {
 #pragma OPENCL FP_CONTRACT OFF
-    const int o = get_global_id(0);
-    if (o >= rw * rh) return;
-    const int x = o % rw, y = o / rw;
-    float s1 = 0, s2 = 0;
-    for (int dy = -1; dy <= 1; dy++)
-        for (int dx = -1; dx <= 1; dx++) {
-            const float v = acc[CLBOX_SUMS * (clamp(y + dy, 0, rh - 1) * rw + clamp(x + dx, 0, rw - 1)) + 3];
-            s1 += v;
-            s2 += v * v;
-        }
-    err2[o] = fmax(s2 - s1 * s1 / 9.0f, 0.0f) / 8.0f;
+    const int o0 = get_global_id(0) * CLBOX_W, n = min(rw * rh - o0, CLBOX_W);
+    if (n <= 0) return;
+    float mean[CLBOX_W], var[CLBOX_W], e2[CLBOX_W];
+    for (int k = 0; k < n; k++) {
+        const int o = o0 + k, x = o % rw, y = o / rw;
+        float s1 = 0, s2 = 0;
+        for (int dy = -1; dy <= 1; dy++)
+            for (int dx = -1; dx <= 1; dx++) {
+                const float v = acc[CLBOX_SUMS * (clamp(y + dy, 0, rh - 1) * rw + clamp(x + dx, 0, rw - 1)) + 3];
+                s1 += v;
+                s2 += v * v;
+            }
+        mean[k] = s1 / 9.0f;
+        var[k] = fmax(s2 - s1 * s1 / 9.0f, 0.0f) / 8.0f;
+    }
+    clbox_display_error2(mean, var, n, (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE], P[CLBOX_SL_BRIGHTNESS],
+                         P[CLBOX_SL_CONTRAST], P[CLBOX_SL_GAMMA], e2);
+    for (int k = 0; k < n; k++) err2[o0 + k] = e2[k];
 }
 
 /* The stop rule (clbox/engine/adaptive.py's docstring) for each listed pixel after a round that brought

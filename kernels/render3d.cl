@@ -123,7 +123,7 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
     CLBOX_PACKET_END
 }
 
-#define CLBOX_SAMPLE_VALUES 6  /* per sample: pre-tone-map colour (3), display luminance, hit (0 or 1), march steps */
+#define CLBOX_SAMPLE_VALUES 6  /* per sample: pre-tone-map colour (3), linear luminance, hit (0 or 1), march steps */
 #include "clbox_rounds.h"  /* adaptive rounds on the device: sums, stop rule, the next list, the picture */
 
 /* Adaptive sampling (render.noise > 0): samples [j0, j0 + count) of the nested pattern
@@ -137,10 +137,9 @@ __kernel void clbox_render3d(__global const real *restrict P, const int nt, cons
  * so any sample position of its pixels may take it), and the values depend on nothing but the pixel and
  * the sample: any packet shape, lane count, tile, region or farm task gives the same bits. The passes of
  * `passmask` but colour are written for each sample (index i * count + q) for clbox_nested_nearest to
- * choose from; with `write_samples`, each sample's colour, the display value of its luminance
- * (clbox_display_lum), hit and steps too (tests and scripts: clbox.engine.adaptive.nested_samples). With
- * motion blur (nt > 1) the host gives one slot (a work-item's lanes take the same sample, so they share
- * its time stratum's parameter set). */
+ * choose from; with `write_samples`, each sample's colour, linear luminance (clbox_lum), hit and steps too
+ * (tests and scripts: clbox.engine.adaptive.nested_samples). With motion blur (nt > 1) the host gives one
+ * slot (a work-item's lanes take the same sample, so they share its time stratum's parameter set). */
 __kernel void clbox_render3d_nested(__global const real *restrict P, const int nt, const int stride,
                                     const int x0, const int y0, const int tw, const int W, const int H,
                                     const int passmask, const int j0, const int count, const int slots,
@@ -234,7 +233,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                 clbox_shade_begun(&begun, r, &cam, &F, Pt, &s, &work);
             else
                 clbox_sample3d_lanes(&cam, aspect, fx[r], fy[r], uk[r], vk[r], live[r], start, &F, Pt, &s, &work);
-            const lane_t lum = clbox_display_lum(s.colour, tone, exposure, brightness, contrast, gamma);
+            const lane_t lum = clbox_lum(s.colour);
             for (int k = 0; k < CLBOX_W; k++) {
                 const int qk = q0 + r * S + slot[k];
                 if (item[k] >= npix || qk >= count) continue;
@@ -249,11 +248,17 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
             }
         }
     }
-    for (int g = 0; g < G && base + g < npix; g++) {
+    /* each pixel's error of its mean luminance, carried through the display (clbox_display_error2) */
+    float mean[CLBOX_W], se2[CLBOX_W], e2[CLBOX_W];
+    const int ng = min(G, npix - base);
+    for (int g = 0; g < ng; g++) {
         const int o = pixels[p0 + base + g];
         for (int c = 0; c < CLBOX_SUMS; c++) acc[CLBOX_SUMS * o + c] = sum[g][c];
-        err2[o] = clbox_nested_error(blk + CLBOX_MAX_BLOCKS * o, fresh[g], sum[g], j0, count, block, merge, k0, k1);
+        se2[g] = clbox_nested_error(blk + CLBOX_MAX_BLOCKS * o, fresh[g], sum[g], j0, count, block, merge, k0, k1);
+        mean[g] = sum[g][3] / (float)(j0 + count);
     }
+    clbox_display_error2(mean, se2, ng, tone, exposure, brightness, contrast, gamma, e2);
+    for (int g = 0; g < ng; g++) err2[pixels[p0 + base + g]] = e2[g];
 }
 
 /* The cones of adaptive renders: for each image tile (CLBOX_CONE_TW x CLBOX_CONE_TH pixels, ntx across from

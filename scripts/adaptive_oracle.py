@@ -4,7 +4,7 @@ Issue 24's Fig. 1a target (adaptive at the grid's RMSE in <= the grid's time) is
 where the time goes. For a scene at a size, against quality.py's converged reference:
 
 * every pixel's first 64 nested samples, traced once (clbox.engine.adaptive.nested_samples: colour,
-  luminance, hit, march steps), and the display error of the nested pattern at n = 1, 2, 4, ..., 64
+  linear luminance, hit, march steps), and the display error of the nested pattern at n = 1, 2, 4, ..., 64
   (min_samples = max_samples = n renders: a pixel stopped at n is exactly that image's pixel);
 * a **cost model measured here**: a sample costs a x its march steps + b if it hits (the shading), a and b
   by least squares over fixed-grid renders of --tiles image strips; so a pixel's n samples cost what their
@@ -12,9 +12,9 @@ where the time goes. For a scene at a size, against quality.py's converged refer
 * in that model, at the grid's RMSE, over the grid's cost:
   - **realised optimum**: each pixel's n chosen knowing its actual error at every n (argmin of
     lambda err^2 + cost): a bound no rule reaches (it knows each pixel's luck);
-  - **expected optimum**: the n chosen from each pixel's *expected* error at n (the spread of the means
-    of its 64 / n disjoint aligned blocks), scored by the actual errors: what a stop rule with a perfect
-    error estimate would pay;
+  - **expected optimum**: the n chosen from each pixel's *expected* error at n (the spread of the display
+    values of the means of its 64 / n disjoint aligned blocks), scored by the actual errors: what a stop
+    rule with a perfect error estimate would pay;
   - **the shipped rule** at each --noise level (its samples pass): its cost in the model and its measured
     time (medians of --repeats), both over the grid's; their difference is what the adaptive path spends
     beyond its samples.
@@ -38,6 +38,8 @@ from quality import display, reference, timed  # noqa: E402
 
 from clbox.engine import Renderer  # noqa: E402
 from clbox.engine.adaptive import nested_samples  # noqa: E402
+from clbox.engine.view import scene_look  # noqa: E402
+from clbox.output.view import reference_look  # noqa: E402
 from clbox.scene.loader import load_scene  # noqa: E402
 
 LEVELS = (1, 2, 4, 8, 16, 32, 64)
@@ -88,16 +90,18 @@ def at_target(choose_from: np.ndarray, actual: np.ndarray, costs: np.ndarray, ta
     return float(costs[k, cols].sum())
 
 
-def expected_errors(lum: np.ndarray, actual_mse: np.ndarray) -> np.ndarray:
-    """Each pixel's expected squared error at every level from its 64 samples' luminances (pixels x 64):
-    the variance of the means of its 64 / n disjoint aligned blocks of n (at 64 itself, half the 32's);
+def expected_errors(lum: np.ndarray, actual_mse: np.ndarray, look) -> np.ndarray:
+    """Each pixel's expected squared error at every level from its 64 samples' linear luminances (pixels x
+    64): the variance of the display values (``look``, of a grey) of the means of its 64 / n disjoint
+    aligned blocks of n (at 64 itself, half the 32's), the display being of the mean as the picture's is;
     scaled per level so their mean is the actual mean squared error at that level (``actual_mse``: the
     estimate is of the luminance, the error is of the display colour)."""
     out = []
     for n in LEVELS:
         m = min(n, SAMPLES // 2)
-        v = lum.reshape(len(lum), SAMPLES // m, m).mean(axis=2).var(axis=1, ddof=1) * (m / n)
-        out.append(v)
+        means = lum.reshape(len(lum), SAMPLES // m, m).mean(axis=2)
+        shown = reference_look(np.repeat(means[..., None], 3, axis=-1), look)[..., 0]
+        out.append(shown.var(axis=1, ddof=1) * (m / n))
     e = np.array(out)
     return e * (actual_mse / np.maximum(e.mean(axis=1), 1e-30))[:, None]
 
@@ -125,7 +129,8 @@ def main() -> int:
         errors = np.stack([np.mean((display(r.render(base.replace(**{
             "render.noise": 0.001, "render.min_samples": n, "render.max_samples": n}), passes=("RGBA",))) - ref) ** 2,
             axis=-1).ravel() for n in LEVELS])
-        expected = expected_errors(samples[..., 3].reshape(w * h, SAMPLES).astype(np.float64), errors.mean(axis=1))
+        expected = expected_errors(samples[..., 3].reshape(w * h, SAMPLES).astype(np.float64), errors.mean(axis=1),
+                                   scene_look(base))
         grids = {}
         for aa in (3, 4):
             t, f = warm_timed(r, base.replace(**{"render.aa": aa}), args.repeats)

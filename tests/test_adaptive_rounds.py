@@ -11,6 +11,7 @@ from _adaptive_reference import stop_counts
 
 from clbox.engine import Renderer
 from clbox.engine.adaptive import nested_samples, round_totals
+from clbox.engine.view import scene_look
 from clbox.scene.loader import load_scene
 
 PAPER = Path(__file__).resolve().parents[1] / "animations" / "paper"
@@ -32,7 +33,7 @@ def test_the_device_stops_where_the_float64_rule_does(renderer, name, lo, hi, no
         "render.width": 48, "render.height": 27, "render.noise": noise, "render.min_samples": lo,
         "render.max_samples": hi})
     got = renderer.render(s, passes=("RGBA", "samples")).passes["samples"].astype(int)
-    want = stop_counts(nested_samples(renderer, s, hi), lo, hi, noise)
+    want = stop_counts(nested_samples(renderer, s, hi), lo, hi, noise, scene_look(s))
     totals = round_totals(lo, hi)
     assert len(np.unique(want)) >= 3  # the case exercises several rounds
     same = got == want

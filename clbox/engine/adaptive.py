@@ -8,15 +8,21 @@ up to ``max_samples``. The nested grid (min_samples = max_samples: every pixel t
 the special case where no pixel stops, and a pixel stopped at n samples is exactly that grid's pixel at
 n: the device adds a pixel's samples to its running sums in sample order, however they came in rounds.
 
-The error of a pixel's mean (the display value of its samples' luminance, the scale a viewer sees) is
-estimated from its strata:
-its n samples fall in 4 aligned blocks (``block_size``), each a stratified estimate of its own, and the
-spread of the block means over sqrt(4) is the error of their mean (blocks of one scrambled net are
-negatively correlated, so this overstates it a little). A spread from a few blocks lets a noisy pixel
-whose blocks happened to agree stop early; so the error also takes NEIGHBOUR_SHARE of the largest
-first-round error in the pixel's 3x3 neighbourhood (a fractal's noise is local), carried to n samples at
-the rate a stratified pattern converges on an edge, n^-3/4 (``EDGE_RATE``). With one first sample
-(min_samples = 1) the 3x3 neighbourhood's spread serves as the pixel's own.
+The error of a pixel is the error of the display value of its mean (what a viewer sees, and what the
+RMSE against a reference measures). The mean is taken of linear colours, so the rule estimates the error
+of the mean linear luminance and carries it through the display: half the display's range over the mean
++- one standard error (kernels/clbox_rounds.h, clbox_display_error2). The linear error is estimated from
+its strata: its n samples fall in 4 aligned blocks (``block_size``), each a stratified estimate of its
+own, and the spread of the block means over sqrt(4) is the error of their mean (blocks of one scrambled
+net are negatively correlated, so this overstates it a little). (The rule before took the spread of each
+sample's display value, which overstates the error where the display compresses, a bright surface
+against dark sky: an offline replay on Fig. 1a's traced samples at 640x360 priced it at 0.985 of 3x3's
+cost at its RMSE and 0.926 of 4x4's; this rule 0.950 and 0.884; Fig. 3d and 5a 0.01-0.02 better.) A spread
+from a few blocks lets a noisy pixel whose blocks happened to agree stop early; so the error also takes
+NEIGHBOUR_SHARE of the largest first-round error in the pixel's 3x3 neighbourhood (a fractal's noise is
+local), carried to n samples at the rate a stratified pattern converges on an edge, n^-3/4
+(``EDGE_RATE``). With one first sample (min_samples = 1) the linear luminances of the 3x3 neighbourhood
+stand for the pixel's own.
 
 The stop rule spends samples where they remove the most squared error per unit of time, the split that
 minimises the frame's error for the time it takes: doubling a pixel's n samples removes about err^2 of
@@ -61,8 +67,8 @@ from ..output.colour import srgb_decode
 from .frame import PASS_CHANNELS, Frame
 
 SAMPLES_PASS = "samples"  # samples taken per pixel (EXR)
-SUMS = 10  # per pixel: colour sum (3), luminance sum, its squares, hit colour sum (3), hits, march steps
-SAMPLE_VALUES = 6  # per sample, from the kernel: colour (3), display luminance, hit, steps (CLBOX_SAMPLE_VALUES)
+SUMS = 10  # per pixel: colour sum (3), linear luminance sum, its squares, hit colour sum (3), hits, march steps
+SAMPLE_VALUES = 6  # per sample, from the kernel: colour (3), linear luminance, hit, steps (CLBOX_SAMPLE_VALUES)
 # the data passes the kernel writes for each sample, in its argument order
 _DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")
 
@@ -206,7 +212,7 @@ def render_adaptive(renderer, scene, ep, built, wanted: tuple[str, ...], mask: i
                         *(best.get(p, dummy) for p in _DATA))
             launches += 1
         if rounds == 1 and lo == 1:  # one sample has no spread of its own: its 3x3 neighbourhood's serves
-            rt.kernel(built, "clbox_nested_neighbour_spread")(queue, (-(-npx // 64) * 64,), (64,), acc_buf,
+            rt.kernel(built, "clbox_nested_neighbour_spread")(queue, (-(-npx // cfg.lanes),), None, p_buf, acc_buf,
                                                               np.int32(rw), np.int32(rh), err_buf)
         carry = (lo / total) ** EDGE_RATE
         decide(queue, (-(-listed // 64) * 64,), (64,), cur, np.int32(listed), np.int32(total),
@@ -326,8 +332,8 @@ def nested_points(renderer, scene, pixels: np.ndarray, count: int, nt: int = 1) 
 
 def nested_samples(renderer, scene, count: int) -> np.ndarray:
     """Samples 0 .. count - 1 of every pixel of ``scene`` as the adaptive kernel traces them, (height,
-    width, count, SAMPLE_VALUES) float32: pre-tone-map colour (3), the display value of its luminance (what
-    the stop rule reads), hit, march steps. For tests (a float64 replay of the stop rule) and for
+    width, count, SAMPLE_VALUES) float32: pre-tone-map colour (3), its linear luminance (what the stop
+    rule averages), hit, march steps. For tests (a float64 replay of the stop rule) and for
     scripts/adaptive_oracle.py (the error and cost of every count without rendering each)."""
     import pyopencl as cl
 
