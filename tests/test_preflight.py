@@ -35,6 +35,39 @@ def test_layout_constants_match_the_code_they_describe():
     assert pf.ALL_PASSES[2] == PASSES_2D and pf.ALL_PASSES[3] == PASSES_3D
 
 
+def test_adaptive_constants_match_the_rounds_buffers():
+    from clbox.engine import adaptive
+
+    assert pf.ADAPTIVE_SUMS == adaptive.SUMS and pf.ADAPTIVE_CHUNK == adaptive.CHUNK_SAMPLES
+    assert pf.ADAPTIVE_WORDS == adaptive.SUMS + adaptive.MAX_BLOCKS + 4 + 2  # err, spread, keep, taken; 2 lists
+    assert pf.ADAPTIVE_DATA == adaptive._DATA
+
+
+def test_adaptive_sampling_state_is_in_the_estimate():
+    W, H = 2560, 1440
+    grid = pf.render_memory(W, H, 3, None, "exr")
+    exr = pf.render_memory(W, H, 3, None, "exr", adaptive=True)
+    assert grid.adaptive == 0 and exr.passes == grid.passes + ("samples",)  # an adaptive EXR has its samples pass
+    data = 1 + 3 + 1 + 4 + 1 + 3 + 3  # Z N steps trap distance P albedo, on the device; trap's 4 on the host
+    words = 24 + 1 + 6 + 10  # the rounds' words, counts, the display twice, the host's sums (beauty)
+    assert exr.adaptive == ((W + 2) * (H + 2) * (words + data + 4) + (1 << 20) * data) * 4
+    # released before the writer starts, and no grid tiles: the peak holds the larger
+    assert exr.tiles == 0 and exr.peak == exr.engine + max(exr.writer, exr.adaptive)
+    assert "adaptive sampling's state" in exr.describe() and "adaptive" not in grid.describe()
+    png = pf.render_memory(W, H, 3, None, "png", adaptive=True)  # the picture: no data passes, no sums copy
+    assert png.adaptive == (W + 2) * (H + 2) * (24 + 1 + 6) * 4
+    assert pf.render_memory(W, H, 2, None, "exr", adaptive=True).adaptive == 0  # 2D has no adaptive sampling
+    strip = pf.streamed_memory(W, H, 3, None, "exr", adaptive=True)  # a streamed still: a strip's state
+    assert strip.adaptive == pf.adaptive_bytes(W, strip.rows, strip.passes) < exr.adaptive
+    # a frame the grid renders in 6 GiB that adaptive sampling's state does not leave room for
+    big = pf.render_memory(8000, 6000, 3, None, "exr", adaptive=True)
+    pf.check_memory(pf.render_memory(8000, 6000, 3, None, "exr"), available=big.required - 1, what="grid.exr")
+    with pytest.raises(NotEnoughMemory, match="adaptive sampling's state") as info:
+        pf.check_memory(big, available=big.required - 1, what="adaptive.exr")
+    w, h = map(int, str(info.value).split("--size ")[1].split()[0].split("x"))  # the size it names fits adaptively
+    pf.check_memory(pf.render_memory(w, h, 3, None, "exr", adaptive=True), available=big.required - 1, what="x")
+
+
 @pytest.mark.parametrize("fmt", ["exr", "png", "tif", "jpg"])
 def test_estimate_grows_linearly_with_pixels(fmt):
     # beyond one tile and one strip, every term is linear in the pixel count
@@ -71,6 +104,22 @@ def test_huge_exr_is_refused_with_the_numbers(monkeypatch):
     w, h = map(int, size.split("x"))
     pf.check_memory(pf.render_memory(w, h, 3, None, "exr"), available=6 * GiB, what="x")
     assert w > 1000 and w == h
+
+
+def test_a_still_with_noise_counts_adaptive_sampling(monkeypatch):
+    # the still job passes the scene's render.noise on to the estimate it checks
+    from clbox.jobs import still
+    from clbox.scene.loader import load_scene
+
+    seen = []
+    monkeypatch.setattr(pf, "check_memory", lambda estimate, **kw: seen.append(estimate))
+    scene = load_scene(ROOT / "animations" / "paper" / "fig3d.toml").replace(
+        **{"render.width": 4000, "render.height": 3000})
+    assert still._memory_plan(scene, "exr", None, False, None, "x.exr") is None
+    assert still._memory_plan(scene.replace(**{"render.noise": 0.05}), "exr", None, False, None, "x.exr") is None
+    grid, adaptive = seen
+    assert grid.adaptive == 0 and "samples" not in grid.passes
+    assert adaptive.adaptive == pf.adaptive_bytes(4000, 3000, adaptive.passes) and "samples" in adaptive.passes
 
 
 def test_8k_png_fits_in_24_gib(monkeypatch):

@@ -18,6 +18,9 @@ pixel, tracemalloc); the encoded file lives in a memfd until copied out (counted
 size: it is memory, though RSS does not show it); OpenImageIO converts in chunks (64 MiB allowed).
 Tiled stills (``--tiles``, local or on a farm) stitch every tile into full-frame passes in this
 process while the tiles' own arrays are still held: the passes twice, so tiles raise the peak here.
+Adaptive sampling (render.noise > 0) holds its rounds' state for the frame or strip it renders
+(:func:`adaptive_bytes`: 124 bytes a pixel for the picture alone, 244 and 64 MiB for an EXR of every pass),
+released before the writer starts.
 
 Calibration (fig3c, PoCL on a 2-core Xeon, ru_maxrss of the child from ``os.wait4``;
 ``python -m clbox.jobs.preflight`` reruns the first three; the baseline is Python + OpenCL + a 16x16 render):
@@ -47,7 +50,8 @@ from ..errors import ClboxError
 
 __all__ = [
     "NotEnoughMemory", "NotEnoughSpace", "MemoryEstimate", "SpaceReport", "available_memory", "check_memory",
-    "check_space", "frame_bytes", "free_space", "human", "memory_limits", "render_memory", "video_bytes",
+    "adaptive_bytes", "check_space", "frame_bytes", "free_space", "human", "memory_limits", "render_memory",
+    "video_bytes",
 ]
 
 MiB, GiB = 1 << 20, 1 << 30
@@ -63,6 +67,19 @@ STRIP_PIXELS = 1 << 20  # output.images._STRIP_PIXELS
 STRIP_BYTES = 84  # float64 temporaries per strip pixel of _encode_integer (tracemalloc peak)
 JPEG_BYTES = 116  # to_display per pixel, its uint8 result included (tracemalloc, 0.15-14.7 Mpx)
 OIIO_ALLOWANCE = 64 * MiB  # OIIO's conversion chunk and allocator slack (measured 26-55 MiB)
+# Adaptive sampling (engine.adaptive) holds its rounds' state for the whole region it renders (a still's
+# frame, a streamed still's strip), on the device (host memory with PoCL): per pixel ADAPTIVE_WORDS float or
+# int words (SUMS running sums, MAX_BLOCKS block sums, the error, spread, keep and taken words, two lists);
+# the display of the mean (on the device and its host copy, 3 floats each) where RGBA is asked; the host's
+# copy of the sums (SUMS floats) for beauty or background; the nearest sample's data passes (on the device,
+# and one pass at a time on the host); and one launch's samples of those passes (ADAPTIVE_CHUNK samples).
+# It is released before the frame is written and uses no grid tiles: the peak holds the larger of it and
+# the writer's. Measured (fig3c 2560x1440, ``--noise 0.05 --samples 4`` against ``render.aa=1``, ru_maxrss):
+# EXR 1243 MiB over the baseline, estimate 1317 MiB (1.06x; the grid's render 907 MiB); PNG 462 MiB, estimate
+# 493 MiB (1.07x; the grid's 88 MiB).
+ADAPTIVE_SUMS, ADAPTIVE_WORDS = 10, 10 + 8 + 4 + 2  # engine.adaptive.SUMS, + MAX_BLOCKS + 4 words + 2 lists
+ADAPTIVE_CHUNK = 1 << 20  # engine.adaptive.CHUNK_SAMPLES
+ADAPTIVE_DATA = ("Z", "N", "steps", "trap", "distance", "P", "albedo")  # engine.adaptive._DATA
 # required = peak x 1.1 + 384 MiB: the slack covers the OpenCL runtime when the check runs before the
 # Renderer exists (measured: +103 MiB RSS, +314 MiB VmSize, which RLIMIT_AS counts, on 2 cores).
 MEMORY_FACTOR, MEMORY_SLACK = 1.1, 384 * MiB
@@ -203,10 +220,12 @@ class MemoryEstimate:
     finish: int = 0  # what the finishing steps hold (engine.finish; streamed: their aprons, engine.finish_stream)
     inputs: tuple[str, ...] = ()  # passes rendered beside ``passes`` for the finishing steps
     finish_rule: tuple[float, int] = (0.0, 0)  # ``finish`` as bytes a pixel and fixed bytes, for other sizes
+    adaptive: int = 0  # adaptive sampling's state (adaptive_bytes; 0: the fixed grid)
 
     @property
     def peak(self) -> int:
-        return self.engine + self.tiles + self.writer + self.finish
+        # adaptive sampling's state is gone (its buffers released) before the writer starts; it has no tiles
+        return self.engine + self.finish + max(self.tiles + self.writer, self.adaptive)
 
     @property
     def required(self) -> int:
@@ -220,16 +239,34 @@ class MemoryEstimate:
 
     def parts(self) -> str:
         apron = f", the finishing's aprons {human(self.finish)}" if self.finish else ""
-        return f"passes {human(self.engine)}, tile buffers {human(self.tiles)}, writer {human(self.writer)}{apron}"
+        rounds = f", adaptive sampling's state {human(self.adaptive)}" if self.adaptive else ""
+        return (f"passes {human(self.engine)}, tile buffers {human(self.tiles)}, writer {human(self.writer)}"
+                f"{apron}{rounds}")
 
     def describe(self) -> str:
         return (f"{self.label} ({', '.join(self.passes)}): {self.parts()} (file up to {human(self.file)}); "
                 f"peak about {human(self.peak)}, {human(self.required)} with the margin")
 
 
+def adaptive_bytes(width: int, height: int, rendered: tuple[str, ...]) -> int:
+    """What adaptive sampling holds while it renders a ``width`` x ``height`` region with the passes
+    ``rendered`` (the constants above; the region grows by a one-pixel apron on every side)."""
+    data = [p for p in ADAPTIVE_DATA if p in rendered]
+    if data and "distance" not in data:  # the nearest hit is chosen by ray distance
+        data.append("distance")
+    words = ADAPTIVE_WORDS + 1  # + the host's sample counts
+    if "RGBA" in rendered:
+        words += 2 * 3
+    if "beauty" in rendered or "background" in rendered:
+        words += ADAPTIVE_SUMS
+    channels = sum(PASS_CHANNELS[p] for p in data)
+    largest = max((PASS_CHANNELS[p] for p in data), default=0)
+    return ((width + 2) * (height + 2) * (words + channels + largest) + ADAPTIVE_CHUNK * channels) * 4
+
+
 def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | None = None, fmt: str = "exr",
                   bits: int | None = None, tiled: bool = False, *, in_flight: int = 1, inputs: tuple[str, ...] = (),
-                  finish: tuple[float, int] = (0.0, 0)) -> MemoryEstimate:
+                  finish: tuple[float, int] = (0.0, 0), adaptive: bool = False) -> MemoryEstimate:
     """The memory one render and write of a ``width`` x ``height`` frame needs (module docstring).
 
     ``fmt``: exr, png, tif(f), jp(e)g, with or without a dot; ``passes`` None: what a still renders
@@ -237,18 +274,22 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     still; ``in_flight``: frames whose passes are held at once (a sequence on the serial executor
     writes one frame while rendering the next: 2); ``inputs``: passes the engine renders beside them for
     the finishing steps (``engine.finish.with_inputs``), ``finish``: what those steps hold, as (bytes a
-    pixel, fixed bytes) (``engine.finish.held_bytes``)."""
+    pixel, fixed bytes) (``engine.finish.held_bytes``); ``adaptive``: a 3D/4D scene with render.noise > 0
+    (its state for the whole frame, tiled or not: a bound, since tiles hold only theirs; an EXR also takes
+    the samples pass)."""
     family = _FORMATS.get(fmt.lower().lstrip("."))
     if family is None:
         raise ValueError(f"unknown image format {fmt!r}; one of {', '.join(_FORMATS)}")
     fmt = family
     bits = bits or _DEFAULT_BITS[fmt]
-    passes = tuple(dict.fromkeys(passes if passes is not None else ALL_PASSES[dim] if fmt == "exr" else ("RGBA",)))
+    adaptive = adaptive and dim >= 3
+    every = ALL_PASSES[dim] + (("samples",) if adaptive else ())
+    passes = tuple(dict.fromkeys(passes if passes is not None else every if fmt == "exr" else ("RGBA",)))
     width, height = int(width), int(height)
     px, ch = width * height, sum(PASS_CHANNELS.get(p, 1) for p in passes)  # "samples" (adaptive EXR): 1
     rendered = sum(PASS_CHANNELS.get(p, 1) for p in dict.fromkeys(passes + tuple(inputs)))
     engine = px * rendered * 4 * (in_flight + (1 if tiled else 0))
-    tiles = 2 * min(TILE[0], width) * min(TILE[1], height) * rendered * 4
+    tiles = 0 if adaptive else 2 * min(TILE[0], width) * min(TILE[1], height) * rendered * 4
     if fmt == "exr":  # one float32 array of every channel; the file: RGBA half (or float) + float data
         pixels, file = px * ch * 4, px * (4 * bits // 8 + (ch - 4) * 4)
     elif fmt == "jpeg":
@@ -256,9 +297,10 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     else:  # the integer image + one row strip's float64 temporaries
         strip = min(height, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels, file = px * 4 * bits // 8 + strip * STRIP_BYTES, px * 4 * bits // 8
+    rounds = adaptive_bytes(width, height, tuple(dict.fromkeys(passes + tuple(inputs)))) if adaptive else 0
     return MemoryEstimate(width, height, dim, fmt, bits, passes, tiled, in_flight, engine, tiles,
                           pixels + file + OIIO_ALLOWANCE, file, finish=int(finish[0] * px + finish[1]),
-                          inputs=tuple(inputs), finish_rule=finish)
+                          inputs=tuple(inputs), finish_rule=finish, adaptive=rounds)
 
 
 STREAM_STRIP_BYTES = 256 * MiB  # a streamed still's passes a strip: launches stay long, memory stays small
@@ -266,12 +308,13 @@ STREAM_STRIP_BYTES = 256 * MiB  # a streamed still's passes a strip: launches st
 
 def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | None = None, fmt: str = "exr",
                     bits: int | None = None, rows: int | None = None, finish: int = 0,
-                    inputs: tuple[str, ...] = ()) -> MemoryEstimate:
+                    inputs: tuple[str, ...] = (), adaptive: bool = False) -> MemoryEstimate:
     """The memory of a still rendered and written in strips of ``rows`` rows (default: as many as
     STREAM_STRIP_BYTES of passes hold): a strip's passes (and ``inputs``, what its finishing reads), its tile
     buffers, the writer's strip (the file goes to disk as it is encoded), and ``finish``, the rows its
-    finishing steps hold. EXR, PNG and TIFF stream; JPEG does not (render_memory)."""
-    whole = render_memory(width, height, dim, passes, fmt, bits)
+    finishing steps hold; ``adaptive``: adaptive sampling's state for a strip. EXR, PNG and TIFF stream;
+    JPEG does not (render_memory)."""
+    whole = render_memory(width, height, dim, passes, fmt, bits, adaptive=adaptive)
     if whole.fmt == "jpeg":
         raise ValueError("a JPEG is not written in strips")
     width, height = int(width), int(height)
@@ -281,14 +324,15 @@ def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] |
     rows = max(1, min(int(rows), height))
     px = width * rows
     engine = px * ch * 4
-    tiles = 2 * min(TILE[0], width) * min(TILE[1], rows) * ch * 4
+    tiles = 0 if whole.adaptive else 2 * min(TILE[0], width) * min(TILE[1], rows) * ch * 4
     if whole.fmt == "exr":
         pixels = px * ch * 4
     else:
         strip = min(rows, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels = px * 4 * whole.bits // 8 + strip * STRIP_BYTES
+    rounds = adaptive_bytes(width, rows, tuple(dict.fromkeys(whole.passes + tuple(inputs)))) if whole.adaptive else 0
     return MemoryEstimate(width, height, dim, whole.fmt, whole.bits, whole.passes, False, 1, engine, tiles,
-                          pixels + OIIO_ALLOWANCE, 0, rows, int(finish))
+                          pixels + OIIO_ALLOWANCE, 0, rows, int(finish), adaptive=rounds)
 
 
 def _read(path) -> str | None:
@@ -357,7 +401,7 @@ def _largest_fitting(e: MemoryEstimate, available: int) -> tuple[int, int] | Non
 
     def fits(s):
         other = render_memory(*at(s), e.dim, e.passes, e.fmt, e.bits, e.tiled, in_flight=e.in_flight,
-                              inputs=e.inputs, finish=e.finish_rule)
+                              inputs=e.inputs, finish=e.finish_rule, adaptive=e.adaptive > 0)
         return other.required <= available
 
     lo, hi = 0.0, 1.0
@@ -383,18 +427,18 @@ def check_memory(estimate: MemoryEstimate, *, available: int | None = None, what
     else:
         advice = [f"Render a smaller size (about --size {size[0]}x{size[1]} fits)"]
     if (e.fmt == "exr" and len(e.passes) > 1) or e.fmt == "jpeg":
-        png = render_memory(e.width, e.height, e.dim, ("RGBA",), "png", 8, e.tiled)
+        png = render_memory(e.width, e.height, e.dim, ("RGBA",), "png", 8, e.tiled, adaptive=e.adaptive > 0)
         why = "they hold only the beauty" if e.fmt == "exr" else "they convert in strips, JPEG the whole frame"
         verdict = "fits" if png.required <= available else "still too much"
         advice.append(f"write a PNG or TIFF instead ({why}; a PNG needs {human(png.peak)}, {verdict})")
     if size is not None:
         advice.append("or free memory / raise the limit")
     if e.tiled:
-        untiled = render_memory(e.width, e.height, e.dim, e.passes, e.fmt, e.bits, False)
+        untiled = render_memory(e.width, e.height, e.dim, e.passes, e.fmt, e.bits, False, adaptive=e.adaptive > 0)
         tiles = (f"Drop --tiles: this process stitches the tiles into full-frame passes while still holding the "
                  f"tiles, with a farm too, so it holds the passes twice (untiled: {human(untiled.peak)}).")
     else:
-        tiled = render_memory(e.width, e.height, e.dim, e.passes, e.fmt, e.bits, True)
+        tiled = render_memory(e.width, e.height, e.dim, e.passes, e.fmt, e.bits, True, adaptive=e.adaptive > 0)
         tiles = (f"--tiles does not help, even with a farm: this process stitches the tiles into full-frame passes "
                  f"before writing, which raises its peak to {human(tiled.peak)}.")
     raise NotEnoughMemory(

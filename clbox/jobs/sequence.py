@@ -122,7 +122,7 @@ def check_job_fits(job: Job, todo: list[FrameTask], *, video: bool = False, forc
     scene = todo[0].scene
     w, h, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     suffix = todo[0].path.suffix.lower()
-    mem = render_memory(w, h, dim, todo[0].passes, suffix, None, in_flight=2)
+    mem = render_memory(w, h, dim, todo[0].passes, suffix, None, in_flight=2, adaptive=scene.render.noise > 0)
     check_memory(mem, what=str(job.folder / Path(job.pattern).name))
     movie = video_bytes(len(job.tasks), w, h) if video else 0
     shown = f"{w}x{h} {suffix.lstrip('.').upper()}"

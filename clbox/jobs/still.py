@@ -207,7 +207,8 @@ def _memory_plan(scene, fmt: str, bits, tiled: bool, stream_rows: int | None, wh
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     if stream_rows is None:
         _, inputs = _finish_inputs(scene, fmt, bits, passes)
-        whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled, inputs=inputs, finish=held_bytes(scene))
+        whole = render_memory(W, H, dim, passes, fmt, bits, tiled=tiled, inputs=inputs, finish=held_bytes(scene),
+                              adaptive=scene.render.noise > 0)
         try:
             check_memory(whole, what=what)
             return None
@@ -235,11 +236,12 @@ def _streamed_plan(scene, fmt: str, bits, passes, rows: int | None, what: str, w
 
     W, H, dim = int(scene.render.width), int(scene.render.height), int(scene.fractal.dim)
     names, inputs = _finish_inputs(scene, fmt, bits, passes)
-    strip = streamed_memory(W, H, dim, passes, fmt, bits, rows, 0, inputs).rows
+    adaptive = scene.render.noise > 0
+    strip = streamed_memory(W, H, dim, passes, fmt, bits, rows, 0, inputs, adaptive).rows
 
     def estimate(scn):
         held = _finish_bytes(scn, names, inputs, strip) if inputs else 0
-        return streamed_memory(W, H, dim, passes, fmt, bits, strip, held, inputs)
+        return streamed_memory(W, H, dim, passes, fmt, bits, strip, held, inputs, adaptive)
 
     plan = estimate(scene)
     try:
@@ -247,7 +249,7 @@ def _streamed_plan(scene, fmt: str, bits, passes, rows: int | None, what: str, w
     except NotEnoughMemory:
         if not plan.finish:
             raise
-        bare = streamed_memory(W, H, dim, passes, fmt, bits, rows)
+        bare = streamed_memory(W, H, dim, passes, fmt, bits, rows, adaptive=adaptive)
         check_memory(bare, what=what)  # too big even without the aprons: that refusal
         steps = [k for k, on in (("render.denoise", scene.render.denoise), ("shading.bloom", scene.shading.bloom > 0))
                  if on]
