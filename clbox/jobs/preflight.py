@@ -287,7 +287,8 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     passes = tuple(dict.fromkeys(passes if passes is not None else every if fmt == "exr" else ("RGBA",)))
     width, height = int(width), int(height)
     px, ch = width * height, sum(PASS_CHANNELS.get(p, 1) for p in passes)  # "samples" (adaptive EXR): 1
-    rendered = sum(PASS_CHANNELS.get(p, 1) for p in dict.fromkeys(passes + tuple(inputs)))
+    names = tuple(dict.fromkeys(passes + tuple(inputs)))  # what the engine renders
+    rendered = sum(PASS_CHANNELS.get(p, 1) for p in names)
     engine = px * rendered * 4 * (in_flight + (1 if tiled else 0))
     tiles = 0 if adaptive else 2 * min(TILE[0], width) * min(TILE[1], height) * rendered * 4
     if fmt == "exr":  # one float32 array of every channel; the file: RGBA half (or float) + float data
@@ -297,7 +298,7 @@ def render_memory(width: int, height: int, dim: int, passes: tuple[str, ...] | N
     else:  # the integer image + one row strip's float64 temporaries
         strip = min(height, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels, file = px * 4 * bits // 8 + strip * STRIP_BYTES, px * 4 * bits // 8
-    rounds = adaptive_bytes(width, height, tuple(dict.fromkeys(passes + tuple(inputs)))) if adaptive else 0
+    rounds = adaptive_bytes(width, height, names) if adaptive else 0
     return MemoryEstimate(width, height, dim, fmt, bits, passes, tiled, in_flight, engine, tiles,
                           pixels + file + OIIO_ALLOWANCE, file, finish=int(finish[0] * px + finish[1]),
                           inputs=tuple(inputs), finish_rule=finish, adaptive=rounds)
@@ -318,7 +319,8 @@ def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] |
     if whole.fmt == "jpeg":
         raise ValueError("a JPEG is not written in strips")
     width, height = int(width), int(height)
-    ch = sum(PASS_CHANNELS.get(p, 1) for p in dict.fromkeys(whole.passes + tuple(inputs)))
+    names = tuple(dict.fromkeys(whole.passes + tuple(inputs)))
+    ch = sum(PASS_CHANNELS.get(p, 1) for p in names)
     if rows is None:
         rows = STREAM_STRIP_BYTES // max(1, width * ch * 4)
     rows = max(1, min(int(rows), height))
@@ -330,7 +332,7 @@ def streamed_memory(width: int, height: int, dim: int, passes: tuple[str, ...] |
     else:
         strip = min(rows, max(1, STRIP_PIXELS // max(width, 1))) * width
         pixels = px * 4 * whole.bits // 8 + strip * STRIP_BYTES
-    rounds = adaptive_bytes(width, rows, tuple(dict.fromkeys(whole.passes + tuple(inputs)))) if whole.adaptive else 0
+    rounds = adaptive_bytes(width, rows, names) if whole.adaptive else 0
     return MemoryEstimate(width, height, dim, whole.fmt, whole.bits, whole.passes, False, 1, engine, tiles,
                           pixels + OIIO_ALLOWANCE, 0, rows, int(finish), adaptive=rounds)
 
