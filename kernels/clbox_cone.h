@@ -60,12 +60,15 @@ static int clbox_cone_geometry(const clbox_cam_t *cam, real aspect, const clbox_
     real ro[CLBOX_CONE_N][3], rd[CLBOX_CONE_N][3];
     int ok[CLBOX_CONE_N];
     for (int c0 = 0; c0 < CLBOX_CONE_N; c0 += CLBOX_W) {
-        lane_t qx = L(0), qy = L(0);
+        real a_qx[CLBOX_W], a_qy[CLBOX_W];
         for (int l = 0; l < CLBOX_W; l++) {
             const int k = min(c0 + l, CLBOX_CONE_N - 1);
-            L_SETLANE(qx, l, tx + (real)(k % CLBOX_CONE_TW));
-            L_SETLANE(qy, l, ty + (real)(k / CLBOX_CONE_TW));
+            a_qx[l] = tx + (real)(k % CLBOX_CONE_TW);
+            a_qy[l] = ty + (real)(k / CLBOX_CONE_TW);
         }
+        lane_t qx, qy;
+        L_LOAD(qx, a_qx);
+        L_LOAD(qy, a_qy);
         const mask_t in_image = (qx < (real)px->W) & (qy < (real)px->H);
         const lane_t ru = cam->aperture > (real)0 ? clbox_lane_hash(qx, qy, 1u) : L(0);
         const lane_t rv = cam->aperture > (real)0 ? clbox_lane_hash(qx, qy, 2u) : L(0);
@@ -134,8 +137,10 @@ static real clbox_cone_reach(const real *o, const real *a, real rho0, real chord
         real nr = reach, wl = -1;
         int gap = 0;
         for (int c0 = 0; c0 < m && !gap; c0 += CLBOX_W) {
-            lane_t tj = L(0);
-            for (int l = 0; l < CLBOX_W; l++) L_SETLANE(tj, l, reach + (real)(c0 + l) * h);
+            real a_tj[CLBOX_W];
+            for (int l = 0; l < CLBOX_W; l++) a_tj[l] = reach + (real)(c0 + l) * h;
+            lane_t tj;
+            L_LOAD(tj, a_tj);
             clbox_trap_t scratch = clbox_trap_start();
             clbox_work_t cw;
             cw.fold = cw.de = cw.steps = L(0);

@@ -39,13 +39,16 @@ CLBOX_FN void clbox_display_error2(const float *mean, const float *se2, const in
                                    real brightness, real contrast, real gamma, float *e2) {
 #pragma OPENCL FP_CONTRACT OFF
     const int one = 2 * n <= CLBOX_W;  /* lanes [0, n): mean + se, [n, 2n): mean - se */
-    lane_t up = L(0), down = L(0);
+    real a_up[CLBOX_W], a_down[CLBOX_W];
     for (int k = 0; k < CLBOX_W; k++) {
         const int g = min(one ? k % n : k, n - 1), below = one && k >= n;
         const float se = isfinite(se2[g]) ? sqrt(fmax(se2[g], 0.0f)) : 0.0f;
-        L_SETLANE(up, k, below ? fmax(mean[g] - se, 0.0f) : mean[g] + se);
-        L_SETLANE(down, k, fmax(mean[g] - se, 0.0f));
+        a_up[k] = below ? fmax(mean[g] - se, 0.0f) : mean[g] + se;
+        a_down[k] = fmax(mean[g] - se, 0.0f);
     }
+    lane_t up, down;
+    L_LOAD(up, a_up);
+    L_LOAD(down, a_down);
     const lane_t hi = clbox_display_grey(up, tone, exposure, brightness, contrast, gamma);
     const lane_t lo = one ? hi : clbox_display_grey(down, tone, exposure, brightness, contrast, gamma);
     for (int g = 0; g < n; g++) {
@@ -82,17 +85,19 @@ CLBOX_FN float clbox_nested_error(__global float *B, const clbox_acc_t *fresh, c
 #pragma OPENCL FP_CONTRACT OFF
     float e2 = NAN;
     if (block > 0) {
-        if (j0 > 0 && merge > 1)
-            for (int m = 0; m < k0; m++) {
-                float s = 0;
-                for (int t = 0; t < merge; t++) s += B[m * merge + t];
-                B[m] = s;
-            }
-        for (int c = k0; c < k; c++) B[c] = fresh[c - k0];
+        float b[CLBOX_MAX_BLOCKS];  /* the blocks as written (summed from here, not read back from B) */
+        for (int m = 0; m < k0; m++) {
+            float s = B[m * merge];
+            if (j0 > 0 && merge > 1)
+                for (int t = 1; t < merge; t++) s += B[m * merge + t];
+            b[m] = s;
+        }
+        for (int c = k0; c < k; c++) b[c] = fresh[c - k0];
+        for (int c = 0; c < k; c++) B[c] = b[c];
         float s1 = 0, s2 = 0;
         for (int c = 0; c < k; c++) {
-            s1 += B[c];
-            s2 += B[c] * B[c];
+            s1 += b[c];
+            s2 += b[c] * b[c];
         }
         s1 /= (float)block;
         s2 /= (float)block * (float)block;
@@ -219,14 +224,18 @@ __kernel void clbox_nested_display(__global const real *restrict P, __global con
                                    const int iy0, const int iw, const int ih, __global float *restrict out) {
     const int i0 = get_global_id(0) * CLBOX_W, n = iw * ih;
     if (i0 >= n) return;
-    lane_t x = L(0), y = L(0), z = L(0);
+    real a_x[CLBOX_W], a_y[CLBOX_W], a_z[CLBOX_W];
     for (int k = 0; k < CLBOX_W; k++) {
         const int i = min(i0 + k, n - 1), o = (i / iw + iy0) * rw + i % iw + ix0;
         const float per = (float)max(taken[o], 1);
-        L_SETLANE(x, k, acc[CLBOX_SUMS * o] / per);
-        L_SETLANE(y, k, acc[CLBOX_SUMS * o + 1] / per);
-        L_SETLANE(z, k, acc[CLBOX_SUMS * o + 2] / per);
+        a_x[k] = acc[CLBOX_SUMS * o] / per;
+        a_y[k] = acc[CLBOX_SUMS * o + 1] / per;
+        a_z[k] = acc[CLBOX_SUMS * o + 2] / per;
     }
+    lane_t x, y, z;
+    L_LOAD(x, a_x);
+    L_LOAD(y, a_y);
+    L_LOAD(z, a_z);
     const col_t c = clbox_display(c_make(x, y, z), (int)P[CLBOX_SL_TONE], P[CLBOX_SL_EXPOSURE],
                                   P[CLBOX_SL_BRIGHTNESS], P[CLBOX_SL_SATURATION], P[CLBOX_SL_CONTRAST],
                                   P[CLBOX_SL_GAMMA]);

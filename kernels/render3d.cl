@@ -155,25 +155,29 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     const int S = min(slots, CLBOX_W), G = CLBOX_W / S;
     const int base = get_global_id(0) * G;
     if (base >= npix) return;
-    int item[CLBOX_W], slot[CLBOX_W];
-    lane_t px = L(0), py = L(0), slots_l = L(0);
+    int item[CLBOX_W], slot[CLBOX_W], ix[CLBOX_W], iy[CLBOX_W];
+    real a_px[CLBOX_W], a_py[CLBOX_W], a_slot[CLBOX_W], a_group[CLBOX_W], a_start[CLBOX_W];
     for (int k = 0; k < CLBOX_W; k++) {
         item[k] = base + k / S;
         slot[k] = k % S;
         const int o = pixels[p0 + min(item[k], npix - 1)];
-        L_SETLANE(px, k, (real)(o % tw + x0));
-        L_SETLANE(py, k, (real)(o / tw + y0));
-        L_SETLANE(slots_l, k, (real)slot[k]);
+        ix[k] = o % tw + x0;
+        iy[k] = o / tw + y0;
+        a_px[k] = (real)ix[k];
+        a_py[k] = (real)iy[k];
+        a_slot[k] = (real)slot[k];
+        a_group[k] = (real)(k / S);
+        /* where each lane's rays may start: its image tile's cone reach (clbox_tile_cones; none: cntx 0) */
+        a_start[k] = cntx > 0 ? cones[(iy[k] / CLBOX_CONE_TH - cty0) * cntx + ix[k] / CLBOX_CONE_TW - ctx0] : (real)0;
     }
+    lane_t px, py, slots_l, group_l, start;  /* lane k: its pixel, slot, pixel of the work-item, start */
+    L_LOAD(px, a_px);
+    L_LOAD(py, a_py);
+    L_LOAD(slots_l, a_slot);
+    L_LOAD(group_l, a_group);
+    L_LOAD(start, a_start);
     const clbox_nested_seeds_t seeds = clbox_nested_seeds(CLBOX_TO_U(px), CLBOX_TO_U(py));
     const ulane_t slot_u = CLBOX_TO_U(slots_l);
-    /* where each lane's rays may start: its image tile's cone reach (clbox_tile_cones; none: cntx 0) */
-    lane_t start = L(0);
-    if (cntx > 0)
-        for (int k = 0; k < CLBOX_W; k++) {
-            const int cx = (int)L_LANE(px, k) / CLBOX_CONE_TW - ctx0, cy = (int)L_LANE(py, k) / CLBOX_CONE_TH - cty0;
-            L_SETLANE(start, k, cones[cy * cntx + cx]);
-        }
     int bits = 0;  /* the bits a sample index of this launch may have */
     while (bits < 32 && ((uint)(j0 + count - 1) >> bits)) bits++;
     clbox_frac_t F;
@@ -211,10 +215,8 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                                &vk[r]);
             fx[r] = (px + fx[r]) / (real)W;
             fy[r] = (py + fy[r]) / (real)H;
-            lane_t q = L(0);
-            for (int k = 0; k < CLBOX_W; k++)
-                L_SETLANE(q, k, (real)(item[k] < npix && q0 + r * S + slot[k] < count ? 1 : 0));
-            live[r] = q > (real)0;
+            /* a lane is live where its pixel is listed and its sample within the count */
+            live[r] = (group_l < (real)(npix - base)) & (slots_l < (real)(count - q0 - r * S));
         }
         if (refill) {
             for (int r = 0; r < n; r++)
