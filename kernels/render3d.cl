@@ -155,18 +155,24 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     const int S = min(slots, CLBOX_W), G = CLBOX_W / S;
     const int base = get_global_id(0) * G;
     if (base >= npix) return;
-    int item[CLBOX_W], slot[CLBOX_W], ix[CLBOX_W], iy[CLBOX_W];
+    const int sh = 31 - clz(S);  /* S is a power of two (the host's _lanes): lane k is slot k & (S - 1) of pixel k >> sh */
+    int item[CLBOX_W], slot[CLBOX_W], ix[CLBOX_W], iy[CLBOX_W], gx[CLBOX_W], gy[CLBOX_W];
+    for (int g = 0; g < G; g++) {  /* each pixel's place once (a division), not once a lane */
+        const int o = pixels[p0 + min(base + g, npix - 1)];
+        gx[g] = o % tw + x0;
+        gy[g] = o / tw + y0;
+    }
     real a_px[CLBOX_W], a_py[CLBOX_W], a_slot[CLBOX_W], a_group[CLBOX_W], a_start[CLBOX_W];
     for (int k = 0; k < CLBOX_W; k++) {
-        item[k] = base + k / S;
-        slot[k] = k % S;
-        const int o = pixels[p0 + min(item[k], npix - 1)];
-        ix[k] = o % tw + x0;
-        iy[k] = o / tw + y0;
+        const int g = k >> sh;
+        item[k] = base + g;
+        slot[k] = k & (S - 1);
+        ix[k] = gx[g];
+        iy[k] = gy[g];
         a_px[k] = (real)ix[k];
         a_py[k] = (real)iy[k];
         a_slot[k] = (real)slot[k];
-        a_group[k] = (real)(k / S);
+        a_group[k] = (real)g;
         /* where each lane's rays may start: its image tile's cone reach (clbox_tile_cones; none: cntx 0) */
         a_start[k] = cntx > 0 ? cones[(iy[k] / CLBOX_CONE_TH - cty0) * cntx + ix[k] / CLBOX_CONE_TW - ctx0] : (real)0;
     }
@@ -243,7 +249,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
                 const float v[CLBOX_SAMPLE_VALUES] = {(float)L_LANE(s.colour.x, k), (float)L_LANE(s.colour.y, k),
                                                       (float)L_LANE(s.colour.z, k), (float)L_LANE(lum, k),
                                                       L_LANE(s.z, k) < INFINITY ? 1.0f : 0.0f, (float)L_LANE(s.steps, k)};
-                clbox_nested_add(sum[k / S], fresh[k / S], v, qk, block);
+                clbox_nested_add(sum[k >> sh], fresh[k >> sh], v, qk, block);
                 if (write_samples)
                     for (int c = 0; c < CLBOX_SAMPLE_VALUES; c++) samples[CLBOX_SAMPLE_VALUES * o + c] = v[c];
                 clbox_store_passes(&s, k, o, passmask, zbuf, nbuf, stepbuf, trapbuf, distbuf, pbuf, albedobuf);

@@ -306,6 +306,8 @@ def _lanes(count: int, nt: int, lanes: int) -> tuple[int, int, int]:
     count (one with motion blur: a work-item's lanes then take the same sample, of one time stratum); a
     launch takes at most CHUNK_SAMPLES samples."""
     slots = 1 if nt > 1 else min(count & -count, lanes, SLOTS_CAP)
+    if slots & (slots - 1):  # the kernel takes lane k as slot k & (slots - 1) of pixel k >> log2(slots)
+        raise ValueError(f"slots must be a power of two, not {slots} (SLOTS_CAP {SLOTS_CAP})")
     per_item = lanes // slots
     return slots, per_item, max(per_item, (CHUNK_SAMPLES // count) // per_item * per_item)
 
