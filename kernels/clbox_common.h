@@ -179,7 +179,8 @@ CLBOX_FN lane_t L_POW(lane_t x, lane_t y) {
 #define L(x) ((lane_t)(x))
 /* Lanes from a private array of CLBOX_W values (`real`, or what `v` holds), in one load: a loop of
  * L_SETLANE at a variable lane stores the vector, writes the lane and reloads it, a store-forwarding stall
- * a lane (perf put most of the adaptive kernel's own time, ~12% of its frame, in such loops). */
+ * a lane (perf put most of the adaptive kernel's own time in such loops: docs/performance.md, "Lanes
+ * loaded, not inserted"). */
 #define L_LOAD(v, arr) __builtin_memcpy(&(v), (arr), sizeof(v))
 #define L_SEL(m, a, b) ((m) ? (a) : (b))
 #define L_ABS(x) __builtin_elementwise_abs(x)

@@ -53,3 +53,14 @@ def test_the_kernels_pass_channels_are_the_frames():
     text = (kernels_dir() / "clbox_rounds.h").read_text()
     table = re.search(r"clbox_data_channels\[CLBOX_DATA_PASSES\] = \{([^}]*)\}", text).group(1)
     assert [int(v) for v in table.split(",")] == [PASS_CHANNELS[p] for p in adaptive._DATA]
+
+
+def test_slots_are_a_power_of_two(monkeypatch):
+    """The kernel takes lane k as slot k & (slots - 1) of pixel k >> log2(slots): any other slot count is
+    refused on the host, not rendered wrong."""
+    from clbox.engine import adaptive
+
+    assert adaptive._lanes(24, 1, 32) == (8, 4, adaptive._lanes(24, 1, 32)[2])  # 24 = 8 x 3: 8 slots
+    monkeypatch.setattr(adaptive, "SLOTS_CAP", 3)
+    with pytest.raises(ValueError, match="power of two"):
+        adaptive._lanes(8, 1, 32)
