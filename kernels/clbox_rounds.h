@@ -86,10 +86,9 @@ CLBOX_FN float clbox_nested_error(__global float *B, const clbox_acc_t *fresh, c
     float e2 = NAN;
     if (block > 0) {
         float b[CLBOX_MAX_BLOCKS];  /* the blocks as written (summed from here, not read back from B) */
-        for (int m = 0; m < k0; m++) {
+        for (int m = 0; m < k0; m++) {  /* the earlier rounds' blocks, merged `merge` at a time */
             float s = B[m * merge];
-            if (j0 > 0 && merge > 1)
-                for (int t = 1; t < merge; t++) s += B[m * merge + t];
+            for (int t = 1; t < merge; t++) s += B[m * merge + t];
             b[m] = s;
         }
         for (int c = k0; c < k; c++) b[c] = fresh[c - k0];

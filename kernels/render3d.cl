@@ -156,7 +156,7 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
     const int base = get_global_id(0) * G;
     if (base >= npix) return;
     const int sh = 31 - clz(S);  /* S is a power of two (the host's _lanes): lane k is slot k & (S - 1) of pixel k >> sh */
-    int item[CLBOX_W], slot[CLBOX_W], ix[CLBOX_W], iy[CLBOX_W], gx[CLBOX_W], gy[CLBOX_W];
+    int item[CLBOX_W], slot[CLBOX_W], gx[CLBOX_W], gy[CLBOX_W];
     for (int g = 0; g < G; g++) {  /* each pixel's place once (a division), not once a lane */
         const int o = pixels[p0 + min(base + g, npix - 1)];
         gx[g] = o % tw + x0;
@@ -167,14 +167,12 @@ __kernel void clbox_render3d_nested(__global const real *restrict P, const int n
         const int g = k >> sh;
         item[k] = base + g;
         slot[k] = k & (S - 1);
-        ix[k] = gx[g];
-        iy[k] = gy[g];
-        a_px[k] = (real)ix[k];
-        a_py[k] = (real)iy[k];
+        a_px[k] = (real)gx[g];
+        a_py[k] = (real)gy[g];
         a_slot[k] = (real)slot[k];
         a_group[k] = (real)g;
         /* where each lane's rays may start: its image tile's cone reach (clbox_tile_cones; none: cntx 0) */
-        a_start[k] = cntx > 0 ? cones[(iy[k] / CLBOX_CONE_TH - cty0) * cntx + ix[k] / CLBOX_CONE_TW - ctx0] : (real)0;
+        a_start[k] = cntx > 0 ? cones[(gy[g] / CLBOX_CONE_TH - cty0) * cntx + gx[g] / CLBOX_CONE_TW - ctx0] : (real)0;
     }
     lane_t px, py, slots_l, group_l, start;  /* lane k: its pixel, slot, pixel of the work-item, start */
     L_LOAD(px, a_px);

@@ -60,7 +60,7 @@ def test_slots_are_a_power_of_two(monkeypatch):
     refused on the host, not rendered wrong."""
     from clbox.engine import adaptive
 
-    assert adaptive._lanes(24, 1, 32) == (8, 4, adaptive._lanes(24, 1, 32)[2])  # 24 = 8 x 3: 8 slots
+    assert adaptive._lanes(24, 1, 32)[:2] == (8, 4)  # 24 = 8 x 3: 8 slots of 4 pixels
     monkeypatch.setattr(adaptive, "SLOTS_CAP", 3)
     with pytest.raises(ValueError, match="power of two"):
         adaptive._lanes(8, 1, 32)
